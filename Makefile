@@ -1,0 +1,37 @@
+# Every target sets itself up: a virtual environment in .venv, a CPU build of torch where there is no
+# GPU, then the package with its test extras. Re-running skips what is already installed.
+PY ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.sb3-ocean-installed
+# torch 2.13.0: on this project's machines pip takes a CPU build that lies on disk. Elsewhere, on a
+# machine without a GPU, set TORCH_INDEX to PyTorch's CPU wheel index to avoid the CUDA build.
+TORCH ?= torch==2.13.0
+TORCH_INDEX ?=
+
+.PHONY: setup demo test test-fast lint bench
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet "$(TORCH)" $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX),)
+	$(BIN)/pip install --quiet -e ".[test]"
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/sb3-ocean demo --out results/demo
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q -p no:cacheprovider
+
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -q -m "not slow" -n 2
+
+lint: $(STAMP)
+	$(BIN)/ruff check sb3_ocean tests benchmarks examples
+	$(BIN)/mypy sb3_ocean
+
+bench: $(STAMP)
+	for f in benchmarks/bench_*.py; do $(BIN)/python $$f || exit 1; done

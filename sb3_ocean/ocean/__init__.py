@@ -1,0 +1,1 @@
+"""Ocean scenarios: grids, the embedded generator, preprocessing and netCDF I/O (numpy/scipy only)."""

@@ -1,0 +1,441 @@
+"""The embedded scenario generator: a seasonal nature run and its degraded-twin forecast (an OSSE pair).
+
+Recipe (``notes/ocean-osse.md``), on the paper's box east of Luzon by default:
+
+1. **Currents.** A streamfunction drawn as a Gaussian random field (length about 80 km) gives a
+   divergence-free eddy current ``u = -dpsi/dy, v = dpsi/dx``, scaled to an rms speed of about
+   0.25 m/s. The eddy pattern drifts westward (6-12 km/day, as eddies there do).
+2. **Initial SST.** Seasonal mean + meridional gradient + a mesoscale anomaly (Gaussian random field,
+   length about 60 km, seasonal standard deviation).
+3. **Nature run.** Semi-Lagrangian advection of the SST by the current over the 21 six-hourly frames
+   (``scipy.ndimage.map_coordinates``, cubic), on a domain padded wide enough that water entering the
+   box over the five days was already inside the padded domain at the start.
+4. **Optional diurnal warming** (spring/summer presets, off by default): a calm-weather warm layer peaking
+   at 15 h local time, patchy in space, not advected.
+5. **Background.** The truth at the 11 twelve-hourly forecast times plus a correlated error: a Gaussian
+   random field (length about 40 km) evolving as AR(1) between forecast times (time scale of days),
+   standard deviation 0.22 K, so the background RMSE lands near the paper's 0.217 K.
+
+Randomness comes from one ``numpy`` SeedSequence per (seed, season), split into independent streams for
+the currents, the anomaly, the diurnal patches and the background error, so that changing e.g. the
+background error settings leaves the truth unchanged.
+
+Geometry: the grid is treated as a flat plane with the cell width at the box's central latitude
+(:attr:`~sb3_ocean.ocean.grid.Grid.dx_km`); across 5 degrees of latitude at 16-21 N the true cell width
+differs by under 2 %, and this keeps the discrete current exactly divergence-free on the grid.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+from scipy.special import ndtr
+
+from sb3_ocean.ocean.grid import Grid
+from sb3_ocean.ocean.scenario import (
+    FORECAST_FRAMES,
+    FORECAST_STEP_H,
+    SEASONS,
+    TRUTH_FRAMES,
+    TRUTH_STEP_H,
+    Scenario,
+    check_season,
+)
+
+GENERATOR_NAME = "sb3_ocean.ocean.generator/1"  #: recorded in every scenario's provenance
+SPLITS: tuple[str, ...] = ("train", "eval")  #: the seed streams of :func:`scenario_seed`
+
+_SECONDS_PER_HOUR = 3600.0
+# A Gaussian kernel is truncated at this many standard deviations (scipy's default).
+_KERNEL_TRUNCATE = 4.0
+# Padding of the advection domain, in units of "rms speed x window". Water can only reach the box from
+# as far as the fastest current carries it; the fastest speed of these Gaussian currents is about
+# 2.5 x rms, so 4 x leaves room. Checked by advecting with NaN outside the padded domain: no NaN reached
+# the box in 160 scenarios (4 seasons x 40 seeds); with 3 x one did.
+_MARGIN_SPEED_FACTOR = 4.0
+_DIURNAL_PEAK_HOUR = 15.0  # local solar time of the warm layer's maximum, h
+
+
+def _check_finite(owner: str, name: str, value: float) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{owner}.{name} must be a finite number, got {value!r}")
+
+
+@dataclass(frozen=True)
+class SeasonPreset:
+    """Climatology of one season in the box (estimates from ``notes/ocean-osse.md``).
+
+    :param months: the months it stands for, e.g. ``"DJF"``
+    :param mean_sst: box-mean sea-surface temperature, degC, within [-2, 40]
+    :param gradient_ns: meridional SST gradient, degC per 100 km northward (negative: cooler to the north)
+    :param mesoscale_std: standard deviation of the mesoscale anomaly, degC, >= 0
+    :param diurnal_amplitude: largest calm-weather diurnal warming, K, >= 0 (used when
+        :attr:`GeneratorConfig.diurnal` is on)
+    """
+
+    months: str
+    mean_sst: float
+    gradient_ns: float
+    mesoscale_std: float
+    diurnal_amplitude: float
+
+    def __post_init__(self) -> None:
+        for name in ("mean_sst", "gradient_ns", "mesoscale_std", "diurnal_amplitude"):
+            _check_finite("SeasonPreset", name, getattr(self, name))
+        if not -2.0 <= self.mean_sst <= 40.0:
+            raise ValueError(
+                f"SeasonPreset.mean_sst must be a sea temperature in [-2, 40] degC, got {self.mean_sst}"
+            )
+        if abs(self.gradient_ns) > 10.0:
+            raise ValueError(
+                f"SeasonPreset.gradient_ns must lie in [-10, 10] degC/100 km, got {self.gradient_ns}"
+            )
+        for name in ("mesoscale_std", "diurnal_amplitude"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"SeasonPreset.{name} must be >= 0, got {getattr(self, name)}")
+
+
+#: The four seasons east of Luzon. Only winter was checked against model output; the rest are estimates.
+SEASON_PRESETS: dict[str, SeasonPreset] = {
+    "winter": SeasonPreset(
+        "DJF", mean_sst=26.0, gradient_ns=-0.35, mesoscale_std=0.35, diurnal_amplitude=0.0
+    ),
+    "spring": SeasonPreset(
+        "MAM", mean_sst=27.5, gradient_ns=-0.25, mesoscale_std=0.30, diurnal_amplitude=0.5
+    ),
+    "summer": SeasonPreset("JJA", mean_sst=29.3, gradient_ns=0.0, mesoscale_std=0.20, diurnal_amplitude=0.5),
+    "autumn": SeasonPreset(
+        "SON", mean_sst=28.7, gradient_ns=-0.15, mesoscale_std=0.30, diurnal_amplitude=0.0
+    ),
+}
+
+
+@dataclass(frozen=True)
+class GeneratorConfig:
+    """Settings of the embedded generator; the defaults are the paper's box and ``notes/ocean-osse.md``.
+
+    :param lon_min: western edge of the box, degrees east
+    :param lon_max: eastern edge, degrees east
+    :param lat_min: southern edge, degrees north
+    :param lat_max: northern edge, degrees north
+    :param resolution: cell size, degrees (0.1: the paper's 50 x 50 grid)
+    :param anomaly_length_km: correlation length of the mesoscale SST anomaly, km
+    :param streamfunction_length_km: correlation length of the eddy streamfunction, km
+    :param current_speed: rms surface current speed over the box, m/s
+    :param eddy_drift_km_day: westward drift of the eddy pattern, km/day (0: steady currents)
+    :param background_error_std: standard deviation of the background error, K (0: perfect forecast)
+    :param background_error_length_km: correlation length of the background error, km
+    :param background_error_time_scale_h: e-folding time of the background error's AR(1) memory, h
+    :param diurnal: add the season's diurnal warming to the truth (and so to the forecast)
+    :param start_hour_local: local solar time at the window start, h, in [0, 24)
+    :param calm_patch_length_km: correlation length of the calm-weather patches that warm by day, km
+    """
+
+    lon_min: float = 124.0
+    lon_max: float = 129.0
+    lat_min: float = 16.0
+    lat_max: float = 21.0
+    resolution: float = 0.1
+    anomaly_length_km: float = 60.0
+    streamfunction_length_km: float = 80.0
+    current_speed: float = 0.25
+    eddy_drift_km_day: float = 8.0
+    background_error_std: float = 0.22
+    background_error_length_km: float = 40.0
+    background_error_time_scale_h: float = 72.0
+    diurnal: bool = False
+    start_hour_local: float = 0.0
+    calm_patch_length_km: float = 200.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            if f.name != "diurnal":
+                _check_finite("GeneratorConfig", f.name, getattr(self, f.name))
+        if not isinstance(self.diurnal, bool):
+            raise ValueError(f"GeneratorConfig.diurnal must be True or False, got {self.diurnal!r}")
+        if not -180.0 <= self.lon_min < self.lon_max <= 180.0:
+            raise ValueError(
+                "GeneratorConfig.lon_min/lon_max must satisfy -180 <= lon_min < lon_max <= 180, "
+                f"got {self.lon_min}, {self.lon_max}"
+            )
+        if not -90.0 <= self.lat_min < self.lat_max <= 90.0:
+            raise ValueError(
+                "GeneratorConfig.lat_min/lat_max must satisfy -90 <= lat_min < lat_max <= 90, "
+                f"got {self.lat_min}, {self.lat_max}"
+            )
+        if self.resolution <= 0:
+            raise ValueError(f"GeneratorConfig.resolution must be > 0 degrees, got {self.resolution}")
+        for name, span in (("lon", self.lon_max - self.lon_min), ("lat", self.lat_max - self.lat_min)):
+            cells = span / self.resolution
+            if round(cells) < 4 or abs(cells - round(cells)) > 1e-6:
+                raise ValueError(
+                    f"GeneratorConfig.resolution must divide the {name} span ({span} degrees) into a whole "
+                    f"number >= 4 of cells, got {cells:.6g}"
+                )
+        for name in (
+            "anomaly_length_km",
+            "streamfunction_length_km",
+            "background_error_length_km",
+            "background_error_time_scale_h",
+            "calm_patch_length_km",
+        ):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"GeneratorConfig.{name} must be > 0, got {getattr(self, name)}")
+        if not 0.0 <= self.current_speed <= 3.0:
+            raise ValueError(
+                f"GeneratorConfig.current_speed must lie in [0, 3] m/s, got {self.current_speed}"
+            )
+        if not 0.0 <= self.eddy_drift_km_day <= 100.0:
+            raise ValueError(
+                f"GeneratorConfig.eddy_drift_km_day must lie in [0, 100] km/day, got {self.eddy_drift_km_day}"
+            )
+        if not 0.0 <= self.background_error_std <= 5.0:
+            raise ValueError(
+                f"GeneratorConfig.background_error_std must lie in [0, 5] K, got {self.background_error_std}"
+            )
+        if not 0.0 <= self.start_hour_local < 24.0:
+            raise ValueError(
+                f"GeneratorConfig.start_hour_local must lie in [0, 24) h, got {self.start_hour_local}"
+            )
+
+    def grid(self) -> Grid:
+        """The grid of cell centres of the configured box."""
+        return Grid.from_box(self.lon_min, self.lon_max, self.lat_min, self.lat_max, self.resolution)
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """A generated scenario with the fields behind it (for diagnostics and tests). Arrays read-only.
+
+    :param scenario: the scenario handed to the rest of the package
+    :param u: eastward current at each truth frame, m/s, shape (21, ny, nx)
+    :param v: northward current at each truth frame, m/s, shape (21, ny, nx)
+    :param background_error: background minus truth at the forecast times, K, shape (11, ny, nx)
+    """
+
+    scenario: Scenario
+    u: np.ndarray
+    v: np.ndarray
+    background_error: np.ndarray
+
+    def __post_init__(self) -> None:
+        t, (ny, nx) = self.scenario.n_frames, self.scenario.shape
+        tb = self.scenario.background.shape[0]
+        for name, shape in (("u", (t, ny, nx)), ("v", (t, ny, nx)), ("background_error", (tb, ny, nx))):
+            value = np.array(getattr(self, name), dtype=np.float64)
+            if value.shape != shape:
+                raise ValueError(f"Simulation.{name} must have shape {shape}, got {value.shape}")
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+
+
+def _gaussian_kernel_norm(sigma_cells: float) -> float:
+    """Sum of squared weights of scipy's 1-D Gaussian kernel: the variance it gives unit white noise."""
+    radius = int(_KERNEL_TRUNCATE * sigma_cells + 0.5) + 1
+    delta = np.zeros(2 * radius + 1)
+    delta[radius] = 1.0
+    kernel = ndimage.gaussian_filter1d(delta, sigma_cells, mode="constant", truncate=_KERNEL_TRUNCATE)
+    return float(np.sum(kernel**2))
+
+
+def gaussian_random_field(
+    rng: np.random.Generator, shape: tuple[int, int], length_cells: tuple[float, float], n: int = 1
+) -> np.ndarray:
+    """Homogeneous Gaussian random fields with unit variance and Gaussian correlation.
+
+    The correlation between two points ``(dy, dx)`` cells apart is
+    ``exp(-(dx / Lx)**2 / 2 - (dy / Ly)**2 / 2)``: white noise smoothed by a Gaussian kernel of standard
+    deviation ``L / sqrt(2)``, drawn on a padded array so that no edge of the result is smoothed against
+    zeros.
+
+    :param rng: the random generator to draw from
+    :param shape: (ny, nx), cells
+    :param length_cells: correlation lengths (Ly, Lx), cells, each > 0
+    :param n: number of independent fields
+    :return: shape (n, ny, nx), dimensionless, each point N(0, 1)
+    """
+    ly, lx = length_cells
+    if ly <= 0 or lx <= 0:
+        raise ValueError(f"length_cells must be > 0, got {length_cells}")
+    sy, sx = ly / math.sqrt(2.0), lx / math.sqrt(2.0)
+    py, px = int(_KERNEL_TRUNCATE * sy) + 2, int(_KERNEL_TRUNCATE * sx) + 2
+    ny, nx = shape
+    noise = rng.standard_normal((n, ny + 2 * py, nx + 2 * px))
+    smooth = ndimage.gaussian_filter(noise, sigma=(0.0, sy, sx), mode="constant", truncate=_KERNEL_TRUNCATE)
+    std = math.sqrt(_gaussian_kernel_norm(sy) * _gaussian_kernel_norm(sx))
+    return smooth[:, py : py + ny, px : px + nx] / std
+
+
+def velocity_from_streamfunction(psi: np.ndarray, dx_m: float, dy_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The non-divergent current of a streamfunction, ``u = -dpsi/dy``, ``v = dpsi/dx``.
+
+    Centred differences (one-sided at the edges, ``numpy.gradient``); because differencing along x and
+    along y commute, the centred discrete divergence of the result is zero to rounding.
+
+    :param psi: streamfunction, m^2/s, shape (..., ny, nx)
+    :param dx_m: cell width, m
+    :param dy_m: cell height, m
+    :return: ``(u, v)``, eastward and northward current, m/s, each of ``psi``'s shape
+    """
+    dpsi_dy, dpsi_dx = np.gradient(psi, dy_m, dx_m, axis=(-2, -1))
+    return -dpsi_dy, dpsi_dx
+
+
+def _interp(field: np.ndarray, rows: np.ndarray, cols: np.ndarray, order: int) -> np.ndarray:
+    return ndimage.map_coordinates(field, (rows, cols), order=order, mode="nearest")
+
+
+def simulate(season: str, seed: int, config: GeneratorConfig | None = None) -> Simulation:
+    """Generate one scenario and keep the currents and the background error behind it.
+
+    :param season: one of :data:`~sb3_ocean.ocean.scenario.SEASONS`
+    :param seed: non-negative integer; with ``season`` and ``config`` it determines everything
+    :param config: generator settings, default :class:`GeneratorConfig()`
+    :return: the :class:`Simulation`
+    """
+    check_season(season)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    config = GeneratorConfig() if config is None else config
+    if not isinstance(config, GeneratorConfig):
+        raise ValueError(f"config must be a GeneratorConfig or None, got {type(config).__name__}")
+    preset = SEASON_PRESETS[season]
+    grid = config.grid()
+    ny, nx = grid.shape
+    dx_km, dy_km = grid.dx_km, grid.dy_km
+    streams = np.random.SeedSequence(int(seed), spawn_key=(SEASONS.index(season),)).spawn(4)
+    rng_current, rng_anomaly, rng_diurnal, rng_error = (np.random.default_rng(s) for s in streams)
+
+    truth_times_h = np.arange(TRUTH_FRAMES) * TRUTH_STEP_H
+    duration_s = float(truth_times_h[-1]) * _SECONDS_PER_HOUR
+    dt_s = TRUTH_STEP_H * _SECONDS_PER_HOUR
+
+    # Padded advection domain (cells): everything that reaches the box within the window starts inside.
+    margin_km = _MARGIN_SPEED_FACTOR * config.current_speed * duration_s / 1000.0
+    my, mx = math.ceil(margin_km / dy_km) + 2, math.ceil(margin_km / dx_km) + 2
+    # The eddy pattern drifts west, so the streamfunction extends further east by the drift distance.
+    drift_cells_per_h = config.eddy_drift_km_day / 24.0 / dx_km
+    extra_east = math.ceil(drift_cells_per_h * truth_times_h[-1]) + 2
+    pny, pnx = ny + 2 * my, nx + 2 * mx
+
+    # 1. Currents: streamfunction GRF, scaled so the rms speed over the box at the start is current_speed.
+    psi0 = gaussian_random_field(
+        rng_current,
+        (pny, pnx + extra_east),
+        (config.streamfunction_length_km / dy_km, config.streamfunction_length_km / dx_km),
+    )[0]
+    dx_m, dy_m = dx_km * 1000.0, dy_km * 1000.0
+    rows, cols = np.mgrid[0:pny, 0:pnx].astype(np.float64)
+
+    def velocity(t_h: float) -> tuple[np.ndarray, np.ndarray]:
+        # Pattern moved west by the drift: the value at column c now is the one that was at c + shift.
+        # The shift is the same everywhere, so linear interpolation between two whole-column shifts does
+        # it with slicing (the field spans 7+ cells per correlation length: the smoothing is negligible).
+        shift = drift_cells_per_h * t_h
+        whole, frac = int(shift), shift - int(shift)
+        psi = (1.0 - frac) * psi0[:, whole : whole + pnx] + frac * psi0[:, whole + 1 : whole + 1 + pnx]
+        return velocity_from_streamfunction(psi, dx_m, dy_m)
+
+    u0, v0 = velocity(0.0)
+    box = (slice(my, my + ny), slice(mx, mx + nx))
+    rms = float(np.sqrt(np.mean(u0[box] ** 2 + v0[box] ** 2)))
+    scale = config.current_speed / rms if rms > 0 else 0.0
+
+    # 2. Initial SST on the padded domain: mean + meridional gradient + mesoscale anomaly.
+    y_km = (rows - (my + (ny - 1) / 2.0)) * dy_km
+    anomaly = gaussian_random_field(
+        rng_anomaly, (pny, pnx), (config.anomaly_length_km / dy_km, config.anomaly_length_km / dx_km)
+    )[0]
+    sst = preset.mean_sst + preset.gradient_ns * y_km / 100.0 + preset.mesoscale_std * anomaly
+
+    # 3. Semi-Lagrangian advection, midpoint departure points, velocity at the half step.
+    truth = np.empty((TRUTH_FRAMES, ny, nx))
+    u_out = np.empty((TRUTH_FRAMES, ny, nx))
+    v_out = np.empty((TRUTH_FRAMES, ny, nx))
+    truth[0], u_out[0], v_out[0] = sst[box], scale * u0[box], scale * v0[box]
+    for k in range(1, TRUTH_FRAMES):
+        u_mid, v_mid = velocity(float(truth_times_h[k - 1]) + TRUTH_STEP_H / 2.0)
+        cu, cv = scale * u_mid * dt_s / dx_m, scale * v_mid * dt_s / dy_m  # cells per step
+        half_r, half_c = rows - 0.5 * cv, cols - 0.5 * cu
+        dep_r = rows - _interp(cv, half_r, half_c, order=1)
+        dep_c = cols - _interp(cu, half_r, half_c, order=1)
+        sst = _interp(sst, dep_r, dep_c, order=3)
+        uk, vk = velocity(float(truth_times_h[k]))
+        truth[k], u_out[k], v_out[k] = sst[box], scale * uk[box], scale * vk[box]
+
+    # 4. Diurnal warm layer: surface heating, so it is added after advection, patchy where winds are calm.
+    if config.diurnal and preset.diurnal_amplitude > 0:
+        patch = (config.calm_patch_length_km / dy_km, config.calm_patch_length_km / dx_km)
+        calm = ndtr(gaussian_random_field(rng_diurnal, (ny, nx), patch)[0])  # in (0, 1): how calm
+        hour = config.start_hour_local + truth_times_h
+        phase = 0.5 * (1.0 + np.cos(2.0 * np.pi * (hour - _DIURNAL_PEAK_HOUR) / 24.0))
+        truth = truth + preset.diurnal_amplitude * phase[:, None, None] * calm[None]
+
+    # 5. Background: truth at the forecast times plus a correlated AR(1) error.
+    background_times_h = np.arange(FORECAST_FRAMES) * FORECAST_STEP_H
+    truth_index = np.rint(background_times_h / TRUTH_STEP_H).astype(int)
+    innovations = gaussian_random_field(
+        rng_error,
+        (ny, nx),
+        (config.background_error_length_km / dy_km, config.background_error_length_km / dx_km),
+        n=FORECAST_FRAMES,
+    )
+    phi = math.exp(-FORECAST_STEP_H / config.background_error_time_scale_h)
+    error = np.empty_like(innovations)
+    error[0] = innovations[0]
+    for k in range(1, FORECAST_FRAMES):
+        # Stationary AR(1): unit variance at every frame, correlation phi between consecutive frames.
+        error[k] = phi * error[k - 1] + math.sqrt(1.0 - phi**2) * innovations[k]
+    error *= config.background_error_std
+    background = truth[truth_index] + error
+
+    fields = ", ".join(f"{f.name}={getattr(config, f.name)!r}" for f in dataclasses.fields(config))
+    scenario = Scenario(
+        grid=grid,
+        truth=truth,
+        background=background,
+        sea=np.ones((ny, nx), dtype=bool),
+        barrier=np.zeros((ny, nx), dtype=bool),
+        truth_times_h=truth_times_h,
+        background_times_h=background_times_h,
+        season=season,
+        seed=int(seed),
+        provenance=f"{GENERATOR_NAME} season={season} seed={int(seed)} config=GeneratorConfig({fields})",
+    )
+    return Simulation(scenario=scenario, u=u_out, v=v_out, background_error=error)
+
+
+def generate_scenario(season: str, seed: int, config: GeneratorConfig | None = None) -> Scenario:
+    """A scenario from the embedded generator, fully determined by ``(season, seed, config)``.
+
+    The box is all sea; barriers (islands, restricted zones) come from the environment's maps.
+
+    :param season: one of :data:`~sb3_ocean.ocean.scenario.SEASONS`
+    :param seed: non-negative integer, e.g. from :func:`scenario_seed`
+    :param config: generator settings, default :class:`GeneratorConfig()`
+    :return: truth (21, ny, nx) and background (11, ny, nx) in degC on the configured grid
+    """
+    return simulate(season, seed, config).scenario
+
+
+def scenario_seed(split: str, season: str, index: int) -> int:
+    """The seed of the ``index``-th scenario of a split and season; the streams never overlap.
+
+    ``seed = 8 * index + 4 * split_id + season_id``: the residue modulo 8 names (split, season), so two
+    different (split, season) pairs never share a seed, whatever the indices.
+
+    :param split: ``"train"`` or ``"eval"``
+    :param season: one of :data:`~sb3_ocean.ocean.scenario.SEASONS`
+    :param index: scenario number within the stream, >= 0
+    :return: a non-negative seed for :func:`generate_scenario`
+    """
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {list(SPLITS)}, got {split!r}")
+    check_season(season)
+    if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or index < 0:
+        raise ValueError(f"index must be a non-negative integer, got {index!r}")
+    return 8 * int(index) + len(SEASONS) * SPLITS.index(split) + SEASONS.index(season)

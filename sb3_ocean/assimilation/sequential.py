@@ -1,0 +1,219 @@
+"""Incremental optimal interpolation: the same analysis as :func:`~sb3_ocean.assimilation.oi.analysis`,
+grown one survey step at a time, for a reward that says what each new sample adds.
+
+With ``S = H B H^T + R = L L^T`` (Cholesky), the analysis is ``xa = xb + B H^T L^-T e`` with whitened
+innovations ``e = L^-1 d``, and the variance it removes is ``tr(B) - tr(Pa) = tr(L^-1 Q L^-T)``,
+``Q = H B B H^T``. Appending k samples appends k rows to ``L`` (a block Cholesky step):
+
+- ``L21 = S21 L11^-T``, ``L22 = chol(S22 - L21 L21^T)``, ``e2 = L22^-1 (d2 - L21 e1)``;
+- the new rows of ``L^-1`` are ``N = L22^-1 [-L21 L11^-1, I]``, earlier rows do not change, so the
+  variance drop of the step is ``tr(N Q N^T)`` and the coefficient update is ``N^T e2``.
+
+Each step costs O(k m^2 + (P + T) m k) plus the covariance columns of the new samples (and
+O(T P m) for the mean when a truth is given), never a new factorization of the whole m x m system.
+A sample repeating an earlier one (same place and time) has almost all its variance already explained,
+so it earns little by construction.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+from sb3_ocean.assimilation import diagnostics
+from sb3_ocean.assimilation.config import AssimilationConfig
+from sb3_ocean.assimilation.covariance import StateSpace, covariance_columns, time_correlation
+from sb3_ocean.assimilation.metrics import rmse
+from sb3_ocean.assimilation.oi import Analysis, Observations, check_background, prepare_observations
+from sb3_ocean.ocean.grid import Grid
+
+
+def _solve_lower(L: np.ndarray, b: np.ndarray, trans: bool = False) -> np.ndarray:
+    return sla.solve_triangular(L, b, lower=True, trans="T" if trans else "N", check_finite=False)
+
+
+class SequentialAnalysis:
+    """The analysis of a growing set of samples, updated step by step.
+
+    :param grid: the background's grid
+    :param times_h: frame times, hours, shape (T,)
+    :param xb: background on the sampling frames, degC, shape (T, ny, nx), NaN on land only
+    :param config: the error model (default :class:`AssimilationConfig()`)
+    :param truth: nature run on the same frames, degC, (T, ny, nx), or None (then ``add`` reports only
+        the truth-free variance drop)
+    :param sea: sea mask (ny, nx); default: where ``xb`` is finite at every frame
+    """
+
+    def __init__(
+        self,
+        grid: Grid,
+        times_h: np.ndarray,
+        xb: np.ndarray,
+        config: AssimilationConfig | None = None,
+        truth: np.ndarray | None = None,
+        sea: np.ndarray | None = None,
+    ) -> None:
+        self.config = AssimilationConfig() if config is None else config
+        if not isinstance(self.config, AssimilationConfig):
+            raise ValueError(f"config must be an AssimilationConfig, got {type(self.config).__name__}")
+        xb, times_h, sea = check_background(xb, grid, times_h, sea)
+        self.grid = grid
+        self.times_h = times_h
+        self._space = StateSpace(grid, sea)
+        self._xb = self._space.to_state(xb)  # (T, P)
+        self._ct_full = self.config.sigma_b**2 * time_correlation(times_h, self.config)  # (T, T), K^2
+        self._truth: np.ndarray | None = None
+        self._mean: np.ndarray | None = None
+        if truth is not None:
+            truth = np.asarray(truth, dtype=np.float64)
+            if truth.shape != xb.shape:
+                raise ValueError(f"truth must have the background's shape {xb.shape}, got {truth.shape}")
+            if not np.all(np.isfinite(truth[:, sea])):
+                raise ValueError("truth has NaN or infinite values over sea cells")
+            self._truth = self._space.to_state(truth)
+            self._mean = self._xb.copy()
+            self._rmse = self._state_rmse(self._mean)
+        m0 = 0
+        self._frame = np.zeros(m0, dtype=np.int64)  # (m,)
+        self._G: np.ndarray | sp.csc_matrix = (
+            np.zeros((self._space.n_cells, m0)) if self.config.localization_km is None
+            else sp.csc_matrix((self._space.n_cells, m0))
+        )  # (P, m) spatial covariance columns
+        self._L = np.zeros((m0, m0))  # (m, m) Cholesky factor of S
+        self._Q = np.zeros((m0, m0))  # (m, m) H B B H^T, K^4
+        self._e = np.zeros(m0)  # (m,) whitened innovations
+        self._z = np.zeros(m0)  # (m,) S^-1 d, K^-1
+        self._d = np.zeros(m0)  # (m,) innovations, K
+        self._reduced = 0.0  # tr(B) - tr(Pa), K^2
+
+    # -- the step ------------------------------------------------------------------------------------
+
+    def add(self, samples: np.ndarray) -> dict[str, float]:
+        """Assimilate one or more new samples (e.g. the whole fleet's samples of one step).
+
+        :param samples: structured array of :data:`sb3_ocean.ocean.samples.SAMPLE_DTYPE`, shape (k,), k >= 1
+        :return: ``variance_drop``: tr(Pa) before minus after, K**2 summed over sea cells x frames (>= 0,
+            truth-free); with a truth also ``rmse_drop``: analysis RMSE before minus after, K (negative
+            when the samples' noise pulls the analysis away from the truth)
+        """
+        obs = prepare_observations(samples, self.grid, self.times_h, self._space)
+        cfg = self.config
+        f1, f2, m1, k = self._frame, obs.frame, self._frame.size, obs.n_obs
+        G1, G2 = self._G, covariance_columns(self._space, obs.cells, obs.weights, cfg)  # (P, m1), (P, k)
+        ct1, ct2 = self._ct_full[:, f1], self._ct_full[:, f2]  # (T, m1), (T, k)
+        H2 = obs.matrix(self._space.n_cells)  # (k, P)
+
+        # Blocks of S = H B H^T + R and of Q = H B B H^T touching the new samples.
+        h22 = self._ct_full[np.ix_(f2, f2)] * diagnostics.dense(H2 @ G2)
+        S22 = 0.5 * (h22 + h22.T) + cfg.obs_error_std**2 * np.eye(k)
+        S12 = (self._ct_full[np.ix_(f2, f1)] * diagnostics.dense(H2 @ G1)).T  # (m1, k)
+        Q22 = (ct2.T @ ct2) * diagnostics.gram(G2, G2)
+        Q12 = (ct1.T @ ct2) * diagnostics.gram(G1, G2)  # (m1, k)
+
+        # Block Cholesky step: L = [[L11, 0], [L21, L22]].
+        L11 = self._L
+        L21 = _solve_lower(L11, S12).T  # (k, m1)
+        L22 = sla.cholesky(S22 - L21 @ L21.T, lower=True)
+        d2 = obs.value - obs.apply(self._xb)
+        e2 = _solve_lower(L22, d2 - L21 @ self._e)
+
+        # New rows of L^-1: N = L22^-1 [-X^T, I] with X = L11^-T L21^T.
+        X = _solve_lower(L11, L21.T, trans=True)  # (m1, k)
+        E = Q22 - X.T @ Q12 - Q12.T @ X + X.T @ (self._Q @ X)  # [-X^T, I] Q [-X^T, I]^T
+        variance_drop = float(np.trace(_solve_lower(L22, _solve_lower(L22, E).T)))
+        a = _solve_lower(L22, e2, trans=True)
+        dz_old, dz_new = -X @ a, a  # N^T e2, split at the old/new boundary
+
+        # Commit the grown system.
+        self._frame = np.concatenate([f1, f2])
+        self._G = sp.hstack([G1, G2], format="csc") if sp.issparse(G2) else np.hstack([G1, G2])
+        self._L = np.block([[L11, np.zeros((m1, k))], [L21, L22]])
+        self._Q = np.block([[self._Q, Q12], [Q12.T, Q22]])
+        self._e = np.concatenate([self._e, e2])
+        self._d = np.concatenate([self._d, d2])
+        self._z = np.concatenate([self._z + dz_old, dz_new])
+        self._reduced += variance_drop
+        out = {"variance_drop": variance_drop}
+        if self._mean is not None:
+            self._mean += diagnostics.increment(G1, ct1, dz_old) + diagnostics.increment(G2, ct2, dz_new)
+            new_rmse = self._state_rmse(self._mean)
+            out["rmse_drop"] = self._rmse - new_rmse
+            self._rmse = new_rmse
+        return out
+
+    # -- the state so far ----------------------------------------------------------------------------
+
+    @property
+    def n_obs(self) -> int:
+        """m, the samples assimilated so far."""
+        return int(self._frame.size)
+
+    @property
+    def prior_trace(self) -> float:
+        """tr(B) over sea cells x frames, K**2."""
+        return float(self.config.sigma_b**2 * self._xb.size)
+
+    @property
+    def posterior_trace(self) -> float:
+        """tr(Pa) after the samples so far, K**2."""
+        return self.prior_trace - self._reduced
+
+    @property
+    def trace_ratio(self) -> float:
+        """tr(Pa) / tr(B)."""
+        return self.posterior_trace / self.prior_trace
+
+    @property
+    def mean(self) -> np.ndarray:
+        """The analysis so far, degC, shape (T, ny, nx), NaN on land (the background before any sample)."""
+        state = self._mean if self._mean is not None else self._mean_from_coefficients()
+        return self._space.to_field(state)
+
+    @property
+    def analysis_rmse(self) -> float:
+        """RMSE of the analysis so far against the truth, K; needs a truth."""
+        if self._mean is None:
+            raise ValueError("truth was not given: SequentialAnalysis(..., truth=...) is needed for RMSE")
+        return float(self._rmse)
+
+    def analysis(self, compute_variance: bool = True) -> Analysis:
+        """A snapshot equal to the batch :func:`~sb3_ocean.assimilation.oi.analysis` of all samples added.
+
+        :param compute_variance: also compute the posterior variance field
+        """
+        if self.n_obs == 0:
+            raise ValueError("no samples added yet: call add(samples) first")
+        S_inv = sla.cho_solve((self._L, True), np.eye(self.n_obs))
+        ct = self._ct_full[:, self._frame]
+        state = self._mean if self._mean is not None else self._mean_from_coefficients()
+        variance = None
+        if compute_variance:
+            var_state = diagnostics.posterior_variance(self._G, ct, S_inv, self.config.sigma_b)
+            variance = self._space.to_field(var_state)
+            variance.setflags(write=False)
+        mean = self._space.to_field(state)
+        mean.setflags(write=False)
+        # H xa = H xb + H B H^T z = y - R z, so the residual needs no observation operator.
+        residual = self.config.obs_error_std**2 * self._z
+        return Analysis(
+            mean=mean,
+            variance=variance,
+            prior_trace=self.prior_trace,
+            posterior_trace=self.posterior_trace,
+            dfs=diagnostics.degrees_of_freedom_for_signal(S_inv, self.config.obs_error_std),
+            innovation=self._d.copy(),
+            residual=residual,
+        )
+
+    # -- helpers -------------------------------------------------------------------------------------
+
+    def _mean_from_coefficients(self) -> np.ndarray:
+        return self._xb + diagnostics.increment(self._G, self._ct_full[:, self._frame], self._z)
+
+    def _state_rmse(self, state: np.ndarray) -> float:
+        assert self._truth is not None
+        return rmse(state[:, None, :], self._truth[:, None, :], np.ones((1, state.shape[1]), dtype=bool))
+
+
+__all__ = ["Observations", "SequentialAnalysis"]

@@ -293,7 +293,7 @@ def test_preprocessed_does_not_freeze_callers_arrays() -> None:
     ],
 )
 def test_preprocessed_rejects_bad_fields(name: str, value: np.ndarray, match: str) -> None:
-    fields = {
+    fields: dict[str, np.ndarray] = {
         "forecast": np.zeros((3, 2, 2)),
         "forecast_rg": np.zeros((3, 2, 2)),
         "gradient": np.zeros((2, 2, 2)),

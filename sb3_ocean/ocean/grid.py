@@ -56,6 +56,11 @@ class Grid:
 
         :param resolution: cell size, degrees
         """
+        args = {"lon_min": lon_min, "lon_max": lon_max, "lat_min": lat_min, "lat_max": lat_max,
+                "resolution": resolution}
+        for name, value in args.items():
+            if not np.isfinite(value):
+                raise ValueError(f"{name} must be finite (degrees), got {value}")
         if resolution <= 0:
             raise ValueError(f"resolution must be > 0 degrees, got {resolution}")
         if lon_max <= lon_min or lat_max <= lat_min:

@@ -1,0 +1,12 @@
+# Paper Sec. 4.1 and Fig. 7a; Tables 3-6, row 'five'
+name: five_barrier_free
+description: five vessels, no barriers
+reference: Paper Sec. 4.1 and Fig. 7a; Tables 3-6, row 'five'
+n_vessels: 5
+season: winter
+barrier_map: null
+start_cells: [[5, 5], [5, 15], [5, 25], [5, 35], [5, 45]]   # cells (x, y) from the south-west cell centre
+start_headings_deg: [0, 0, 0, 0, 0]   # degrees counter-clockwise from east
+scenario_pool_size: 16
+safety_distance_cells: 2.0
+reward: paper

@@ -1,0 +1,120 @@
+"""What the single-vessel and fleet envs share: config resolution, pool, survey, reward, spaces."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from sb3_ocean.envs.config import SurveyConfig, default_config
+from sb3_ocean.envs.pool import ScenarioPool
+from sb3_ocean.envs.rewards import N_ACTIONS_PAPER, StepOutcome, make_reward
+from sb3_ocean.envs.settings import load_setting
+from sb3_ocean.envs.survey import Survey, SurveyData
+from sb3_ocean.ocean.samples import SAMPLE_DTYPE
+from sb3_ocean.ocean.scenario import Scenario
+
+RESET_OPTIONS = ("scenario_index",)
+
+
+def resolve_config(
+    config: SurveyConfig | None, setting: str | None, overrides: dict[str, Any]
+) -> SurveyConfig:
+    """One config from the three ways of giving it: a SurveyConfig, a setting name, or keyword fields.
+
+    :param config: a full configuration, or None
+    :param setting: a setting name or YAML path (see :func:`~sb3_ocean.envs.settings.load_setting`), or None
+    :param overrides: fields changed on top
+    """
+    if config is not None and setting is not None:
+        raise ValueError("give either config or setting, not both")
+    if config is not None:
+        if not isinstance(config, SurveyConfig):
+            raise ValueError(f"config must be a SurveyConfig, got {type(config).__name__}")
+        return config.replace(**overrides) if overrides else config
+    if setting is not None:
+        return load_setting(setting, **overrides)
+    return default_config(**overrides)
+
+
+def sample_dict(row: np.void) -> dict[str, float | int]:
+    """One SAMPLE_DTYPE row as a plain dict (ints for ``vessel`` and ``frame``, floats otherwise).
+
+    :param row: a SAMPLE_DTYPE record
+    """
+    return {
+        name: (int(row[name]) if SAMPLE_DTYPE[name].kind == "i" else float(row[name]))
+        for name in SAMPLE_DTYPE.names or ()
+    }
+
+
+class SurveyRuntime:
+    """Pool + survey + reward of one env; both env classes delegate their dynamics here.
+
+    :param config: the resolved configuration
+    :param scenarios: the user's own scenarios, or None for the generator pool
+    """
+
+    def __init__(self, config: SurveyConfig, scenarios: Sequence[Scenario] | None) -> None:
+        self.config = config
+        self.pool = ScenarioPool(config, scenarios)
+        self.survey = Survey(config, self.pool.grid)
+        self.reward = make_reward(config)
+        self.scenario_index = -1
+        vector = spaces.Box(-1.0, 1.0, shape=(self.survey.obs_dim,), dtype=np.float32)
+        if config.observation == "dict":
+            p = config.patch_size
+            patch = spaces.Box(0, 255, shape=(3, p, p), dtype=np.uint8)
+            self.observation_space: spaces.Space = spaces.Dict({"vector": vector, "patch": patch})
+        else:
+            self.observation_space = vector
+        self.action_space = spaces.Discrete(N_ACTIONS_PAPER)
+
+    @property
+    def data(self) -> SurveyData:
+        """The current episode's prepared scenario."""
+        if self.survey.data is None:
+            raise RuntimeError("no episode yet: call reset() first")
+        return self.survey.data
+
+    def reset(self, rng: np.random.Generator, options: dict[str, Any] | None) -> np.ndarray:
+        """Draw a scenario (or take ``options["scenario_index"]``), place the fleet, sample frame 0.
+
+        :param rng: the env's ``np_random``
+        :param options: reset options; ``scenario_index`` picks a pool entry
+        :return: the frame-0 samples, SAMPLE_DTYPE (n,)
+        """
+        options = options or {}
+        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; allowed: {list(RESET_OPTIONS)}")
+        if "scenario_index" in options:
+            index = options["scenario_index"]
+            if isinstance(index, bool) or not isinstance(index, (int, np.integer)):
+                raise ValueError(f"options['scenario_index'] must be an int, got {index!r}")
+            self.scenario_index, data = int(index), self.pool.get(int(index))
+        else:
+            self.scenario_index, data = self.pool.draw(rng)
+        samples = self.survey.reset(data, rng)
+        self.reward.reset(self.survey)
+        return samples
+
+    def step(self, actions: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, StepOutcome]:
+        """Step the fleet and score it.
+
+        :param actions: one action per vessel, shape (n,)
+        :param rng: the env's ``np_random``
+        :return: per-vessel rewards (n,) and the outcome
+        """
+        outcome = self.survey.step(actions, rng)
+        return np.asarray(self.reward(self.survey, outcome), dtype=np.float64), outcome
+
+    def observations(self) -> list[Any]:
+        """Each vessel's observation, as the observation space says."""
+        vectors = self.survey.observe()
+        if self.config.observation == "dict":
+            patches = self.survey.patches()
+            return [{"vector": vectors[v], "patch": patches[v]} for v in range(self.survey.n)]
+        return list(vectors)

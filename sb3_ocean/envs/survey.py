@@ -1,0 +1,489 @@
+"""The survey core: N vessels stepping over one scenario, shared by the gymnasium and PettingZoo envs.
+
+A :class:`Survey` owns the vessel state (positions in cell coordinates, headings, frame), moves the
+vessels by eq. (1), refuses illegal moves (eq. 12), samples the truth with the one bilinear operator of
+:mod:`sb3_ocean.ocean.grid`, records SAMPLE_DTYPE rows, and builds each vessel's observation. The
+single-vessel env is its N = 1 view; the fleet env exposes all N.
+
+Speed matters (the env is stepped millions of times): everything that depends only on the heading is
+tabulated once per grid (move vectors, points along each move's segment, sensing-sector cell offsets),
+and every scenario's fields are padded once per pool entry so that the per-step work is a handful of
+small gathers with no bounds checks.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from sb3_ocean.envs.config import HEADING_STEP_DEG, SurveyConfig, paper_grid
+from sb3_ocean.envs.rewards import HEADING_CHANGES_DEG, SAMPLING_INTERVAL_H, StepOutcome
+from sb3_ocean.ocean.grid import Grid, bilinear_weights
+from sb3_ocean.ocean.preprocessing import N_QUALITY_CLASSES, Preprocessed
+from sb3_ocean.ocean.samples import SAMPLE_DTYPE
+from sb3_ocean.ocean.scenario import TRUTH_FRAMES, TRUTH_STEP_H, Scenario
+
+N_HEADINGS = round(360.0 / HEADING_STEP_DEG)  # 24 headings on the 15-degree lattice
+N_ACTIONS = len(HEADING_CHANGES_DEG)
+#: Action -> heading-index change (-3..3 steps of 15 degrees).
+TURN_STEPS = np.array([round(d / HEADING_STEP_DEG) for d in HEADING_CHANGES_DEG], dtype=np.intp)
+#: RankGauss eta of a 50 x 50 x 20 window spans about +-4.3; dividing by 4 keeps it near [-1, 1].
+ETA_SCALE = 4.0
+#: Points tested along a move per cell of its length: 1/8 cell apart, so a barrier cell (1 x 1) is not
+#: skipped except where the segment only clips one of its corners by less than 1/8 cell.
+SEGMENT_POINTS_PER_CELL = 8
+#: Quality value stored in padded cells outside the box or blocked: outside 0..7, counted nowhere.
+_NO_CLASS = N_QUALITY_CLASSES
+
+
+def obs_layout(n_frames: int, n_vessels: int) -> dict[str, slice]:
+    """Where each field lies in a vessel's observation vector.
+
+    :param n_frames: sampling frames T (21)
+    :param n_vessels: vessels in the fleet
+    :return: field name -> slice
+    """
+    sizes = {
+        "time": n_frames,
+        "position": 2,
+        "heading": 2,
+        "eta_ahead": N_ACTIONS,
+        "legal": N_ACTIONS,
+        "quality_counts": N_QUALITY_CLASSES,
+        "innovation": 1,
+        "others": 2 * (n_vessels - 1),
+    }
+    layout, start = {}, 0
+    for name, size in sizes.items():
+        layout[name] = slice(start, start + size)
+        start += size
+    return layout
+
+
+def scenario_grid(config: SurveyConfig) -> Grid:
+    """The grid the pool's generated scenarios use: the generator's box, or the paper's by default.
+
+    :param config: the survey configuration
+    """
+    gen = config.generator
+    if gen is None:
+        return paper_grid()
+    return Grid.from_box(gen.lon_min, gen.lon_max, gen.lat_min, gen.lat_max, gen.resolution)
+
+
+def _pad_width(config: SurveyConfig) -> int:
+    # Wide enough that a move's end point (<= speed cells out), the sensor sector (R) and the patch
+    # (patch_size // 2) never index past the padding.
+    return (
+        int(max(math.ceil(config.speed_cells), math.ceil(config.sensor_radius_cells), config.patch_size // 2))
+        + 2
+    )
+
+
+@dataclass(frozen=True)
+class SurveyData:
+    """One scenario prepared for stepping: the fields the vessels read, flattened and padded.
+
+    :param scenario: the scenario
+    :param pre: its preprocessed fields
+    :param blocked: cells a vessel may not enter (scenario barrier/land plus the barrier map), (ny, nx)
+    :param pad: padding width, cells
+    :param truth: truth frames, degC, (T, ny * nx)
+    :param forecast: forecast at the sampling frames, degC, (T, ny * nx)
+    :param eta: observation efficiency, dimensionless, (T, ny * nx)
+    :param blocked_pad: ``blocked`` padded with True, (ny + 2 pad, nx + 2 pad)
+    :param blocked_flat: ``blocked_pad`` flattened row-major, ((ny + 2 pad) (nx + 2 pad),)
+    :param quality_pad: quality class, padded and blocked cells set to 8 (no class), int8 (T, H * W)
+    :param eta_pad: ``eta / ETA_SCALE`` clipped to [-1, 1] and mapped to 0..255 (128 where blocked or
+        padded), uint8 (T, H, W)
+    """
+
+    scenario: Scenario
+    pre: Preprocessed
+    blocked: np.ndarray
+    pad: int
+    truth: np.ndarray
+    forecast: np.ndarray
+    eta: np.ndarray
+    blocked_pad: np.ndarray
+    blocked_flat: np.ndarray
+    quality_pad: np.ndarray
+    eta_pad: np.ndarray
+
+    @classmethod
+    def build(cls, scenario: Scenario, pre: Preprocessed, extra_barrier: np.ndarray, pad: int) -> SurveyData:
+        """Prepare ``scenario`` for stepping.
+
+        :param scenario: the scenario (T = 21 six-hourly frames)
+        :param pre: ``preprocess(scenario)``
+        :param extra_barrier: cells blocked by the barrier map, bool (ny, nx)
+        :param pad: padding width, cells
+        """
+        if scenario.n_frames != TRUTH_FRAMES or not np.allclose(
+            np.diff(scenario.truth_times_h), TRUTH_STEP_H
+        ):
+            raise ValueError(
+                f"scenarios must have {TRUTH_FRAMES} truth frames {TRUTH_STEP_H:g} h apart (the env samples "
+                f"every 6 h over 5 days), got {scenario.n_frames} frames"
+            )
+        t = scenario.n_frames
+        ny, nx = scenario.shape
+        blocked = scenario.barrier | extra_barrier
+        if blocked.all():
+            raise ValueError("barrier_map blocks every cell of the scenario: no vessel could move")
+        blocked_pad = np.pad(blocked, pad, constant_values=True)
+        quality = np.where(blocked[None], _NO_CLASS, pre.quality).astype(np.int8)
+        quality = np.where(quality < 0, _NO_CLASS, quality).astype(np.int8)
+        quality_pad = np.pad(quality, ((0, 0), (pad, pad), (pad, pad)), constant_values=_NO_CLASS)
+        eta_img = np.clip(np.nan_to_num(pre.eta, nan=0.0) / ETA_SCALE, -1.0, 1.0)
+        # uint8 so that SB3 treats the patch as an image (its CNN divides by 255): eta/4 = -1..1 -> 0..255.
+        eta_img = np.rint((np.where(blocked[None], 0.0, eta_img) + 1.0) * 127.5).astype(np.uint8)
+        eta_pad = np.pad(eta_img, ((0, 0), (pad, pad), (pad, pad)), constant_values=128)
+        arrays = {
+            "truth": scenario.truth.reshape(t, ny * nx),
+            "forecast": pre.forecast.reshape(t, ny * nx),
+            "eta": pre.eta.reshape(t, ny * nx),
+            "blocked_pad": blocked_pad,
+            "blocked_flat": blocked_pad.reshape(-1),
+            "quality_pad": quality_pad.reshape(t, -1),
+            "eta_pad": eta_pad,
+        }
+        for value in (blocked, *arrays.values()):
+            value.setflags(write=False)
+        return cls(scenario=scenario, pre=pre, blocked=blocked, pad=pad, **arrays)
+
+
+@lru_cache(maxsize=16)
+def _heading_tables(
+    speed: float, angle_deg: float, radius: float, width: int
+) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, ...], np.ndarray]:
+    """Per-heading tables: move vectors (24, 2), segment points (24, K, 2), sector flat offsets, sizes."""
+    angles = np.deg2rad(np.arange(N_HEADINGS) * HEADING_STEP_DEG)
+    step = speed * np.stack([np.cos(angles), np.sin(angles)], axis=1)  # eq. (1): v t (cos, sin)
+    n_pts = max(2, math.ceil(speed * SEGMENT_POINTS_PER_CELL))
+    frac = np.arange(1, n_pts + 1) / n_pts
+    segment = frac[None, :, None] * step[:, None, :]
+    r = math.ceil(radius)
+    dy, dx = np.mgrid[-r : r + 1, -r : r + 1]
+    dist = np.hypot(dx, dy)
+    bearing = np.rad2deg(np.arctan2(dy, dx))
+    offsets, sizes = [], []
+    for h in range(N_HEADINGS):
+        off = (bearing - h * HEADING_STEP_DEG + 180.0) % 360.0 - 180.0
+        inside = (dist > 0) & (dist <= radius) & (np.abs(off) <= angle_deg / 2 + 1e-9)
+        offsets.append((dy[inside] * width + dx[inside]).astype(np.intp))
+        sizes.append(int(inside.sum()))
+    for table in (step, segment):
+        table.setflags(write=False)
+    return step, segment, tuple(offsets), np.asarray(sizes, dtype=np.float64)
+
+
+def legal_start_cells(grid: Grid, blocked: np.ndarray) -> np.ndarray:
+    """Cell centres a vessel may start on, (m, 2) as (x, y), row-major order.
+
+    :param grid: the grid
+    :param blocked: cells a vessel may not enter, (ny, nx)
+    """
+    j, i = np.nonzero(~blocked)
+    return np.stack([i, j], axis=1).astype(np.float64)
+
+
+def pack_starts(
+    cells: np.ndarray, n: int, distance: float, order: np.ndarray | None = None
+) -> np.ndarray | None:
+    """Greedily pick ``n`` cells at least ``distance`` apart, in ``order``; None if they do not fit.
+
+    :param cells: candidate cells (m, 2)
+    :param n: how many to pick
+    :param distance: minimum pairwise distance, cells
+    :param order: visiting order (a permutation of ``range(m)``), default row-major
+    """
+    chosen: list[np.ndarray] = []
+    for k in range(len(cells)) if order is None else order:
+        c = cells[k]
+        if all(math.hypot(*(c - p)) >= distance for p in chosen):
+            chosen.append(c)
+            if len(chosen) == n:
+                return np.asarray(chosen)
+    return None
+
+
+def check_starts(config: SurveyConfig, grid: Grid, blocked: np.ndarray) -> None:
+    """Raise a ValueError if the configured fleet cannot start on ``grid``.
+
+    Fixed starts must lie inside the box, off blocked cells and at least the safety distance apart;
+    random starts need ``n_vessels`` legal cells at the safety distance from each other.
+
+    :param config: the survey configuration
+    :param grid: the scenario grid
+    :param blocked: cells a vessel may not enter, (ny, nx)
+    """
+    ny, nx = grid.shape
+    if config.start_cells is None:
+        if (
+            pack_starts(legal_start_cells(grid, blocked), config.n_vessels, config.safety_distance_cells)
+            is None
+        ):
+            raise ValueError(
+                f"SurveyConfig.n_vessels={config.n_vessels}: the fleet cannot fit, fewer legal start cells "
+                f"{config.safety_distance_cells:g} cells apart (safety_distance_cells) than vessels"
+            )
+        return
+    starts = np.asarray(config.start_cells, dtype=np.float64)
+    for v, (x, y) in enumerate(starts):
+        if not (0 <= x <= nx - 1 and 0 <= y <= ny - 1):
+            raise ValueError(
+                f"SurveyConfig.start_cells[{v}] = ({x:g}, {y:g}) lies outside the box "
+                f"(x in [0, {nx - 1}], y in [0, {ny - 1}] cells)"
+            )
+        if blocked[round(y), round(x)]:
+            raise ValueError(f"SurveyConfig.start_cells[{v}] = ({x:g}, {y:g}) lies in a barrier cell")
+    for a in range(len(starts)):
+        for b in range(a + 1, len(starts)):
+            if math.hypot(*(starts[a] - starts[b])) < config.safety_distance_cells:
+                raise ValueError(
+                    f"SurveyConfig.start_cells[{a}] and [{b}] are closer than safety_distance_cells "
+                    f"({config.safety_distance_cells:g} cells)"
+                )
+
+
+class Survey:
+    """N vessels surveying one scenario: kinematics, legality, sampling, observations.
+
+    Positions are cell coordinates ``(x, y)``; headings are indices on the 15-degree lattice, degrees
+    counter-clockwise from east. One step moves every vessel by eq. (1), ``speed_cells`` along its new
+    heading; a move whose end point leaves the box or whose segment touches a blocked cell (tested every
+    1/8 cell) is refused: the vessel turns but stays where it is, and samples there. A move whose end
+    point would sample a land (NaN) field is refused in the same way.
+
+    :param config: the survey configuration
+    :param grid: the grid of every scenario this survey will run on
+    """
+
+    def __init__(self, config: SurveyConfig, grid: Grid) -> None:
+        self.config = config
+        self.grid = grid
+        self.n = config.n_vessels
+        ny, nx = grid.shape
+        self.pad = _pad_width(config)
+        self.width = nx + 2 * self.pad
+        self._step, self._segment, self._sector, self._sector_size = _heading_tables(
+            float(config.speed_cells),
+            float(config.sensor_angle_deg),
+            float(config.sensor_radius_cells),
+            self.width,
+        )
+        self.layout = obs_layout(TRUTH_FRAMES, self.n)
+        self.obs_dim = self.layout["others"].stop
+        self._xy_scale = np.array([2.0 / (nx - 1), 2.0 / (ny - 1)])
+        self._hull = np.array([nx - 1.0, ny - 1.0])  # bilinear needs x in [0, nx - 1], y in [0, ny - 1]
+        self._segment_shifted = self._segment + (self.pad + 0.5)
+        self._eye = np.eye(TRUTH_FRAMES, dtype=np.float32)
+        self._rows = np.arange(self.n)
+        self._obs = np.zeros((self.n, self.obs_dim), dtype=np.float32)
+        angles = np.deg2rad(np.arange(N_HEADINGS) * HEADING_STEP_DEG)
+        self._heading_vec = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+        self._sector_inv = 1.0 / self._sector_size
+        self._off_diagonal = ~np.eye(self.n, dtype=bool)
+        self._samples = np.zeros(TRUTH_FRAMES * self.n, dtype=SAMPLE_DTYPE)
+        self.data: SurveyData | None = None
+        self.frame = 0
+
+    # -- episode -----------------------------------------------------------------------------------
+
+    def reset(self, data: SurveyData, rng: np.random.Generator) -> np.ndarray:
+        """Place the fleet, sample frame 0, and return the frame-0 samples (n,) of SAMPLE_DTYPE.
+
+        :param data: the prepared scenario
+        :param rng: the env's ``np_random`` (start draws and sensor noise)
+        """
+        cfg = self.config
+        if data.scenario.grid.shape != self.grid.shape:
+            raise ValueError(
+                f"scenario grid {data.scenario.grid.shape} differs from the survey's {self.grid.shape}"
+            )
+        self.data = data
+        if cfg.start_cells is not None:
+            pos = np.asarray(cfg.start_cells, dtype=np.float64)
+        else:
+            cells = legal_start_cells(self.grid, data.blocked)
+            drawn = pack_starts(cells, self.n, cfg.safety_distance_cells, rng.permutation(len(cells)))
+            if drawn is None:  # a random order can pack worse than row-major; that one was checked
+                drawn = pack_starts(cells, self.n, cfg.safety_distance_cells)
+            if drawn is None:
+                raise ValueError(f"SurveyConfig.n_vessels={self.n}: the fleet cannot fit on this scenario")
+            pos = drawn
+        if cfg.start_headings_deg is not None:
+            heading = np.array([round(h / HEADING_STEP_DEG) % N_HEADINGS for h in cfg.start_headings_deg])
+        else:
+            heading = rng.integers(N_HEADINGS, size=self.n)
+        self.pos = pos.copy()
+        self.heading = heading.astype(np.intp)
+        self.frame = 0
+        self._samples[:] = 0
+        index, weight = bilinear_weights(self.grid, self.pos[:, 0], self.pos[:, 1])
+        if not np.all(np.isfinite((data.truth[0][index] * weight).sum(axis=1))):
+            raise ValueError("SurveyConfig.start_cells: a start point samples land (NaN) in this scenario")
+        samples = self._record(index, weight, rng)
+        self._candidates()
+        return samples
+
+    def step(self, actions: np.ndarray, rng: np.random.Generator) -> StepOutcome:
+        """Turn, move (eq. 1) or refuse (eq. 12), sample the next frame; returns the outcome.
+
+        :param actions: one action per vessel in 0..6, shape (n,)
+        :param rng: the env's ``np_random`` (sensor noise)
+        """
+        if self.data is None:
+            raise RuntimeError("Survey.step called before reset")
+        if self.frame >= TRUTH_FRAMES - 1:
+            raise RuntimeError("the survey is over (all 21 frames sampled): reset first")
+        a = np.asarray(actions, dtype=np.intp)
+        rows = self._rows
+        legal = self._legal[rows, a]
+        self.heading = self._cand_heading[rows, a]
+        self.pos = np.where(legal[:, None], self._cand_end[rows, a], self.pos)
+        self.frame += 1
+        eta = self._cand_eta[rows, a]
+        samples = self._record(self._cand_index[rows, a], self._cand_weight[rows, a], rng)
+        if self.n > 1:
+            diff = self.pos[:, None, :] - self.pos[None, :, :]
+            dist = np.sqrt((diff**2).sum(axis=-1))
+            np.fill_diagonal(dist, np.inf)
+            collided = (dist < self.config.safety_distance_cells).any(axis=1)
+        else:
+            collided = np.zeros(1, dtype=bool)
+        self._candidates()
+        return StepOutcome(
+            frame=self.frame,
+            interval_h=SAMPLING_INTERVAL_H,
+            heading_change_deg=np.asarray(HEADING_CHANGES_DEG)[a],
+            eta=eta,
+            refused=~legal,
+            collided=collided,
+            samples=samples,
+        )
+
+    @property
+    def done(self) -> bool:
+        """Whether the last frame has been sampled."""
+        return self.frame >= TRUTH_FRAMES - 1
+
+    @property
+    def tracks(self) -> np.ndarray:
+        """All samples so far, SAMPLE_DTYPE rows ordered by frame then vessel, shape ((frame + 1) n,)."""
+        return self._samples[: (self.frame + 1) * self.n].copy()
+
+    # -- internals ---------------------------------------------------------------------------------
+
+    def _record(self, index: np.ndarray, weight: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        data = self.data
+        assert data is not None
+        k = self.frame
+        truth = (data.truth[k][index] * weight).sum(axis=1)
+        background = (data.forecast[k][index] * weight).sum(axis=1)
+        value = truth + rng.normal(0.0, self.config.obs_error_std, size=self.n)
+        rows = self._samples[k * self.n : (k + 1) * self.n]
+        lon, lat = self.grid.xy_to_lonlat(self.pos[:, 0], self.pos[:, 1])
+        rows["vessel"] = self._rows
+        rows["frame"] = k
+        rows["time_h"] = data.scenario.truth_times_h[k]
+        rows["lon"] = lon
+        rows["lat"] = lat
+        rows["x"] = self.pos[:, 0]
+        rows["y"] = self.pos[:, 1]
+        rows["value"] = value
+        rows["background"] = background
+        self._innovation = value - background
+        self._index, self._weight = index, weight
+        return rows
+
+    def _candidates(self) -> None:
+        """Tabulate the 7 moves of every vessel for the next frame: end, legality, eta, weights."""
+        data = self.data
+        assert data is not None
+        k = min(self.frame + 1, TRUTH_FRAMES - 1)
+        heading = (self.heading[:, None] + TURN_STEPS) % N_HEADINGS  # (n, 7)
+        end = self.pos[:, None, :] + self._step[heading]  # (n, 7, 2), eq. (1)
+        inside = ((end >= 0.0) & (end <= self._hull)).all(axis=-1)
+        # Nearest cell of every point along each move, as a flat index into the padded mask; adding
+        # pad + 0.5 and truncating rounds (the padded coordinates are positive), at half the cost of rint.
+        seg = (self.pos[:, None, None, :] + self._segment_shifted[heading]).astype(np.intp)
+        hit = data.blocked_flat[seg[..., 1] * self.width + seg[..., 0]].any(axis=-1)
+        legal = inside & ~hit
+        pts = np.where(legal[..., None], end, self.pos[:, None, :]).reshape(-1, 2)
+        index, weight = bilinear_weights(self.grid, pts[:, 0], pts[:, 1])
+        eta = (data.eta[k][index] * weight).sum(axis=1).reshape(self.n, N_ACTIONS)
+        index = index.reshape(self.n, N_ACTIONS, 4)
+        weight = weight.reshape(self.n, N_ACTIONS, 4)
+        wet = np.isfinite(eta)
+        if not wet.all():
+            # The end point's bilinear stencil touches land: refuse like a barrier, sample where it stays.
+            legal &= wet
+            stay_eta = (data.eta[k][self._index] * self._weight).sum(axis=1)
+            eta = np.where(legal, eta, stay_eta[:, None])
+            index = np.where(legal[..., None], index, self._index[:, None, :])
+            weight = np.where(legal[..., None], weight, self._weight[:, None, :])
+        self._cand_heading, self._cand_end, self._legal = heading, end, legal
+        self._cand_eta, self._cand_index, self._cand_weight = eta, index, weight
+
+    # -- observations ------------------------------------------------------------------------------
+
+    def observe(self) -> np.ndarray:
+        """Every vessel's observation vector, float32 (n, obs_dim), entries in [-1, 1].
+
+        Field order and scaling: see :func:`obs_layout` and the env docstring.
+        """
+        data = self.data
+        assert data is not None
+        lay = self.layout
+        k = min(self.frame + 1, TRUTH_FRAMES - 1)
+        obs = self._obs
+        obs[:, lay["time"]] = self._eye[self.frame]
+        obs[:, lay["position"]] = self.pos * self._xy_scale - 1.0
+        obs[:, lay["heading"]] = self._heading_vec[self.heading]
+        eta = self._cand_eta * (1.0 / ETA_SCALE)
+        obs[:, lay["eta_ahead"]] = np.minimum(np.maximum(eta, -1.0), 1.0)
+        obs[:, lay["legal"]] = self._legal
+        cell = (self.pos + (self.pad + 0.5)).astype(np.intp)
+        base = cell[:, 1] * self.width + cell[:, 0]
+        quality = data.quality_pad[k]
+        qs = lay["quality_counts"]
+        for v in range(self.n):
+            h = self.heading[v]
+            counts = np.bincount(quality[base[v] + self._sector[h]], minlength=N_QUALITY_CLASSES + 1)
+            obs[v, qs] = counts[:N_QUALITY_CLASSES] * self._sector_inv[h]
+        innovation = self._innovation * (1.0 / self.config.innovation_scale_k)
+        obs[:, lay["innovation"].start] = np.minimum(np.maximum(innovation, -1.0), 1.0)
+        if self.n > 1:
+            rel = (self.pos[None, :, :] - self.pos[:, None, :]) * (self._xy_scale / 2.0)  # (n, n, 2)
+            obs[:, lay["others"]] = rel[self._off_diagonal].reshape(self.n, -1)
+        # A copy: the buffer is reused every step and callers (replay buffers) keep what they get.
+        return obs.copy()
+
+    def patches(self) -> np.ndarray:
+        """Local images centred on each vessel, uint8 (n, 3, P, P); row 0 is the patch's south edge.
+
+        Channels: eta of the next frame, ``(clip(eta / 4, -1, 1) + 1) * 127.5`` (128 where blocked or off
+        the box); blocked or off the box (255, else 0); other vessels' cells (255, else 0).
+        """
+        data = self.data
+        assert data is not None
+        p = self.config.patch_size
+        half = p // 2
+        k = min(self.frame + 1, TRUTH_FRAMES - 1)
+        out = np.zeros((self.n, 3, p, p), dtype=np.uint8)
+        cell = np.rint(self.pos).astype(np.intp) + self.pad
+        for v in range(self.n):
+            x0, y0 = cell[v, 0] - half, cell[v, 1] - half
+            out[v, 0] = data.eta_pad[k, y0 : y0 + p, x0 : x0 + p]
+            out[v, 1] = data.blocked_pad[y0 : y0 + p, x0 : x0 + p] * np.uint8(255)
+            for u in range(self.n):
+                if u != v:
+                    dx, dy = cell[u, 0] - x0, cell[u, 1] - y0
+                    if 0 <= dx < p and 0 <= dy < p:
+                        out[v, 2, dy, dx] = 255
+        return out

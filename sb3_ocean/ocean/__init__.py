@@ -15,6 +15,8 @@ from sb3_ocean.ocean.generator import (
 )
 from sb3_ocean.ocean.grid import Grid, bilinear, bilinear_weights
 from sb3_ocean.ocean.preprocessing import (
+    N_QUALITY_CLASSES,
+    NO_QUALITY,
     QUALITY_EDGES,
     Preprocessed,
     interpolate_frames,
@@ -25,6 +27,8 @@ from sb3_ocean.ocean.preprocessing import (
 from sb3_ocean.ocean.scenario import SEASONS, Scenario
 
 __all__ = [
+    "NO_QUALITY",
+    "N_QUALITY_CLASSES",
     "QUALITY_EDGES",
     "SEASONS",
     "SEASON_PRESETS",

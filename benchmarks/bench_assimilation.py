@@ -1,0 +1,101 @@
+"""Timing of the optimal-interpolation analysis and of the incremental reward update.
+
+Run: ``python benchmarks/bench_assimilation.py`` (``--short`` for a quick check, ``--repeat N``).
+
+Cases (aims from issue 4): one episode's samples on the default 50 x 50 x 21 grid, 21 / 42 / 105 samples
+(1, 2, 5 vessels), aim < 20 ms; 100 samples on a 500 x 500 x 21 grid with localization, aim < 1 s; and
+the per-step cost of :class:`SequentialAnalysis` (the assimilation reward) over a 5-vessel episode.
+BLAS runs on one thread so that figures do not depend on what else the machine runs.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from sb3_ocean.assimilation import AssimilationConfig, SequentialAnalysis, analysis  # noqa: E402
+from sb3_ocean.ocean.grid import Grid  # noqa: E402
+from sb3_ocean.ocean.samples import empty_samples  # noqa: E402
+
+
+def _samples(grid: Grid, times_h: np.ndarray, n_vessels: int, seed: int) -> np.ndarray:
+    """Random-walk tracks, one sample per vessel per frame (speed about 2 cells per frame)."""
+    rng = np.random.default_rng(seed)
+    ny, nx = grid.shape
+    T = times_h.size
+    s = empty_samples(n_vessels * T)
+    steps = rng.normal(0.0, 2.0, (n_vessels, T, 2)).cumsum(axis=1)
+    start = rng.uniform([0.2 * nx, 0.2 * ny], [0.8 * nx, 0.8 * ny], (n_vessels, 1, 2))
+    xy = np.clip(start + steps, 0, [nx - 1, ny - 1]).reshape(-1, 2)
+    s["vessel"] = np.repeat(np.arange(n_vessels), T)
+    s["frame"] = np.tile(np.arange(T), n_vessels)
+    s["time_h"] = times_h[s["frame"]]
+    s["x"], s["y"] = xy[:, 0], xy[:, 1]
+    s["lon"], s["lat"] = grid.xy_to_lonlat(s["x"], s["y"])
+    s["value"] = 26.0 + 0.2 * rng.standard_normal(s.size)
+    return s
+
+
+def _best_ms(fn: Callable[[], object], repeat: int) -> float:
+    fn()  # warm-up: first calls pay for imports and allocations
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return 1e3 * best
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=7, help="timed repeats per case (best is reported)")
+    parser.add_argument("--short", action="store_true", help="two repeats and a 200 x 200 large grid")
+    args = parser.parse_args()
+    repeat = 2 if args.short else args.repeat
+    times = np.arange(21) * 6.0
+    grid = Grid.from_box(124.0, 129.0, 16.0, 21.0, 0.1)
+    xb = np.full((21, *grid.shape), 26.0)
+    cfg = AssimilationConfig()
+    print(f"{'case':58s} {'ms':>9s}  aim")
+    for vessels in (1, 2, 5):
+        s = _samples(grid, times, vessels, seed=vessels)
+        ms = _best_ms(lambda s=s: analysis(xb, grid, times, s, cfg, compute_variance=False), repeat)
+        print(f"{f'50x50x21, {s.size} samples, mean + tr(Pa) + DFS':58s} {ms:9.2f}  < 20 ms")
+        ms = _best_ms(lambda s=s: analysis(xb, grid, times, s, cfg, compute_variance=True), repeat)
+        print(f"{f'50x50x21, {s.size} samples, + posterior variance field':58s} {ms:9.2f}")
+
+    s = _samples(grid, times, 5, seed=9)
+    truth = xb + 0.2
+
+    def episode(with_truth: bool) -> None:
+        seq = SequentialAnalysis(grid, times, xb, cfg, truth=truth if with_truth else None)
+        for f in range(21):
+            seq.add(s[s["frame"] == f])
+
+    for with_truth in (False, True):
+        ms = _best_ms(lambda w=with_truth: episode(w), repeat)
+        label = "+ RMSE drop" if with_truth else "variance drop"
+        print(f"{f'50x50x21, sequential, 21 steps x 5 samples, {label}':58s} {ms / 21:9.2f}  per step")
+
+    n_big = 200 if args.short else 500
+    big = Grid.from_box(100.0, 100.0 + 0.1 * n_big, -10.0, -10.0 + 0.1 * n_big, 0.1)
+    xb_big = np.full((21, *big.shape), 26.0)
+    s_big = _samples(big, times, 5, seed=11)[:100]
+    loc = AssimilationConfig(localization_km=150.0)
+    ms = _best_ms(lambda: analysis(xb_big, big, times, s_big, loc, compute_variance=False), repeat)
+    label = f"{n_big}x{n_big}x21, 100 samples, localized 150 km, mean + tr(Pa)"
+    print(f"{label:58s} {ms:9.2f}  < 1000 ms")
+    ms = _best_ms(lambda: analysis(xb_big, big, times, s_big, loc), max(1, repeat // 3))
+    print(f"{f'{n_big}x{n_big}x21, 100 samples, localized, + variance field':58s} {ms:9.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -37,7 +37,9 @@ class Grid:
         for name in ("lon", "lat"):
             values = np.asarray(getattr(self, name), dtype=np.float64)
             if values.ndim != 1 or values.size < 2:
-                raise ValueError(f"Grid.{name} must be 1-D with at least 2 cell centres, got shape {values.shape}")
+                raise ValueError(
+                    f"Grid.{name} must be 1-D with at least 2 cell centres, got shape {values.shape}"
+                )
             if not np.all(np.isfinite(values)):
                 raise ValueError(f"Grid.{name} contains NaN or infinite values")
             step = np.diff(values)
@@ -51,13 +53,20 @@ class Grid:
             raise ValueError(f"Grid.lat must lie in [-90, 90], got [{self.lat[0]}, {self.lat[-1]}]")
 
     @classmethod
-    def from_box(cls, lon_min: float, lon_max: float, lat_min: float, lat_max: float, resolution: float) -> Grid:
+    def from_box(
+        cls, lon_min: float, lon_max: float, lat_min: float, lat_max: float, resolution: float
+    ) -> Grid:
         """Cell centres of a box whose *edges* are the given bounds (the paper: 124-129 E, 16-21 N, 0.1 deg).
 
         :param resolution: cell size, degrees
         """
-        args = {"lon_min": lon_min, "lon_max": lon_max, "lat_min": lat_min, "lat_max": lat_max,
-                "resolution": resolution}
+        args = {
+            "lon_min": lon_min,
+            "lon_max": lon_max,
+            "lat_min": lat_min,
+            "lat_max": lat_max,
+            "resolution": resolution,
+        }
         for name, value in args.items():
             if not np.isfinite(value):
                 raise ValueError(f"{name} must be finite (degrees), got {value}")

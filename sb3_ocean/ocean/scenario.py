@@ -86,14 +86,17 @@ class Scenario:
             values = np.asarray(getattr(self, name), dtype=np.float64)
             if values.ndim != 3 or values.shape[1:] != (ny, nx):
                 raise ValueError(
-                    f"Scenario.{name} must have shape (frames, {ny}, {nx}) matching the grid, got {values.shape}"
+                    f"Scenario.{name} must have shape (frames, {ny}, {nx}) matching the grid, "
+                    f"got {values.shape}"
                 )
             if values.shape[0] < 2:
                 raise ValueError(f"Scenario.{name} needs at least 2 frames, got {values.shape[0]}")
             if not np.all(np.isfinite(values[:, sea])):
                 raise ValueError(f"Scenario.{name} has NaN or infinite values over sea cells")
             if np.any(np.abs(values[:, sea]) > 60):
-                raise ValueError(f"Scenario.{name} must be in degC (|value| <= 60 over sea); is it in Kelvin?")
+                raise ValueError(
+                    f"Scenario.{name} must be in degC (|value| <= 60 over sea); is it in Kelvin?"
+                )
             values = np.where(sea[None], values, np.nan)
             values.setflags(write=False)
             arrays[name] = values
@@ -104,8 +107,12 @@ class Scenario:
                 "Scenario.background_times_h must span the same window as truth_times_h "
                 f"([{truth_t[0]}, {truth_t[-1]}] h), got [{bg_t[0]}, {bg_t[-1]}] h"
             )
-        for name, value in (("sea", sea), ("barrier", barrier), ("truth_times_h", truth_t),
-                            ("background_times_h", bg_t)):
+        for name, value in (
+            ("sea", sea),
+            ("barrier", barrier),
+            ("truth_times_h", truth_t),
+            ("background_times_h", bg_t),
+        ):
             value.setflags(write=False)
             object.__setattr__(self, name, value)
         for name, value in arrays.items():

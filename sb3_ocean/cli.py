@@ -1,0 +1,577 @@
+"""The ``sb3-ocean`` command.
+
+Each subcommand is one function decorated with :func:`subcommand`, which registers it (name, help,
+arguments) in :data:`SUBCOMMANDS`; :func:`build_parser` and :func:`main` read only that table. A new
+subcommand is added by writing one such function (in this module or one imported by it).
+
+``train``, ``optimize`` and ``enjoy`` delegate to rl_zoo3 (:mod:`sb3_ocean.zoo`). Their options are
+declared here with units and defaults, checked before anything heavy starts, and forwarded to rl_zoo3.
+Usage errors (unknown algorithm, env id, hyperparameter, missing file) are one line on stderr with
+exit status 2; ``--traceback`` shows the full trace instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import importlib
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, NoReturn
+
+#: Exit status for usage errors (as argparse uses).
+USAGE_ERROR = 2
+
+DEFAULT_ALGO = "d3rqn"
+DEFAULT_ENV = "sb3_ocean/USVSampling-v0"
+
+
+class UsageError(ValueError):
+    """A bad command line or configuration; reported as one line with exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """``ArgumentParser`` whose errors are one line (no usage dump), exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(USAGE_ERROR, f"{self.prog}: error: {message}\n")
+
+
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Show defaults after each option's help and keep the description's line breaks."""
+
+
+@dataclass(frozen=True)
+class Subcommand:
+    """One ``sb3-ocean`` subcommand.
+
+    :param name: the word after ``sb3-ocean``
+    :param help: one line for ``sb3-ocean --help``
+    :param add_arguments: declares the subcommand's options on its parser
+    :param run: runs it on the parsed arguments and returns the exit status
+    """
+
+    name: str
+    help: str
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+
+#: name -> subcommand, in registration order (the order of ``sb3-ocean --help``).
+SUBCOMMANDS: dict[str, Subcommand] = {}
+
+
+def subcommand(
+    name: str, *, help: str, arguments: Callable[[argparse.ArgumentParser], None]
+) -> Callable[[Callable[[argparse.Namespace], int]], Callable[[argparse.Namespace], int]]:
+    """Register the decorated function as subcommand ``name``; its docstring is the long help.
+
+    :param name: the subcommand's name
+    :param help: one-line summary
+    :param arguments: function adding the subcommand's options to its parser
+    :return: the decorator
+    """
+
+    def register(run: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+        if name in SUBCOMMANDS:
+            raise ValueError(f"subcommand {name!r} is registered twice")
+        SUBCOMMANDS[name] = Subcommand(name=name, help=help, add_arguments=arguments, run=run)
+        return run
+
+    return register
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``sb3-ocean`` parser with one sub-parser per registered subcommand."""
+    from sb3_ocean import __version__
+
+    parser = _Parser(
+        prog="sb3-ocean",
+        description="Train, tune and run survey-vessel sampling agents (D3QN, DRQN, D3RQN) with rl_zoo3.",
+        formatter_class=_Formatter,
+    )
+    parser.add_argument("--version", action="version", version=f"sb3-ocean {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for command in SUBCOMMANDS.values():
+        run_doc = (command.run.__doc__ or command.help).strip()
+        child = sub.add_parser(command.name, help=command.help, description=run_doc, formatter_class=_Formatter)
+        command.add_arguments(child)
+        child.add_argument(
+            "--traceback", action="store_true", help="show the full Python traceback on errors (for bug reports)"
+        )
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``sb3-ocean`` console script.
+
+    :param argv: arguments without the program name (default: ``sys.argv[1:]``)
+    :return: exit status (0 success, 2 usage error)
+    """
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help(sys.stderr)
+        return USAGE_ERROR
+    try:
+        return SUBCOMMANDS[args.command].run(args)
+    except (ValueError, FileNotFoundError) as error:
+        if args.traceback:
+            raise
+        message = " ".join(str(error).split())
+        print(f"sb3-ocean {args.command}: error: {message}", file=sys.stderr)
+        return USAGE_ERROR
+
+
+# ---------------------------------------------------------------------------------------------------
+# Shared options and checks
+# ---------------------------------------------------------------------------------------------------
+
+
+def _key_value(text: str) -> str:
+    # rl_zoo3 parses "key:value" itself (value eval()ed as Python); only the shape is checked here.
+    key, sep, value = text.partition(":")
+    if not sep or not key.isidentifier() or not value:
+        raise argparse.ArgumentTypeError(f"expected key:value (e.g. learning_rate:5e-4), got {text!r}")
+    return text
+
+
+def _add_algo_env(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--algo",
+        default=DEFAULT_ALGO,
+        help="algorithm: d3qn, drqn, d3rqn (this package) or any rl_zoo3 name (dqn, qrdqn, ppo, ...)",
+    )
+    parser.add_argument(
+        "--env",
+        default=DEFAULT_ENV,
+        help="gymnasium env id: sb3_ocean/USVSampling-v0, sb3_ocean/USVSamplingBarrier-v0, a fleet setting "
+        "(sb3_ocean/USVFleet2-v0, sb3_ocean/USVFleet2Barrier-v0, sb3_ocean/USVFleet5-v0, "
+        "sb3_ocean/USVFleet5Barrier-v0) or any registered id (CartPole-v1, CartPoleNoVel-v1, ...)",
+    )
+    parser.add_argument(
+        "--env-kwargs",
+        nargs="+",
+        type=_key_value,
+        metavar="KEY:VALUE",
+        help="env constructor arguments, overriding the config's env_kwargs (values are Python literals)",
+    )
+    parser.add_argument(
+        "--gym-packages",
+        nargs="+",
+        default=[],
+        metavar="MODULE",
+        help="extra modules to import so that they register env ids (sb3_ocean is always imported)",
+    )
+    parser.add_argument("--device", default="auto", help="PyTorch device: cpu, cuda, cuda:1 or auto")
+    parser.add_argument(
+        "--num-threads", type=int, default=-1, help="PyTorch CPU threads (-1: PyTorch's default; 1 is fastest on CPU)"
+    )
+    parser.add_argument("--seed", type=int, default=-1, help="random seed (-1: draw one and print it)")
+    parser.add_argument("--verbose", type=int, default=1, choices=[0, 1, 2], help="0 quiet, 1 info, 2 debug")
+
+
+def _add_config(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "-conf",
+        "--conf-file",
+        default=None,
+        help="hyperparameter file (rl_zoo3 YAML keyed by env id); default zoo_configs/<algo>.yml of "
+        "sb3-ocean, or rl_zoo3's own file for algorithms sb3-ocean does not configure",
+    )
+    parser.add_argument(
+        "-params",
+        "--hyperparams",
+        nargs="+",
+        type=_key_value,
+        metavar="KEY:VALUE",
+        help="override config entries, e.g. learning_rate:1e-3 batch_size:32 (values are Python literals)",
+    )
+    parser.add_argument(
+        "-n",
+        "--n-timesteps",
+        type=int,
+        default=-1,
+        help="environment steps to train, summed over env slots (a 21-step episode of a 2-vessel fleet "
+        "counts 42); -1: the config's n_timesteps (Table 1: 10,000 episodes)",
+    )
+    parser.add_argument("-f", "--log-folder", default="logs", help="folder for models, checkpoints and monitor files")
+    parser.add_argument(
+        "--vec-env", default="dummy", choices=["dummy", "subproc"], help="VecEnv class for n_envs > 1 (not fleets)"
+    )
+    parser.add_argument(
+        "--eval-episodes", type=int, default=5, help="episodes per evaluation (per env slot for fleets)"
+    )
+    parser.add_argument("--n-eval-envs", type=int, default=1, help="environments (or fleets) used for evaluation")
+
+
+def _add_train(parser: argparse.ArgumentParser) -> None:
+    _add_algo_env(parser)
+    _add_config(parser)
+    parser.add_argument(
+        "--eval-env-kwargs", nargs="+", type=_key_value, metavar="KEY:VALUE", help="env arguments for evaluation only"
+    )
+    parser.add_argument(
+        "-tb", "--tensorboard-log", default="", help="TensorBoard folder; runs land in <dir>/<env>/<ALGO>_<k>"
+    )
+    parser.add_argument(
+        "--eval-freq",
+        type=int,
+        default=25000,
+        help="evaluate every N environment steps (rl_zoo3 divides N by n_envs); -1: no evaluation",
+    )
+    parser.add_argument(
+        "--save-freq",
+        type=int,
+        default=-1,
+        help="write a crash-safe checkpoint (model, replay buffer, normalization) every N environment "
+        "steps, summed over env slots; -1: none (the final model is always saved)",
+    )
+    parser.add_argument(
+        "--keep-checkpoints", type=int, default=2, help="number of newest checkpoints kept on disk (>= 1)"
+    )
+    parser.add_argument(
+        "--resume",
+        nargs="?",
+        const="latest",
+        default=None,
+        metavar="RUN_DIR",
+        help="continue an interrupted run from its newest checkpoint, with the same step count, "
+        "exploration rate and replay buffer; RUN_DIR is <log-folder>/<algo>/<env>_<k> (without it: "
+        "the newest such run with a checkpoint); hyperparameters come from the checkpoint",
+    )
+    parser.add_argument(
+        "--save-replay-buffer", action="store_true", help="also save the replay buffer beside the final model"
+    )
+    parser.add_argument(
+        "--log-interval",
+        type=int,
+        default=-1,
+        help="log every N episodes (off-policy) or rollouts (on-policy); -1: the algorithm's default",
+    )
+    parser.add_argument("-P", "--progress", action="store_true", help="show a progress bar (tqdm and rich)")
+    parser.add_argument("-uuid", "--uuid", action="store_true", help="add a unique id to the run folder name")
+    parser.add_argument(
+        "--no-hparams", action="store_true", help="do not record the hyperparameters in TensorBoard's HPARAMS tab"
+    )
+    parser.add_argument("--storage", default=None, help="with --study-name and --trial-id: Optuna storage to read")
+    parser.add_argument("--study-name", default=None, help="with --storage and --trial-id: study to read")
+    parser.add_argument(
+        "--trial-id", type=int, default=None, help="train with the hyperparameters of this trial of --study-name"
+    )
+
+
+def _add_optimize(parser: argparse.ArgumentParser) -> None:
+    _add_algo_env(parser)
+    _add_config(parser)
+    parser.add_argument(
+        "--n-trials", type=int, default=20, help="trials this process runs (each trains for --n-timesteps steps)"
+    )
+    parser.add_argument(
+        "--max-total-trials",
+        type=int,
+        default=None,
+        help="stop when the shared study holds this many trials (all processes together); overrides --n-trials",
+    )
+    parser.add_argument("--n-jobs", type=int, default=1, help="trials run in parallel threads in this process")
+    parser.add_argument("--sampler", default="tpe", choices=["tpe", "random"], help="Optuna sampler")
+    parser.add_argument("--pruner", default="median", choices=["median", "halving", "none"], help="Optuna pruner")
+    parser.add_argument(
+        "--n-startup-trials", type=int, default=10, help="random trials before the sampler and pruner start"
+    )
+    parser.add_argument(
+        "--n-evaluations",
+        type=int,
+        default=None,
+        help="evaluations per trial, for pruning (default: one per 100,000 steps, at least one)",
+    )
+    parser.add_argument(
+        "--storage",
+        default=None,
+        help="shared study storage: a journal file ending in .log (several processes or machines on one "
+        "file system) or an RDB URL such as sqlite:///study.db or postgresql://host/db; default: in memory",
+    )
+    parser.add_argument(
+        "--study-name", default=None, help="study name; required with --storage so that workers join the same study"
+    )
+    parser.add_argument(
+        "--optimization-log-path", default=None, help="folder for each trial's evaluations and best model"
+    )
+    parser.add_argument("--optim-plots", action="store_true", help="open Optuna's plots when done (needs plotly)")
+
+
+def _add_enjoy(parser: argparse.ArgumentParser) -> None:
+    _add_algo_env(parser)
+    parser.add_argument("-f", "--folder", default="logs", help="log folder the model was trained into")
+    parser.add_argument("--exp-id", type=int, default=0, help="run number <env>_<k> (0: the newest; -1: no run folder)")
+    parser.add_argument("-n", "--n-timesteps", type=int, default=1000, help="environment steps to play")
+    parser.add_argument("--n-envs", type=int, default=1, help="environments (or fleets) played at once")
+    parser.add_argument("--no-render", action="store_true", help="do not render (headless machines, tests)")
+    parser.add_argument(
+        "--stochastic", action="store_true", help="sample actions (epsilon-greedy) instead of the greedy policy"
+    )
+    parser.add_argument("--load-best", action="store_true", help="play best_model.zip of the evaluations")
+    parser.add_argument(
+        "--load-checkpoint", type=int, default=None, metavar="STEPS", help="play the checkpoint taken at STEPS"
+    )
+    parser.add_argument("--load-last-checkpoint", action="store_true", help="play the newest checkpoint")
+    parser.add_argument(
+        "--reward-log", default="", help="folder for a monitor file of the played episodes (empty: none)"
+    )
+    parser.add_argument("-P", "--progress", action="store_true", help="show a progress bar (tqdm and rich)")
+
+
+def _check_algo(algo: str) -> None:
+    from rl_zoo3.utils import ALGOS
+
+    from sb3_ocean import zoo
+
+    if algo in zoo.UNAVAILABLE_ALGORITHMS:
+        raise UsageError(f"algorithm {algo!r} is not available: {zoo.UNAVAILABLE_ALGORITHMS[algo]}")
+    if algo not in ALGOS:
+        close = difflib.get_close_matches(algo, list(ALGOS), n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise UsageError(f"unknown algorithm {algo!r}{hint}; available: {', '.join(sorted(ALGOS))}")
+
+
+def _check_env(env_id: str, gym_packages: Sequence[str]) -> None:
+    import gymnasium as gym
+
+    for module in gym_packages:
+        try:
+            importlib.import_module(module)
+        except ImportError as error:
+            raise UsageError(f"--gym-packages: cannot import {module!r} ({error})") from error
+    if env_id not in gym.registry:
+        close = difflib.get_close_matches(env_id, list(gym.registry), n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise UsageError(f"unknown env id {env_id!r}{hint}")
+
+
+def _check_config(conf_file: str | None, algo: str, env_id: str) -> str | None:
+    import yaml
+
+    from sb3_ocean import zoo
+
+    if conf_file is None:
+        default = zoo.default_config_file(algo)
+        return None if default is None else str(default)
+    path = Path(conf_file)
+    if path.suffix not in (".yml", ".yaml", ".py"):
+        # rl_zoo3 also accepts an importable module holding a `hyperparams` dict.
+        try:
+            module = importlib.import_module(conf_file)
+        except ImportError as error:
+            raise UsageError(f"--conf-file {conf_file!r} is neither a .yml/.yaml/.py file nor a module") from error
+        if not isinstance(getattr(module, "hyperparams", None), dict):
+            raise UsageError(f"--conf-file module {conf_file!r} has no 'hyperparams' dict")
+        return conf_file
+    if not path.is_file():
+        raise UsageError(f"--conf-file {conf_file} does not exist")
+    if path.suffix == ".py":
+        return conf_file
+    try:
+        content = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as error:
+        raise UsageError(f"--conf-file {conf_file} is not valid YAML: {error}") from error
+    if not isinstance(content, dict):
+        raise UsageError(f"--conf-file {conf_file} must map env ids to hyperparameters")
+    if env_id not in content and "default" not in content:
+        raise UsageError(f"--conf-file {conf_file} has no entry for {env_id!r} and no 'default' entry")
+    return conf_file
+
+
+def _forward(args: argparse.Namespace, flags: Sequence[tuple[str, str]]) -> list[str]:
+    """rl_zoo3 arguments for the attributes ``flags`` names (attribute, rl_zoo3 flag)."""
+    argv: list[str] = []
+    for attribute, flag in flags:
+        value: Any = getattr(args, attribute)
+        if value is None or value is False or value == "":
+            continue
+        if value is True:
+            argv.append(flag)
+        elif isinstance(value, list):
+            if value:
+                argv += [flag, *map(str, value)]
+        else:
+            argv += [flag, str(value)]
+    return argv
+
+
+_COMMON_FLAGS = (
+    ("algo", "--algo"),
+    ("env", "--env"),
+    ("env_kwargs", "--env-kwargs"),
+    ("device", "--device"),
+    ("num_threads", "--num-threads"),
+    ("seed", "--seed"),
+    ("verbose", "--verbose"),
+)
+_CONFIG_FLAGS = (
+    ("hyperparams", "-params"),
+    ("n_timesteps", "-n"),
+    ("log_folder", "-f"),
+    ("vec_env", "--vec-env"),
+    ("eval_episodes", "--eval-episodes"),
+    ("n_eval_envs", "--n-eval-envs"),
+)
+
+
+def _prepare(args: argparse.Namespace) -> list[str]:
+    """Register our algorithms and envs, check algo / env / config, return the shared zoo arguments."""
+    from sb3_ocean import zoo
+
+    zoo.prepare_zoo()
+    _check_algo(args.algo)
+    _check_env(args.env, args.gym_packages)
+    gym_packages = ["sb3_ocean", *(module for module in args.gym_packages if module != "sb3_ocean")]
+    return [*_forward(args, _COMMON_FLAGS), "--gym-packages", *gym_packages]
+
+
+def _check_storage(storage: str | None, study_name: str | None) -> None:
+    if storage is None:
+        return
+    if not (storage.endswith(".log") or "://" in storage):
+        raise UsageError(f"--storage must be a journal file ending in .log or an RDB URL, got {storage!r}")
+    if study_name is None:
+        raise UsageError("--storage needs --study-name, so that every worker joins the same study")
+
+
+# ---------------------------------------------------------------------------------------------------
+# Subcommands
+# ---------------------------------------------------------------------------------------------------
+
+
+@subcommand("train", help="train an agent through rl_zoo3 (checkpoints, resume, TensorBoard)", arguments=_add_train)
+def train(args: argparse.Namespace) -> int:
+    """Train an agent with rl_zoo3, hyperparameters from zoo_configs/<algo>.yml (the paper's Table 1).
+
+    The model lands in <log-folder>/<algo>/<env>_<k>/<env>.zip, TensorBoard runs in
+    <tensorboard-log>/<env>/<ALGO>_<k> ('/' in env ids becomes '-'). Example:
+
+      sb3-ocean train --algo d3rqn --env sb3_ocean/USVSampling-v0 -tb runs --save-freq 20000 -P
+      sb3-ocean train --algo d3rqn --env sb3_ocean/USVSampling-v0 -tb runs --save-freq 20000 --resume
+    """
+    from sb3_ocean import zoo
+
+    shared = _prepare(args)
+    conf = _check_config(args.conf_file, args.algo, args.env)
+    if args.trial_id is not None and (args.storage is None or args.study_name is None):
+        raise UsageError("--trial-id needs --storage and --study-name")
+    _check_storage(args.storage, args.study_name)
+    if args.save_freq == 0 or args.save_freq < -1:
+        raise UsageError(f"--save-freq must be a positive number of steps or -1, got {args.save_freq}")
+    if args.resume is not None and args.resume != "latest" and not Path(args.resume).is_dir():
+        raise UsageError(f"--resume: run folder {args.resume} does not exist")
+    options = zoo.OceanOptions(resume=args.resume, keep_checkpoints=args.keep_checkpoints, hparams=not args.no_hparams)
+    argv = [*shared, *_forward(args, _CONFIG_FLAGS)]
+    argv += _forward(
+        args,
+        (
+            ("eval_env_kwargs", "--eval-env-kwargs"),
+            ("tensorboard_log", "-tb"),
+            ("eval_freq", "--eval-freq"),
+            ("save_freq", "--save-freq"),
+            ("save_replay_buffer", "--save-replay-buffer"),
+            ("log_interval", "--log-interval"),
+            ("progress", "-P"),
+            ("uuid", "-uuid"),
+            ("storage", "--storage"),
+            ("study_name", "--study-name"),
+            ("trial_id", "--trial-id"),
+        ),
+    )
+    if conf is not None:
+        argv += ["-conf", conf]
+    zoo.run_train(argv, options)
+    return 0
+
+
+@subcommand("optimize", help="tune hyperparameters with Optuna through rl_zoo3 (shareable study)", arguments=_add_optimize)
+def optimize(args: argparse.Namespace) -> int:
+    """Search hyperparameters with Optuna (rl_zoo3's -optimize), starting from zoo_configs/<algo>.yml.
+
+    Several processes or machines work on one study when they share --storage and --study-name:
+
+      sb3-ocean optimize --algo d3qn --env CartPole-v1 -n 20000 --storage study.log --study-name d3qn-cp
+    """
+    from sb3_ocean import zoo
+
+    shared = _prepare(args)
+    conf = _check_config(args.conf_file, args.algo, args.env)
+    _check_storage(args.storage, args.study_name)
+    argv = [*shared, "-optimize", *_forward(args, _CONFIG_FLAGS)]
+    argv += _forward(
+        args,
+        (
+            ("n_trials", "--n-trials"),
+            ("max_total_trials", "--max-total-trials"),
+            ("n_jobs", "--n-jobs"),
+            ("sampler", "--sampler"),
+            ("pruner", "--pruner"),
+            ("n_startup_trials", "--n-startup-trials"),
+            ("n_evaluations", "--n-evaluations"),
+            ("storage", "--storage"),
+            ("study_name", "--study-name"),
+            ("optimization_log_path", "--optimization-log-path"),
+        ),
+    )
+    if not args.optim_plots:
+        argv.append("--no-optim-plots")
+    if conf is not None:
+        argv += ["-conf", conf]
+    zoo.run_train(argv)
+    return 0
+
+
+@subcommand("enjoy", help="play a trained agent through rl_zoo3", arguments=_add_enjoy)
+def enjoy(args: argparse.Namespace) -> int:
+    """Load a model trained by `sb3-ocean train` and play it, printing each episode's return.
+
+      sb3-ocean enjoy --algo d3rqn --env sb3_ocean/USVSampling-v0 -f logs --no-render -n 210
+    """
+    from huggingface_sb3 import EnvironmentName
+    from rl_zoo3.utils import get_model_path
+
+    from sb3_ocean import zoo
+
+    shared = _prepare(args)
+    try:
+        get_model_path(
+            args.exp_id,
+            args.folder,
+            args.algo,
+            EnvironmentName(args.env),
+            args.load_best,
+            args.load_checkpoint,
+            args.load_last_checkpoint,
+        )
+    except (AssertionError, ValueError) as error:
+        raise UsageError(f"no trained model to play: {error}") from error
+    argv = [
+        *shared,
+        *_forward(
+            args,
+            (
+                ("folder", "-f"),
+                ("exp_id", "--exp-id"),
+                ("n_timesteps", "-n"),
+                ("n_envs", "--n-envs"),
+                ("no_render", "--no-render"),
+                ("stochastic", "--stochastic"),
+                ("load_best", "--load-best"),
+                ("load_checkpoint", "--load-checkpoint"),
+                ("load_last_checkpoint", "--load-last-checkpoint"),
+                ("reward_log", "--reward-log"),
+                ("progress", "-P"),
+            ),
+        ),
+    ]
+    zoo.run_enjoy(argv)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -429,3 +429,21 @@ def test_layer_rule_assimilation_imports_no_torch_gym_sb3_or_netcdf():
             "print(bad); sys.exit(1 if bad else 0)")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+@pytest.mark.parametrize("localization_km", [None, 50.0])
+def test_candidate_drops_equal_adding_each_candidate_alone(localization_km):
+    import copy
+
+    grid, times, xb, sea, s = small_problem(m=9)
+    seq = SequentialAnalysis(grid, times, xb, AssimilationConfig(localization_km=localization_km), sea=sea)
+    first = seq.add(s[:1])["variance_drop"]
+    seq.add(s[1:4])
+    candidates = np.concatenate([s[4:], s[:1]])  # the last one repeats a sample already in
+    before = seq.posterior_trace
+    drops = seq.candidate_variance_drops(candidates)
+    assert seq.n_obs == 4 and seq.posterior_trace == before  # nothing was added
+    for j in range(candidates.size):
+        trial = copy.deepcopy(seq)
+        assert drops[j] == pytest.approx(trial.add(candidates[j : j + 1])["variance_drop"], rel=1e-10)
+    assert drops[-1] < 0.5 * first  # a repeat is worth less than half of what it was worth first

@@ -12,7 +12,9 @@ import scipy.sparse as sp
 
 def dense(a: np.ndarray | sp.spmatrix) -> np.ndarray:
     """A dense ndarray of a dense or sparse matrix."""
-    return np.asarray(a.toarray()) if sp.issparse(a) else np.asarray(a)
+    if sp.issparse(a):
+        return np.asarray(sp.csr_matrix(a).toarray())
+    return np.asarray(a)
 
 
 def gram(a: np.ndarray | sp.spmatrix, b: np.ndarray | sp.spmatrix) -> np.ndarray:

@@ -98,18 +98,9 @@ class SequentialAnalysis:
             when the samples' noise pulls the analysis away from the truth)
         """
         obs = prepare_observations(samples, self.grid, self.times_h, self._space)
-        cfg = self.config
         f1, f2, m1, k = self._frame, obs.frame, self._frame.size, obs.n_obs
-        G1, G2 = self._G, covariance_columns(self._space, obs.cells, obs.weights, cfg)  # (P, m1), (P, k)
+        G1, G2, S12, S22, Q12, Q22 = self._new_blocks(obs)
         ct1, ct2 = self._ct_full[:, f1], self._ct_full[:, f2]  # (T, m1), (T, k)
-        H2 = obs.matrix(self._space.n_cells)  # (k, P)
-
-        # Blocks of S = H B H^T + R and of Q = H B B H^T touching the new samples.
-        h22 = self._ct_full[np.ix_(f2, f2)] * diagnostics.dense(H2 @ G2)
-        S22 = 0.5 * (h22 + h22.T) + cfg.obs_error_std**2 * np.eye(k)
-        S12 = (self._ct_full[np.ix_(f2, f1)] * diagnostics.dense(H2 @ G1)).T  # (m1, k)
-        Q22 = (ct2.T @ ct2) * diagnostics.gram(G2, G2)
-        Q12 = (ct1.T @ ct2) * diagnostics.gram(G1, G2)  # (m1, k)
 
         # Block Cholesky step: L = [[L11, 0], [L21, L22]].
         L11 = self._L
@@ -141,6 +132,27 @@ class SequentialAnalysis:
             out["rmse_drop"] = self._rmse - new_rmse
             self._rmse = new_rmse
         return out
+
+    def candidate_variance_drops(self, samples: np.ndarray) -> np.ndarray:
+        """The variance drop each candidate sample would bring on its own if it were added next.
+
+        Nothing is added: this is the look-ahead of a greedy planner (which of these moves removes most
+        posterior variance?). Entry ``j`` equals ``add(samples[j:j+1])["variance_drop"]`` from the current
+        state. Cost O(k (P + m**2)) for k candidates.
+
+        :param samples: structured array of :data:`sb3_ocean.ocean.samples.SAMPLE_DTYPE`, shape (k,), k >= 1
+        :return: variance drops, K**2 summed over sea cells x frames, shape (k,)
+        """
+        obs = prepare_observations(samples, self.grid, self.times_h, self._space)
+        _, G2, S12, S22, Q12, _ = self._new_blocks(obs, diagonal_only=True)
+        ct2 = self._ct_full[:, obs.frame]
+        g2_sq = sp.csc_matrix(G2).power(2).sum(axis=0) if sp.issparse(G2) else np.sum(G2 * G2, axis=0)
+        q22 = np.sum(ct2 * ct2, axis=0) * np.asarray(g2_sq).ravel()  # diagonal of Q22, (k,)
+        L21t = _solve_lower(self._L, S12)  # (m1, k): column j is L21 of candidate j alone
+        schur = np.diag(S22) - np.sum(L21t * L21t, axis=0)  # (k,): the 1 x 1 L22**2 of each
+        X = _solve_lower(self._L, L21t, trans=True)  # (m1, k)
+        E = q22 - 2.0 * np.sum(X * Q12, axis=0) + np.sum(X * (self._Q @ X), axis=0)
+        return np.asarray(E / schur)
 
     # -- the state so far ----------------------------------------------------------------------------
 
@@ -207,6 +219,28 @@ class SequentialAnalysis:
         )
 
     # -- helpers -------------------------------------------------------------------------------------
+
+    def _new_blocks(self, obs: Observations, diagonal_only: bool = False) -> tuple[
+        np.ndarray | sp.csc_matrix, np.ndarray | sp.csc_matrix, np.ndarray, np.ndarray, np.ndarray, np.ndarray
+    ]:
+        """Covariance columns and the blocks of S = H B H^T + R and Q = H B B H^T that new samples touch.
+
+        :param obs: the new samples
+        :param diagonal_only: skip the (k, k) block ``Q22`` (returned empty), for independent candidates
+        :return: ``G1`` (P, m1) and ``G2`` (P, k) spatial columns, ``S12`` (m1, k), ``S22`` (k, k) K**2,
+            ``Q12`` (m1, k), ``Q22`` (k, k) K**4
+        """
+        f1, f2, k = self._frame, obs.frame, obs.n_obs
+        G1 = self._G
+        G2 = covariance_columns(self._space, obs.cells, obs.weights, self.config)
+        ct1, ct2 = self._ct_full[:, f1], self._ct_full[:, f2]
+        H2 = obs.matrix(self._space.n_cells)  # (k, P)
+        h22 = self._ct_full[np.ix_(f2, f2)] * diagnostics.dense(H2 @ G2)
+        S22 = 0.5 * (h22 + h22.T) + self.config.obs_error_std**2 * np.eye(k)
+        S12 = (self._ct_full[np.ix_(f2, f1)] * diagnostics.dense(H2 @ G1)).T
+        Q22 = np.zeros((0, 0)) if diagonal_only else (ct2.T @ ct2) * diagnostics.gram(G2, G2)
+        Q12 = (ct1.T @ ct2) * diagnostics.gram(G1, G2)
+        return G1, G2, S12, S22, Q12, Q22
 
     def _mean_from_coefficients(self) -> np.ndarray:
         return self._xb + diagnostics.increment(self._G, self._ct_full[:, self._frame], self._z)

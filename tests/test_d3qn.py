@@ -227,7 +227,7 @@ def test_target_equals_eq7_by_hand(double_q: bool, monkeypatch: pytest.MonkeyPat
 @pytest.mark.parametrize("td_loss", ["huber", "mse"])
 def test_train_step_uses_eq7_target_and_eq6_loss(td_loss: str, monkeypatch: pytest.MonkeyPatch) -> None:
     """One train() call on a fixed minibatch: the logged loss is the loss of eq. (6) against eq. (7)."""
-    model = _identity_model(td_loss=td_loss, learning_rate=0.0, policy_kwargs=dict(net_arch=[8]))
+    model = _identity_model(td_loss=td_loss, learning_rate=0.0, seed=0, policy_kwargs=dict(net_arch=[8]))
     model.set_logger(configure(None, []))
     obs = th.tensor([[0.0], [1.0], [2.0], [1.0]])
     next_obs = th.tensor([[1.0], [2.0], [0.0], [0.0]])
@@ -237,16 +237,20 @@ def test_train_step_uses_eq7_target_and_eq6_loss(td_loss: str, monkeypatch: pyte
     batch = ReplayBufferSamples(obs, actions, next_obs, dones, rewards)
     assert model.replay_buffer is not None
     monkeypatch.setattr(model.replay_buffer, "sample", lambda batch_size, env=None: batch)
-    # Make online and target differ, so that eq. (7) and the plain max disagree somewhere.
+    # Make the target network prefer an action the online network does not pick for the first next
+    # state, so that eq. (7) and the plain max disagree there.
+    target_net = model.q_net_target
+    assert isinstance(target_net, DuelingQNetwork)
     with th.no_grad():
-        for p in model.q_net_target.parameters():
-            p.add_(0.5 * th.randn_like(p))
+        other = (int(model.q_net(next_obs[:1]).argmax()) + 1) % 3
+        target_net.head.advantage_stream[-1].bias[other] += 100.0
     # IdentityEnv's Discrete(3) observation is one-hot encoded by SB3's preprocessing.
     with th.no_grad():
         q_online = model.q_net(obs)
         q_next_online = model.q_net(next_obs)
         q_next_target = model.q_net_target(next_obs)
     a_star = q_next_online.argmax(dim=1)
+    assert (a_star != q_next_target.argmax(dim=1)).any(), "the batch must tell eq. (7) from the plain max"
     y = rewards[:, 0] + (1 - dones[:, 0]) * 0.9 * q_next_target[th.arange(4), a_star]
     q_taken = q_online[th.arange(4), actions[:, 0]]
     loss = F.smooth_l1_loss(q_taken, y) if td_loss == "huber" else F.mse_loss(q_taken, y)

@@ -127,3 +127,20 @@ def test_assimilate_rejects_bad_arguments():
         assimilate(scenario.truth, _survey(scenario, 0.1))  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="samples is empty"):
         assimilate(scenario, empty_samples(0))
+
+
+def test_sequential_from_scenario_ends_at_the_assimilate_scores():
+    from sb3_ocean.assimilation import SequentialAnalysis
+
+    scenario = _scenario(True)
+    samples = _survey(scenario, noise=0.05)
+    res = assimilate(scenario, samples)
+    seq = SequentialAnalysis.from_scenario(scenario)
+    drops = [seq.add(samples[samples["frame"] == f])["rmse_drop"] for f in range(21)]
+    assert sum(drops) == pytest.approx(res.background_rmse - res.analysis_rmse, abs=1e-10)
+    assert seq.analysis_rmse == pytest.approx(res.analysis_rmse, abs=1e-10)
+    np.testing.assert_allclose(seq.mean, res.analysis.mean, atol=1e-8)
+    free = SequentialAnalysis.from_scenario(scenario, with_truth=False)
+    assert set(free.add(samples[:3])) == {"variance_drop"}
+    with pytest.raises(ValueError, match="scenario must be a Scenario"):
+        SequentialAnalysis.from_scenario(scenario.truth)  # type: ignore[arg-type]

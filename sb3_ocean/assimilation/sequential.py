@@ -27,6 +27,7 @@ from sb3_ocean.assimilation.covariance import StateSpace, covariance_columns, ti
 from sb3_ocean.assimilation.metrics import rmse
 from sb3_ocean.assimilation.oi import Analysis, Observations, check_background, prepare_observations
 from sb3_ocean.ocean.grid import Grid
+from sb3_ocean.ocean.scenario import Scenario
 
 
 def _solve_lower(L: np.ndarray, b: np.ndarray, trans: bool = False) -> np.ndarray:
@@ -86,6 +87,26 @@ class SequentialAnalysis:
         self._z = np.zeros(m0)  # (m,) S^-1 d, K^-1
         self._d = np.zeros(m0)  # (m,) innovations, K
         self._reduced = 0.0  # tr(B) - tr(Pa), K^2
+
+    @classmethod
+    def from_scenario(
+        cls, scenario: Scenario, config: AssimilationConfig | None = None, with_truth: bool = True
+    ) -> SequentialAnalysis:
+        """Start from a scenario: its background interpolated onto the truth frames, its sea mask, and
+        (``with_truth``) its truth for the RMSE drop.
+
+        :param scenario: the survey window
+        :param config: the error model (default :class:`AssimilationConfig()`)
+        :param with_truth: score each step against the truth (the OSSE reward); False for the truth-free
+            variance reward only
+        """
+        from sb3_ocean.ocean.preprocessing import interpolate_frames  # the ocean layer's, as in assimilate
+
+        if not isinstance(scenario, Scenario):
+            raise ValueError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+        xb = interpolate_frames(scenario.background, scenario.background_times_h, scenario.truth_times_h)
+        return cls(scenario.grid, scenario.truth_times_h, xb, config,
+                   truth=scenario.truth if with_truth else None, sea=scenario.sea)
 
     # -- the step ------------------------------------------------------------------------------------
 

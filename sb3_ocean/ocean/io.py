@@ -16,9 +16,9 @@ product (the forecast the vessels plan on) into the package's scenario:
    east of 180 given in 0-360 degrees works), latitudes sorted south to north;
 5. the field is put on a regular grid: a regular source grid is used as it is (no box and no
    resolution) or interpolated bilinearly; a curvilinear source grid (ROMS ``lon_rho``/``lat_rho``,
-   NEMO ``nav_lon``/``nav_lat``) is interpolated linearly on a Delaunay triangulation of its cell
-   centres, keeping only triangles whose corners are neighbours in the source grid, so nothing is
-   invented outside the source's hull or across a concave coastline;
+   NEMO ``nav_lon``/``nav_lat``) is interpolated linearly on triangles of its own mesh (each cell
+   of four neighbouring centres split in two), so nothing is invented outside the mesh or across a
+   concave coastline or domain corner, as a convex-hull triangulation would;
 6. frames are interpolated linearly in time onto the window: 21 six-hourly truth frames and 11
    twelve-hourly background frames by default (the paper's setting).
 
@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 import xarray as xr
-from scipy.spatial import Delaunay
+from scipy.spatial import cKDTree
 
 from sb3_ocean.ocean.grid import Grid
 from sb3_ocean.ocean.scenario import (
@@ -691,7 +691,7 @@ def _target_grid(native: _Native, opts: ReadOptions, label: str) -> tuple[Grid, 
             f"{grid.lat[0]:g}..{grid.lat[-1]:g}, but the source's cell centres span lon {lon_min:g}..{lon_max:g}, "
             f"lat {lat_min:g}..{lat_max:g} (no extrapolation); allowed: a box inside the data"
         )
-    kind = "curvilinear, linear on a Delaunay triangulation" if native.curvilinear else "bilinear"
+    kind = "curvilinear, linear on the source mesh triangles" if native.curvilinear else "bilinear"
     return grid, f"regridded ({kind}) to {resolution:g} deg"
 
 
@@ -747,36 +747,49 @@ class _Regridder:
         if near.sum() < 3:
             raise ValueError(f"{self.label}: fewer than 3 source cell centres lie near the box: no overlap")
         rows, cols = np.flatnonzero(near.any(axis=1)), np.flatnonzero(near.any(axis=0))
-        self.y_file = np.arange(rows[0], rows[-1] + 1)
-        self.x_file = np.arange(cols[0], cols[-1] + 1)
-        lon = native.lon[np.ix_(self.y_file, self.x_file)]
-        lat = native.lat[np.ix_(self.y_file, self.x_file)]
-        jj, ii = np.meshgrid(np.arange(lon.shape[0]), np.arange(lon.shape[1]), indexing="ij")
-        usable = np.isfinite(lon) & np.isfinite(lat)
-        flat_index = np.flatnonzero(usable.ravel())  # position in the loaded block, row-major
-        points = np.column_stack([lon.ravel()[flat_index], lat.ravel()[flat_index]])
-        try:
-            tri = Delaunay(points)
-        except Exception as exc:  # qhull raises its own error type for degenerate point sets
-            raise ValueError(f"{self.label}: the curvilinear grid near the box cannot be triangulated ({exc})") \
-                from exc
-        # A triangle is kept only if its corners are neighbours in the source grid: the triangulation
-        # of the convex hull also spans concave coastlines and domain corners where no data exist.
-        ci, cj = ii.ravel()[flat_index][tri.simplices], jj.ravel()[flat_index][tri.simplices]
-        valid = (np.ptp(ci, axis=1) <= 1) & (np.ptp(cj, axis=1) <= 1)
+        self.y_file = np.arange(max(rows[0] - 1, 0), min(rows[-1] + 2, native.lon.shape[0]))
+        self.x_file = np.arange(max(cols[0] - 1, 0), min(cols[-1] + 2, native.lon.shape[1]))
+        lon = native.lon[np.ix_(self.y_file, self.x_file)].ravel()
+        lat = native.lat[np.ix_(self.y_file, self.x_file)].ravel()
+        nrow, ncol = self.y_file.size, self.x_file.size
+        # The source mesh itself is triangulated: each cell (quad of neighbouring centres) is split
+        # along a diagonal. Interpolation is linear inside a triangle, exact for a field linear in
+        # lon/lat, and undefined (NaN) outside the mesh: past its edge, in a concave coastline or a
+        # domain corner, where a convex-hull triangulation would invent values.
+        finite = np.isfinite(lon) & np.isfinite(lat)
+        vertices = np.flatnonzero(finite)
+        if vertices.size < 3:
+            raise ValueError(f"{self.label}: fewer than 3 finite source cell centres near the box")
         tlon, tlat = np.meshgrid(grid.lon, grid.lat)
         target = np.column_stack([tlon.ravel(), tlat.ravel()])
-        simplex = tri.find_simplex(target)
-        inside = simplex >= 0
-        inside[inside] = valid[simplex[inside]]
-        s = np.where(inside, simplex, 0)
-        transform = tri.transform[s]
-        bary = np.einsum("mij,mj->mi", transform[:, :2], target - transform[:, 2])
-        weights = np.column_stack([bary, 1 - bary.sum(axis=1)])
+        # The cell holding a point has a corner among its nearest centres (8 covers cells up to
+        # about 1:4 aspect ratio); the four cells around each of those are the candidates.
+        k = min(8, vertices.size)
+        _, nearest = cKDTree(np.column_stack([lon[vertices], lat[vertices]])).query(target, k=k)
+        vj, vi = np.divmod(vertices[nearest.reshape(len(target), k)], ncol)
+        qj = (vj[:, :, None] + np.array([-1, -1, 0, 0])).reshape(len(target), -1)
+        qi = (vi[:, :, None] + np.array([-1, 0, -1, 0])).reshape(len(target), -1)
+        quad_ok = (qj >= 0) & (qj < nrow - 1) & (qi >= 0) & (qi < ncol - 1)
+        c00 = np.where(quad_ok, qj * ncol + qi, 0)
+        c01, c10 = c00 + 1, c00 + ncol
+        c11 = c10 + 1
+        tris = np.concatenate([np.stack([c00, c01, c11], axis=-1), np.stack([c00, c11, c10], axis=-1)], axis=1)
+        tri_ok = np.concatenate([quad_ok, quad_ok], axis=1) & np.all(finite[tris], axis=-1)
+        px, py = lon[tris], lat[tris]  # (m, candidates, 3)
+        x, y = target[:, 0, None], target[:, 1, None]
+        det = (px[..., 1] - px[..., 0]) * (py[..., 2] - py[..., 0]) - (px[..., 2] - px[..., 0]) * (py[..., 1] - py[..., 0])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            l1 = ((x - px[..., 0]) * (py[..., 2] - py[..., 0]) - (px[..., 2] - px[..., 0]) * (y - py[..., 0])) / det
+            l2 = ((px[..., 1] - px[..., 0]) * (y - py[..., 0]) - (x - px[..., 0]) * (py[..., 1] - py[..., 0])) / det
+        bary = np.stack([1 - l1 - l2, l1, l2], axis=-1)
+        hit = tri_ok & (det != 0) & np.all(bary >= -_SNAP, axis=-1)
+        first = np.argmax(hit, axis=1)
+        rows_m = np.arange(len(target))
+        weights = bary[rows_m, first]
         weights[np.abs(weights) < _SNAP] = 0.0
-        self.inside = inside
-        self.corner = flat_index[tri.simplices[s]]  # (m, 3) indices into the loaded block's ravel
-        self.weights = weights
+        self.inside = hit[rows_m, first]
+        self.corner = tris[rows_m, first]  # (m, 3) indices into the loaded block's ravel
+        self.weights = np.where(self.inside[:, None], weights, 0.0)
 
     def __call__(self, block: np.ndarray) -> np.ndarray:
         """Regrid loaded frames (nt, rows, cols) in file order to (nt, ny, nx) on the target grid."""

@@ -27,8 +27,9 @@ from sb3_ocean.ocean.scenario import Scenario
 EPOCH = np.datetime64("2021-01-01T00:00:00", "s")
 
 
-def sst_c(t_h: np.ndarray | float, lon: np.ndarray, lat: np.ndarray, offset: float = 0.0,
-          lon0: float = 124.0) -> np.ndarray:
+def sst_c(
+    t_h: np.ndarray | float, lon: np.ndarray, lat: np.ndarray, offset: float = 0.0, lon0: float = 124.0
+) -> np.ndarray:
     """Analytic SST, degC: linear in time (hours since EPOCH), longitude and latitude (degrees).
 
     ``lon0`` is a reference meridian near the data, in -180..180, so that the field is plausible SST.
@@ -41,14 +42,21 @@ def hours(times: np.ndarray) -> np.ndarray:
     return (times.astype("datetime64[s]") - EPOCH) / np.timedelta64(1, "h")
 
 
-def field3(times: np.ndarray, lon2: np.ndarray, lat2: np.ndarray, offset: float = 0.0,
-           lon0: float = 124.0) -> np.ndarray:
+def field3(
+    times: np.ndarray, lon2: np.ndarray, lat2: np.ndarray, offset: float = 0.0, lon0: float = 124.0
+) -> np.ndarray:
     """(time, ny, nx) analytic field on 2-D lon/lat."""
     return np.stack([sst_c(h, lon2, lat2, offset, lon0) for h in hours(times)])
 
 
-def expected(scenario: Scenario, start: np.datetime64 = EPOCH, lag_h: float = 0.0, offset: float = 0.0,
-             background: bool = False, lon0: float = 124.0) -> np.ndarray:
+def expected(
+    scenario: Scenario,
+    start: np.datetime64 = EPOCH,
+    lag_h: float = 0.0,
+    offset: float = 0.0,
+    background: bool = False,
+    lon0: float = 124.0,
+) -> np.ndarray:
     """The analytic field on a scenario's grid and frames (frames at start + times_h - lag_h)."""
     lon2, lat2 = np.meshgrid(scenario.grid.lon, scenario.grid.lat)
     times_h = scenario.background_times_h if background else scenario.truth_times_h
@@ -78,12 +86,24 @@ def oisst(path: Path, offset: float = 0.0, land: bool = True) -> Path:
     if land:
         values[:, (lat2 > 19.0) & (lat2 < 20.0) & (lon2 > 126.0) & (lon2 < 127.0)] = np.nan
     ds = xr.Dataset(
-        {"sst": (("time", "zlev", "lat", "lon"), values[:, None], {"units": "Celsius", "long_name": "Daily SST"})},
-        coords={"time": times, "zlev": ("zlev", [0.0], {"units": "meters", "positive": "down"}),
-                "lat": ("lat", lat, {"units": "degrees_north"}), "lon": ("lon", lon, {"units": "degrees_east"})},
+        {
+            "sst": (
+                ("time", "zlev", "lat", "lon"),
+                values[:, None],
+                {"units": "Celsius", "long_name": "Daily SST"},
+            )
+        },
+        coords={
+            "time": times,
+            "zlev": ("zlev", [0.0], {"units": "meters", "positive": "down"}),
+            "lat": ("lat", lat, {"units": "degrees_north"}),
+            "lon": ("lon", lon, {"units": "degrees_east"}),
+        },
     )
-    enc = {"sst": {"dtype": "int16", "scale_factor": 0.01, "_FillValue": np.int16(-999)},
-           "time": {"units": "days since 1978-01-01 12:00:00"}}
+    enc = {
+        "sst": {"dtype": "int16", "scale_factor": 0.01, "_FillValue": np.int16(-999)},
+        "time": {"units": "days since 1978-01-01 12:00:00"},
+    }
     return write(ds, path, enc)
 
 
@@ -95,14 +115,28 @@ def ghrsst(path: Path, offset: float = 0.0) -> Path:
     lon2, lat2 = np.meshgrid(lon, lat)
     values = field3(times, lon2, lat2, offset) + 273.15
     ds = xr.Dataset(
-        {"analysed_sst": (("time", "lat", "lon"), values, {"units": "kelvin",
-                                                           "standard_name": "sea_surface_foundation_temperature"})},
-        coords={"time": times, "lat": ("lat", lat, {"standard_name": "latitude"}),
-                "lon": ("lon", lon, {"standard_name": "longitude"})},
+        {
+            "analysed_sst": (
+                ("time", "lat", "lon"),
+                values,
+                {"units": "kelvin", "standard_name": "sea_surface_foundation_temperature"},
+            )
+        },
+        coords={
+            "time": times,
+            "lat": ("lat", lat, {"standard_name": "latitude"}),
+            "lon": ("lon", lon, {"standard_name": "longitude"}),
+        },
     )
-    enc = {"analysed_sst": {"dtype": "int16", "scale_factor": 0.01, "add_offset": 273.15,
-                            "_FillValue": np.int16(-32768)},
-           "time": {"units": "seconds since 1981-01-01 00:00:00"}}
+    enc = {
+        "analysed_sst": {
+            "dtype": "int16",
+            "scale_factor": 0.01,
+            "add_offset": 273.15,
+            "_FillValue": np.int16(-32768),
+        },
+        "time": {"units": "seconds since 1981-01-01 00:00:00"},
+    }
     return write(ds, path, enc)
 
 
@@ -116,11 +150,19 @@ def cmems(path: Path, offset: float = 0.0) -> Path:
     surface = field3(times, lon2, lat2, offset)
     values = np.stack([surface - 3.0 * k for k in range(depth.size)], axis=1)
     ds = xr.Dataset(
-        {"thetao": (("time", "depth", "latitude", "longitude"), values.astype(np.float32),
-                    {"units": "degrees_C", "standard_name": "sea_water_potential_temperature"})},
-        coords={"time": times, "depth": ("depth", depth, {"positive": "down", "units": "m"}),
-                "latitude": ("latitude", lat, {"units": "degrees_north"}),
-                "longitude": ("longitude", lon, {"units": "degrees_east"})},
+        {
+            "thetao": (
+                ("time", "depth", "latitude", "longitude"),
+                values.astype(np.float32),
+                {"units": "degrees_C", "standard_name": "sea_water_potential_temperature"},
+            )
+        },
+        coords={
+            "time": times,
+            "depth": ("depth", depth, {"positive": "down", "units": "m"}),
+            "latitude": ("latitude", lat, {"units": "degrees_north"}),
+            "longitude": ("longitude", lon, {"units": "degrees_east"}),
+        },
     )
     return write(ds, path, {"thetao": {"_FillValue": np.float32(np.nan)}})
 
@@ -143,18 +185,25 @@ def roms(path: Path, offset: float = 0.0) -> Path:
     values = np.stack([surface - 2.0 * (n_s - 1 - k) for k in range(n_s)], axis=1)
     seconds = (times - np.datetime64("2000-01-01T00:00:00", "s")) / np.timedelta64(1, "s")
     ds = xr.Dataset(
-        {"temp": (("ocean_time", "s_rho", "eta_rho", "xi_rho"), values,
-                  {"units": "Celsius", "long_name": "potential temperature", "coordinates": "lon_rho lat_rho"}),
-         "lon_rho": (("eta_rho", "xi_rho"), lon_rho, {"units": "degree_east"}),
-         "lat_rho": (("eta_rho", "xi_rho"), lat_rho, {"units": "degree_north"})},
-        coords={"ocean_time": ("ocean_time", seconds, {"units": "seconds since 2000-01-01 00:00:00"}),
-                "s_rho": ("s_rho", s_rho, {"standard_name": "ocean_s_coordinate_g2", "positive": "up"})},
+        {
+            "temp": (
+                ("ocean_time", "s_rho", "eta_rho", "xi_rho"),
+                values,
+                {"units": "Celsius", "long_name": "potential temperature", "coordinates": "lon_rho lat_rho"},
+            ),
+            "lon_rho": (("eta_rho", "xi_rho"), lon_rho, {"units": "degree_east"}),
+            "lat_rho": (("eta_rho", "xi_rho"), lat_rho, {"units": "degree_north"}),
+        },
+        coords={
+            "ocean_time": ("ocean_time", seconds, {"units": "seconds since 2000-01-01 00:00:00"}),
+            "s_rho": ("s_rho", s_rho, {"standard_name": "ocean_s_coordinate_g2", "positive": "up"}),
+        },
     )
     return write(ds, path, {"temp": {"_FillValue": 1e37}})
 
 
 def hycom(path: Path, offset: float = 0.0) -> Path:
-    """HYCOM: water_temp(time, depth, lat, lon), packed short, 0-360 longitudes, uneven (Mercator) latitudes."""
+    """HYCOM: water_temp(time, depth, lat, lon), packed short, 0-360 longitudes, uneven latitudes."""
     lon = np.arange(279.0, 291.0, 0.08)  # 81 W .. 69 W, in 0-360 degrees
     lat = 20.0 + 10.0 * np.sinh(np.linspace(-0.6, 0.6, 120)) / np.sinh(0.6)  # denser near 20 N
     depth = np.array([0.0, 2.0, 4.0])
@@ -164,12 +213,22 @@ def hycom(path: Path, offset: float = 0.0) -> Path:
     values = np.stack([surface - 0.5 * k for k in range(depth.size)], axis=1)
     ds = xr.Dataset(
         {"water_temp": (("time", "depth", "lat", "lon"), values, {"units": "degC"})},
-        coords={"time": times, "depth": ("depth", depth, {"positive": "down"}),
-                "lat": ("lat", lat, {"units": "degrees_north"}), "lon": ("lon", lon, {"units": "degrees_east"})},
+        coords={
+            "time": times,
+            "depth": ("depth", depth, {"positive": "down"}),
+            "lat": ("lat", lat, {"units": "degrees_north"}),
+            "lon": ("lon", lon, {"units": "degrees_east"}),
+        },
     )
-    enc = {"water_temp": {"dtype": "int16", "scale_factor": 0.001, "add_offset": 20.0,
-                          "_FillValue": np.int16(-30000)},
-           "time": {"units": "hours since 2000-01-01 00:00:00"}}
+    enc = {
+        "water_temp": {
+            "dtype": "int16",
+            "scale_factor": 0.001,
+            "add_offset": 20.0,
+            "_FillValue": np.int16(-30000),
+        },
+        "time": {"units": "hours since 2000-01-01 00:00:00"},
+    }
     return write(ds, path, enc)
 
 
@@ -182,11 +241,18 @@ def nemo(path: Path, offset: float = 0.0) -> Path:
     values = field3(times, nav_lon, nav_lat, offset)
     seconds = (times - np.datetime64("1900-01-01T00:00:00", "s")) / np.timedelta64(1, "s")
     ds = xr.Dataset(
-        {"tos": (("time_counter", "y", "x"), values.astype(np.float32), {"units": "degC"}),
-         "nav_lon": (("y", "x"), nav_lon.astype(np.float32)),
-         "nav_lat": (("y", "x"), nav_lat.astype(np.float32))},
-        coords={"time_counter": ("time_counter", seconds, {"units": "seconds since 1900-01-01 00:00:00",
-                                                           "calendar": "gregorian"})},
+        {
+            "tos": (("time_counter", "y", "x"), values.astype(np.float32), {"units": "degC"}),
+            "nav_lon": (("y", "x"), nav_lon.astype(np.float32)),
+            "nav_lat": (("y", "x"), nav_lat.astype(np.float32)),
+        },
+        coords={
+            "time_counter": (
+                "time_counter",
+                seconds,
+                {"units": "seconds since 1900-01-01 00:00:00", "calendar": "gregorian"},
+            )
+        },
     )
     return write(ds, path, {"tos": {"_FillValue": np.float32(1e20)}})
 
@@ -217,20 +283,27 @@ def test_products_read_to_the_analytic_field(tmp_path: Path, maker, tol: float) 
     sea = scenario.sea
     assert sea.sum() > 2000
     np.testing.assert_allclose(scenario.truth[:, sea], expected(scenario, start)[:, sea], atol=tol, rtol=0)
-    np.testing.assert_allclose(scenario.background[:, sea],
-                               expected(scenario, start, offset=0.3, background=True)[:, sea], atol=tol, rtol=0)
+    np.testing.assert_allclose(
+        scenario.background[:, sea],
+        expected(scenario, start, offset=0.3, background=True)[:, sea],
+        atol=tol,
+        rtol=0,
+    )
     assert scenario.season == "winter"
     assert scenario.seed is None
     assert str(truth) in scenario.provenance
 
 
 def test_oisst_land_block_is_land_and_only_grows_by_one_source_cell(tmp_path: Path) -> None:
-    scenario = read_scenario(oisst(tmp_path / "t.nc"), oisst(tmp_path / "b.nc", offset=0.3), box=PAPER_BOX,
-                             resolution=0.1)
+    scenario = read_scenario(
+        oisst(tmp_path / "t.nc"), oisst(tmp_path / "b.nc", offset=0.3), box=PAPER_BOX, resolution=0.1
+    )
     lon2, lat2 = np.meshgrid(scenario.grid.lon, scenario.grid.lat)
     # Source land: the OISST centres inside (126, 127) x (19, 20), i.e. 126.125..126.875 by 19.125..19.875.
     # A target cell is land iff its bilinear stencil touches one of them: within one source step (0.25).
-    touches = (lon2 > 126.125 - 0.25) & (lon2 < 126.875 + 0.25) & (lat2 > 19.125 - 0.25) & (lat2 < 19.875 + 0.25)
+    touches = (
+        (lon2 > 126.125 - 0.25) & (lon2 < 126.875 + 0.25) & (lat2 > 19.125 - 0.25) & (lat2 < 19.875 + 0.25)
+    )
     np.testing.assert_array_equal(~scenario.sea, touches)
     assert np.all(scenario.barrier[~scenario.sea])
     assert np.all(np.isnan(scenario.truth[:, ~scenario.sea]))
@@ -264,16 +337,25 @@ def test_hycom_0_360_longitudes_and_uneven_latitudes(tmp_path: Path) -> None:
     start = np.datetime64("2021-01-01T03:00", "s")
     # Packed shorts with step 0.001: the error is the rounding of the source values.
     np.testing.assert_allclose(scenario.truth, expected(scenario, start, lon0=-75.0), atol=5.01e-4, rtol=0)
-    np.testing.assert_allclose(scenario.background,
-                               expected(scenario, start, offset=0.3, background=True, lon0=-75.0), atol=5.01e-4, rtol=0)
+    np.testing.assert_allclose(
+        scenario.background,
+        expected(scenario, start, offset=0.3, background=True, lon0=-75.0),
+        atol=5.01e-4,
+        rtol=0,
+    )
     assert "depth[0] = 0" in scenario.provenance
 
 
 def test_surface_levels_are_picked(tmp_path: Path) -> None:
     """The deeper levels are colder by whole degrees: reading the wrong level would miss by >= 0.5 K."""
     for maker, note in ((cmems, "depth[0] = 0.494"), (roms, "s_rho[3] = -0.125")):
-        scenario = read_scenario(maker(tmp_path / "t.nc"), maker(tmp_path / "b.nc", offset=0.3),
-                                 box=PAPER_BOX, resolution=0.1, start="2021-01-02")
+        scenario = read_scenario(
+            maker(tmp_path / "t.nc"),
+            maker(tmp_path / "b.nc", offset=0.3),
+            box=PAPER_BOX,
+            resolution=0.1,
+            start="2021-01-02",
+        )
         assert note in scenario.provenance
         sea = scenario.sea
         start = np.datetime64("2021-01-02", "s")
@@ -296,17 +378,23 @@ def test_roms_cells_outside_the_curvilinear_domain_are_land(tmp_path: Path) -> N
 
 
 def test_time_interpolation_is_linear_between_source_frames(tmp_path: Path) -> None:
-    """Random (non-linear) frames: a six-hourly frame is the weighted mean of the two daily frames around it."""
+    """Random frames: a six-hourly frame is the weighted mean of the two daily frames around it."""
     rng = np.random.default_rng(0)
     lon, lat = np.arange(124.05, 129.0, 0.1), np.arange(16.05, 21.0, 0.1)
     times = daily(7)
     values = 25.0 + rng.normal(size=(7, lat.size, lon.size))
-    ds = xr.Dataset({"sst": (("time", "lat", "lon"), values, {"units": "degC"})},
-                    coords={"time": times, "lat": lat, "lon": lon})
+    ds = xr.Dataset(
+        {"sst": (("time", "lat", "lon"), values, {"units": "degC"})},
+        coords={"time": times, "lat": lat, "lon": lon},
+    )
     scenario = read_scenario(ds, ds, background_start="2021-01-01", start="2021-01-02")
     for k, t_h in enumerate(scenario.truth_times_h):
         day, frac = divmod(24.0 + t_h, 24.0)
-        want = values[int(day)] if frac == 0 else (1 - frac / 24) * values[int(day)] + frac / 24 * values[int(day) + 1]
+        want = (
+            values[int(day)]
+            if frac == 0
+            else (1 - frac / 24) * values[int(day)] + frac / 24 * values[int(day) + 1]
+        )
         np.testing.assert_allclose(scenario.truth[k], want, atol=1e-12)
     # The time-lagged twin: background frame k is the source 24 h earlier than the truth's time.
     np.testing.assert_array_equal(scenario.background[0], values[0])
@@ -316,19 +404,24 @@ def test_time_interpolation_is_linear_between_source_frames(tmp_path: Path) -> N
 
 def test_lagged_twin_from_one_product(tmp_path: Path) -> None:
     path = oisst(tmp_path / "t.nc")
-    scenario = read_scenario(path, path, box=PAPER_BOX, resolution=0.1, start="2021-01-03T12",
-                             background_start="2021-01-01T12")
+    scenario = read_scenario(
+        path, path, box=PAPER_BOX, resolution=0.1, start="2021-01-03T12", background_start="2021-01-01T12"
+    )
     start = np.datetime64("2021-01-03T12", "s")
     sea = scenario.sea
-    np.testing.assert_allclose(scenario.background[:, sea],
-                               expected(scenario, start, lag_h=48.0, background=True)[:, sea], atol=1e-9)
+    np.testing.assert_allclose(
+        scenario.background[:, sea], expected(scenario, start, lag_h=48.0, background=True)[:, sea], atol=1e-9
+    )
 
 
 # ---------------------------------------------------------------------------------------------- round trip
 
 
-def make_scenario(truth_times_h: np.ndarray | None = None, background_times_h: np.ndarray | None = None,
-                  seed: int | None = 7) -> Scenario:
+def make_scenario(
+    truth_times_h: np.ndarray | None = None,
+    background_times_h: np.ndarray | None = None,
+    seed: int | None = 7,
+) -> Scenario:
     rng = np.random.default_rng(3)
     grid = Grid.from_box(124.0, 129.0, 16.0, 21.0, 0.1)
     t_h = 6.0 * np.arange(21) if truth_times_h is None else truth_times_h
@@ -426,8 +519,10 @@ def small(values: np.ndarray | None = None, **attrs) -> xr.Dataset:
     if values is None:
         lon2, lat2 = np.meshgrid(lon, lat)
         values = field3(times, lon2, lat2)
-    return xr.Dataset({"sst": (("time", "lat", "lon"), values, {"units": "degC", **attrs})},
-                      coords={"time": times, "lat": lat, "lon": lon})
+    return xr.Dataset(
+        {"sst": (("time", "lat", "lon"), values, {"units": "degC", **attrs})},
+        coords={"time": times, "lat": lat, "lon": lon},
+    )
 
 
 def test_no_sst_variable_lists_the_aliases_tried() -> None:
@@ -463,7 +558,9 @@ def test_duplicate_times() -> None:
 
 
 def test_too_short_time_axis() -> None:
-    with pytest.raises(ValueError, match=r"time axis of 'sst' covers .* needs 2021-01-04T00:00:00\.\.2021-01-09"):
+    with pytest.raises(
+        ValueError, match=r"time axis of 'sst' covers .* needs 2021-01-04T00:00:00\.\.2021-01-09"
+    ):
         read_scenario(small(), small(), start="2021-01-04")
 
 
@@ -475,19 +572,31 @@ def test_single_time_is_too_short() -> None:
 
 def test_box_outside_the_data() -> None:
     with pytest.raises(ValueError, match="outside the data"):
-        read_scenario(small(), small(), box=(140.0, 145.0, 16.0, 21.0), resolution=0.1, background_start="2021-01-01",
-                      start="2021-01-02")
+        read_scenario(
+            small(),
+            small(),
+            box=(140.0, 145.0, 16.0, 21.0),
+            resolution=0.1,
+            background_start="2021-01-01",
+            start="2021-01-02",
+        )
 
 
 def test_box_partly_outside_the_data_is_refused() -> None:
     with pytest.raises(ValueError, match="outside the data"):
-        read_scenario(small(), small(), box=(124.0, 130.0, 16.0, 21.0), resolution=0.1, start="2021-01-02",
-                      background_start="2021-01-01")
+        read_scenario(
+            small(),
+            small(),
+            box=(124.0, 130.0, 16.0, 21.0),
+            resolution=0.1,
+            start="2021-01-02",
+            background_start="2021-01-01",
+        )
 
 
 def test_all_nan_field() -> None:
     ds = small(np.full((7, 50, 50), np.nan))
-    with pytest.raises(ValueError, match="NaN .* in every cell"):
+    with pytest.raises(ValueError, match=r"NaN .* in every cell"):
         read_scenario(ds, small())
 
 
@@ -530,7 +639,7 @@ def test_background_not_covering_the_box(tmp_path: Path) -> None:
 
 
 def test_missing_and_unreadable_files(tmp_path: Path) -> None:
-    with pytest.raises(ValueError, match="truth file .* does not exist"):
+    with pytest.raises(ValueError, match=r"truth file .* does not exist"):
         read_scenario(tmp_path / "nope.nc", small())
     junk = tmp_path / "junk.nc"
     junk.write_text("not netCDF")
@@ -543,17 +652,26 @@ def test_no_time_dimension_and_no_coordinates() -> None:
     ds["sst"] = ds["sst"].expand_dims(band=[0])
     with pytest.raises(ValueError, match="no time dimension"):
         read_scenario(ds, small())
-    bare = xr.Dataset({"sst": (("time", "y", "x"), np.full((3, 4, 4), 25.0), {"units": "degC"})},
-                      coords={"time": daily(3)})
+    bare = xr.Dataset(
+        {"sst": (("time", "y", "x"), np.full((3, 4, 4), 25.0), {"units": "degC"})}, coords={"time": daily(3)}
+    )
     with pytest.raises(ValueError, match="no longitude found"):
         read_scenario(bare, small())
 
 
 def test_levels_without_coordinate_values() -> None:
     ds = small()
-    ds = xr.Dataset({"sst": (("time", "depth", "lat", "lon"), np.stack([ds["sst"].values] * 2, axis=1),
-                             {"units": "degC"})}, coords={"time": ds.time, "lat": ds.lat, "lon": ds.lon})
-    with pytest.raises(ValueError, match="vertical dimension 'depth'.*no coordinate values"):
+    ds = xr.Dataset(
+        {
+            "sst": (
+                ("time", "depth", "lat", "lon"),
+                np.stack([ds["sst"].values] * 2, axis=1),
+                {"units": "degC"},
+            )
+        },
+        coords={"time": ds.time, "lat": ds.lat, "lon": ds.lon},
+    )
+    with pytest.raises(ValueError, match=r"vertical dimension 'depth'.*no coordinate values"):
         read_scenario(ds, small())
 
 
@@ -602,8 +720,17 @@ def test_read_options_normalise_the_box() -> None:
 
 
 def test_season_inference() -> None:
-    months = {1: "winter", 2: "winter", 3: "spring", 5: "spring", 6: "summer", 8: "summer", 9: "autumn",
-              11: "autumn", 12: "winter"}
+    months = {
+        1: "winter",
+        2: "winter",
+        3: "spring",
+        5: "spring",
+        6: "summer",
+        8: "summer",
+        9: "autumn",
+        11: "autumn",
+        12: "winter",
+    }
     for month, season in months.items():
         assert infer_season(np.datetime64(f"2021-{month:02d}-15")) == season
     assert infer_season(np.datetime64("2021-01-15"), lat=-30.0) == "summer"
@@ -614,8 +741,10 @@ def test_season_from_start_and_override(tmp_path: Path) -> None:
     ds = small()
     ds = ds.assign_coords(time=daily(7, np.datetime64("2021-07-01T00:00:00", "s")))
     assert read_scenario(ds, ds, start="2021-07-02", background_start="2021-07-01").season == "summer"
-    assert read_scenario(ds, ds, start="2021-07-02", background_start="2021-07-01", season="spring").season \
+    assert (
+        read_scenario(ds, ds, start="2021-07-02", background_start="2021-07-01", season="spring").season
         == "spring"
+    )
 
 
 def test_convert_arguments(tmp_path: Path) -> None:

@@ -71,8 +71,21 @@ KELVIN_UNITS: frozenset[str] = frozenset({"k", "kelvin", "kelvins", "degk", "deg
 #: Unit strings read as degrees Celsius.
 CELSIUS_UNITS: frozenset[str] = frozenset(
     {
-        "c", "°c", "celsius", "degc", "deg_c", "deg c", "degree_c", "degrees_c", "degree c", "degrees c",
-        "degree_celsius", "degrees_celsius", "degree celsius", "degrees celsius", "deg celsius",
+        "c",
+        "°c",
+        "celsius",
+        "degc",
+        "deg_c",
+        "deg c",
+        "degree_c",
+        "degrees_c",
+        "degree c",
+        "degrees c",
+        "degree_celsius",
+        "degrees_celsius",
+        "degree celsius",
+        "degrees celsius",
+        "deg celsius",
     }
 )
 KELVIN_OFFSET = 273.15
@@ -82,8 +95,14 @@ SST_RANGE_C = (-5.0, 45.0)
 _TIME_NAMES = ("time", "ocean_time", "time_counter", "valid_time", "t", "mt")
 _VERTICAL_NAMES = ("zlev", "depth", "s_rho", "s_w", "deptht", "lev", "level", "z", "depthu", "depthv")
 _VERTICAL_STANDARD_NAMES = (
-    "depth", "altitude", "height", "ocean_s_coordinate_g1", "ocean_s_coordinate_g2",
-    "ocean_s_coordinate", "ocean_sigma_coordinate", "ocean_double_sigma_coordinate",
+    "depth",
+    "altitude",
+    "height",
+    "ocean_s_coordinate_g1",
+    "ocean_s_coordinate_g2",
+    "ocean_s_coordinate",
+    "ocean_sigma_coordinate",
+    "ocean_double_sigma_coordinate",
 )
 _LON_NAMES = ("lon", "longitude", "nav_lon", "lon_rho", "glamt", "nav_lon_grid_t")
 _LAT_NAMES = ("lat", "latitude", "nav_lat", "lat_rho", "gphit", "nav_lat_grid_t")
@@ -149,7 +168,9 @@ class ReadOptions:
         if self.resolution is not None:
             resolution = float(self.resolution)
             if not np.isfinite(resolution) or not 0 < resolution <= 10:
-                raise ValueError(f"resolution must be a cell size in (0, 10] degrees or None, got {self.resolution}")
+                raise ValueError(
+                    f"resolution must be a cell size in (0, 10] degrees or None, got {self.resolution}"
+                )
             object.__setattr__(self, "resolution", resolution)
         for name in ("start", "background_start"):
             object.__setattr__(self, name, _parse_time(name, getattr(self, name)))
@@ -179,7 +200,9 @@ def _check_box(box: Any) -> Box:
         raise ValueError(f"box must be 4 finite numbers (lon_min, lon_max, lat_min, lat_max), got {box!r}")
     lon_min, lon_max, lat_min, lat_max = values
     if not lon_min < lon_max <= lon_min + 360:
-        raise ValueError(f"box must have lon_min < lon_max <= lon_min + 360 degrees, got {lon_min}, {lon_max}")
+        raise ValueError(
+            f"box must have lon_min < lon_max <= lon_min + 360 degrees, got {lon_min}, {lon_max}"
+        )
     if not -90 <= lat_min < lat_max <= 90:
         raise ValueError(f"box must have -90 <= lat_min < lat_max <= 90 degrees, got {lat_min}, {lat_max}")
     if not -180 <= lon_min <= 360:
@@ -202,8 +225,9 @@ def _parse_time(name: str, value: Any) -> np.datetime64 | None:
     try:
         parsed = np.datetime64(value, "s")
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be an ISO time such as '2021-01-15T00:00' or a datetime64, got {value!r}") \
-            from exc
+        raise ValueError(
+            f"{name} must be an ISO time such as '2021-01-15T00:00' or a datetime64, got {value!r}"
+        ) from exc
     if np.isnat(parsed):
         raise ValueError(f"{name} must be a valid time, got {value!r}")
     return parsed
@@ -296,14 +320,23 @@ def read_scenario(
         if background is None:
             if not _is_scenario_file(truth_ds):
                 raise ValueError(
-                    f"background is required for {truth_label}: pass the forecast as background=, or the same "
-                    "product with background_start earlier than start (a time-lagged twin); only files written "
+                    f"background is required for {truth_label}: pass the forecast as background=, or the "
+                    "same "
+                    "product with background_start earlier than start (a time-lagged twin); only files "
+                    "written "
                     "by write_scenario hold their own background"
                 )
             return _read(options, barrier, truth_ds, truth_label, truth_ds, truth_label, same_source=True)
         with _opened(background, "background") as (bg_ds, bg_label):
-            return _read(options, barrier, truth_ds, truth_label, bg_ds, bg_label,
-                         same_source=_same_source(truth, background))
+            return _read(
+                options,
+                barrier,
+                truth_ds,
+                truth_label,
+                bg_ds,
+                bg_label,
+                same_source=_same_source(truth, background),
+            )
 
 
 def write_scenario(scenario: Scenario, path: str | Path, *, start: str | np.datetime64 | None = None) -> Path:
@@ -357,7 +390,9 @@ def convert(in_paths: Sequence[str | Path], out_path: str | Path, **options: Any
         :func:`write_scenario`; no output file is created on error
     """
     if isinstance(in_paths, str | Path) or not 1 <= len(in_paths) <= 2:
-        raise ValueError(f"in_paths must be a list of 1 or 2 paths ([truth] or [truth, background]), got {in_paths!r}")
+        raise ValueError(
+            f"in_paths must be a list of 1 or 2 paths ([truth] or [truth, background]), got {in_paths!r}"
+        )
     paths = [Path(p) for p in in_paths]
     scenario = read_scenario(paths[0], paths[1] if len(paths) == 2 else None, **options)
     origin = options.get("start")
@@ -382,7 +417,9 @@ class _opened:
         if isinstance(self.source, xr.Dataset):
             return self.source, f"{self.role} Dataset"
         if not isinstance(self.source, str | Path):
-            raise ValueError(f"{self.role} must be a path or an xarray.Dataset, got {type(self.source).__name__}")
+            raise ValueError(
+                f"{self.role} must be a path or an xarray.Dataset, got {type(self.source).__name__}"
+            )
         path = Path(self.source)
         label = f"{self.role} file {str(path)!r}"
         if not path.is_file():
@@ -437,7 +474,9 @@ class _Source:
 def _find_variable(ds: xr.Dataset, name: str | None, label: str) -> str:
     if name is not None:
         if name not in ds.data_vars:
-            raise ValueError(f"{label} has no variable {name!r}; its data variables are {sorted(map(str, ds.data_vars))}")
+            raise ValueError(
+                f"{label} has no variable {name!r}; its data variables are {sorted(map(str, ds.data_vars))}"
+            )
         return name
     for alias in SST_ALIASES:
         if alias in ds.data_vars:
@@ -465,7 +504,8 @@ def _time_axis(ds: xr.Dataset, name: str, label: str) -> tuple[np.ndarray, str]:
                 raise ValueError(f"{label}: time dimension {dim!r} of {name!r} has no coordinate variable")
             return _decode_times(coord.values, f"{label}: time coordinate {dim!r}"), str(dim)
     raise ValueError(
-        f"{label}: variable {name!r} has no time dimension (dims {list(map(str, da.dims))}); allowed: a dimension "
+        f"{label}: variable {name!r} has no time dimension (dims {list(map(str, da.dims))}); allowed: a "
+        "dimension "
         f"with a CF time coordinate, such as {list(_TIME_NAMES)}"
     )
 
@@ -517,7 +557,11 @@ def _is_vertical(ds: xr.Dataset, dim: str) -> bool:
     if dim not in ds.variables:
         return False
     attrs = ds[dim].attrs
-    return attrs.get("axis") == "Z" or "positive" in attrs or attrs.get("standard_name") in _VERTICAL_STANDARD_NAMES
+    return (
+        attrs.get("axis") == "Z"
+        or "positive" in attrs
+        or attrs.get("standard_name") in _VERTICAL_STANDARD_NAMES
+    )
 
 
 def _surface(ds: xr.Dataset, da: xr.DataArray, dim: str, label: str, name: str) -> tuple[xr.DataArray, str]:
@@ -557,7 +601,8 @@ def _locate(ds: xr.Dataset, name: str, label: str) -> _Source:
             rest.remove(dim)
     if len(rest) != 2:
         raise ValueError(
-            f"{label}: variable {name!r} must have a time, an optional vertical and two horizontal dimensions; "
+            f"{label}: variable {name!r} must have a time, an optional vertical and two horizontal "
+            "dimensions; "
             f"got dims {list(map(str, ds[name].dims))}"
         )
     lon_var = _find_coordinate(ds, rest, _LON_NAMES, _LON_UNITS, "longitude", label, name)
@@ -573,16 +618,23 @@ def _locate(ds: xr.Dataset, name: str, label: str) -> _Source:
         lat = lat_var.transpose(ydim, xdim).values
     else:
         raise ValueError(
-            f"{label}: longitude {lon_var.name!r} and latitude {lat_var.name!r} of {name!r} must both be 1-D or both 2-D"
+            f"{label}: longitude {lon_var.name!r} and latitude {lat_var.name!r} of {name!r} must both be 1-D "
+            "or both 2-D"
         )
     data = da.transpose(tdim, ydim, xdim)
-    return _Source(label, name, data, times, np.asarray(lon, np.float64), np.asarray(lat, np.float64), kelvin,
-                   level_note)
+    return _Source(
+        label, name, data, times, np.asarray(lon, np.float64), np.asarray(lat, np.float64), kelvin, level_note
+    )
 
 
 def _find_coordinate(
-    ds: xr.Dataset, dims: list[str], names: tuple[str, ...], units: frozenset[str], standard_name: str,
-    label: str, var: str,
+    ds: xr.Dataset,
+    dims: list[str],
+    names: tuple[str, ...],
+    units: frozenset[str],
+    standard_name: str,
+    label: str,
+    var: str,
 ) -> xr.DataArray:
     candidates = []
     for key, candidate in ds.variables.items():
@@ -597,7 +649,8 @@ def _find_coordinate(
             candidates.append((rank, str(key)))
     if not candidates:
         raise ValueError(
-            f"{label}: no {standard_name} found for {var!r} over dims {dims}; allowed: a variable named one of "
+            f"{label}: no {standard_name} found for {var!r} over dims {dims}; allowed: a variable named one "
+            "of "
             f"{list(names)} or with standard_name {standard_name!r}"
         )
     return ds[min(candidates)[1]]
@@ -608,7 +661,7 @@ def _find_coordinate(
 
 
 def _wrap_lon(lon: np.ndarray, centre: float) -> np.ndarray:
-    """Longitudes into [centre - 180, centre + 180); values already there are returned untouched (bit for bit)."""
+    """Longitudes into [centre - 180, centre + 180); values already there are kept bit for bit."""
     inside = (lon >= centre - 180) & (lon < centre + 180)
     return np.where(inside, lon, (lon - centre + 180) % 360 - 180 + centre)
 
@@ -645,8 +698,10 @@ def _native(src: _Source, box: Box | None) -> _Native:
         if steps.max() > 2.5 * np.median(steps):
             k = int(np.argmax(steps))
             raise ValueError(
-                f"{src.label}: {axis} of {src.name!r} jumps from {values[k]:g} to {values[k + 1]:g}; the data "
-                "cross the antimeridian or have a gap: pass a box that lies inside the data on one side of 180"
+                f"{src.label}: {axis} of {src.name!r} jumps from {values[k]:g} to {values[k + 1]:g}; the "
+                "data "
+                "cross the antimeridian or have a gap: pass a box that lies inside the data on one side of "
+                "180"
             )
     return _Native(False, lon, lat, x_order, y_order)
 
@@ -654,10 +709,12 @@ def _native(src: _Source, box: Box | None) -> _Native:
 def _native_resolution(native: _Native) -> float:
     if not native.curvilinear:
         return float(np.median(np.concatenate([np.diff(native.lon), np.diff(native.lat)])))
-    steps = np.concatenate([
-        np.hypot(np.diff(native.lon, axis=1), np.diff(native.lat, axis=1)).ravel(),
-        np.hypot(np.diff(native.lon, axis=0), np.diff(native.lat, axis=0)).ravel(),
-    ])
+    steps = np.concatenate(
+        [
+            np.hypot(np.diff(native.lon, axis=1), np.diff(native.lat, axis=1)).ravel(),
+            np.hypot(np.diff(native.lon, axis=0), np.diff(native.lat, axis=0)).ravel(),
+        ]
+    )
     steps = steps[np.isfinite(steps) & (steps > 0)]
     if steps.size == 0:
         raise ValueError("the curvilinear source grid has no two distinct neighbouring cell centres")
@@ -683,12 +740,17 @@ def _target_grid(native: _Native, opts: ReadOptions, label: str) -> tuple[Grid, 
         raise ValueError(f"box {box} at resolution {resolution:g} degrees gives no grid ({exc})") from exc
     lon_min, lon_max, lat_min, lat_max = _extent(native)
     tol = 1e-9 * max(1.0, resolution)
-    if (grid.lon[0] < lon_min - tol or grid.lon[-1] > lon_max + tol or grid.lat[0] < lat_min - tol
-            or grid.lat[-1] > lat_max + tol):
+    if (
+        grid.lon[0] < lon_min - tol
+        or grid.lon[-1] > lon_max + tol
+        or grid.lat[0] < lat_min - tol
+        or grid.lat[-1] > lat_max + tol
+    ):
         raise ValueError(
             f"box {tuple(round(b, 6) for b in box)} lies (partly) outside the data of {label}: at resolution "
             f"{resolution:g} its cell centres span lon {grid.lon[0]:g}..{grid.lon[-1]:g}, lat "
-            f"{grid.lat[0]:g}..{grid.lat[-1]:g}, but the source's cell centres span lon {lon_min:g}..{lon_max:g}, "
+            f"{grid.lat[0]:g}..{grid.lat[-1]:g}, but the source's cell centres span lon "
+            f"{lon_min:g}..{lon_max:g}, "
             f"lat {lat_min:g}..{lat_max:g} (no extrapolation); allowed: a box inside the data"
         )
     kind = "curvilinear, linear on the source mesh triangles" if native.curvilinear else "bilinear"
@@ -741,8 +803,10 @@ class _Regridder:
         native, grid = self.native, self.grid
         margin = 3 * _native_resolution(native)
         near = (
-            (native.lon >= grid.lon[0] - margin) & (native.lon <= grid.lon[-1] + margin)
-            & (native.lat >= grid.lat[0] - margin) & (native.lat <= grid.lat[-1] + margin)
+            (native.lon >= grid.lon[0] - margin)
+            & (native.lon <= grid.lon[-1] + margin)
+            & (native.lat >= grid.lat[0] - margin)
+            & (native.lat <= grid.lat[-1] + margin)
         )
         if near.sum() < 3:
             raise ValueError(f"{self.label}: fewer than 3 source cell centres lie near the box: no overlap")
@@ -773,14 +837,22 @@ class _Regridder:
         c00 = np.where(quad_ok, qj * ncol + qi, 0)
         c01, c10 = c00 + 1, c00 + ncol
         c11 = c10 + 1
-        tris = np.concatenate([np.stack([c00, c01, c11], axis=-1), np.stack([c00, c11, c10], axis=-1)], axis=1)
+        tris = np.concatenate(
+            [np.stack([c00, c01, c11], axis=-1), np.stack([c00, c11, c10], axis=-1)], axis=1
+        )
         tri_ok = np.concatenate([quad_ok, quad_ok], axis=1) & np.all(finite[tris], axis=-1)
         px, py = lon[tris], lat[tris]  # (m, candidates, 3)
         x, y = target[:, 0, None], target[:, 1, None]
-        det = (px[..., 1] - px[..., 0]) * (py[..., 2] - py[..., 0]) - (px[..., 2] - px[..., 0]) * (py[..., 1] - py[..., 0])
+        det = (px[..., 1] - px[..., 0]) * (py[..., 2] - py[..., 0]) - (px[..., 2] - px[..., 0]) * (
+            py[..., 1] - py[..., 0]
+        )
         with np.errstate(divide="ignore", invalid="ignore"):
-            l1 = ((x - px[..., 0]) * (py[..., 2] - py[..., 0]) - (px[..., 2] - px[..., 0]) * (y - py[..., 0])) / det
-            l2 = ((px[..., 1] - px[..., 0]) * (y - py[..., 0]) - (x - px[..., 0]) * (py[..., 1] - py[..., 0])) / det
+            l1 = (
+                (x - px[..., 0]) * (py[..., 2] - py[..., 0]) - (px[..., 2] - px[..., 0]) * (y - py[..., 0])
+            ) / det
+            l2 = (
+                (px[..., 1] - px[..., 0]) * (y - py[..., 0]) - (x - px[..., 0]) * (py[..., 1] - py[..., 0])
+            ) / det
         bary = np.stack([1 - l1 - l2, l1, l2], axis=-1)
         hit = tri_ok & (det != 0) & np.all(bary >= -_SNAP, axis=-1)
         first = np.argmax(hit, axis=1)
@@ -812,14 +884,18 @@ class _Regridder:
 # time resampling and assembly
 
 
-def _resample(src: _Source, regrid: _Regridder, origin: np.datetime64, offsets_h: np.ndarray, what: str) -> np.ndarray:
+def _resample(
+    src: _Source, regrid: _Regridder, origin: np.datetime64, offsets_h: np.ndarray, what: str
+) -> np.ndarray:
     """Frames of a source at ``origin + offsets_h`` hours, linear in time, on the target grid (nt, ny, nx)."""
     hours = np.asarray((src.times - origin) / _HOUR, dtype=np.float64)
     if src.times.size < 2 or offsets_h[0] < hours[0] - _SNAP or offsets_h[-1] > hours[-1] + _SNAP:
         ends = origin + np.round(offsets_h[[0, -1]] * 3600).astype("timedelta64[s]")
         raise ValueError(
-            f"{src.label}: time axis of {src.name!r} covers {src.times[0]}..{src.times[-1]} ({src.times.size} "
-            f"times) but the {what} needs {ends[0]}..{ends[1]} ({offsets_h.size} frames); allowed: a start and "
+            f"{src.label}: time axis of {src.name!r} covers {src.times[0]}..{src.times[-1]} "
+            f"({src.times.size} "
+            f"times) but the {what} needs {ends[0]}..{ends[1]} ({offsets_h.size} frames); allowed: a start "
+            "and "
             "frame count whose window lies inside the data"
         )
     left, weight = _axis_weights(hours, offsets_h)
@@ -831,23 +907,32 @@ def _resample(src: _Source, regrid: _Regridder, origin: np.datetime64, offsets_h
     finite = block[np.isfinite(block)]
     if finite.size and (finite.min() < SST_RANGE_C[0] or finite.max() > SST_RANGE_C[1]):
         raise ValueError(
-            f"{src.label}: {src.name!r} spans {finite.min():.2f}..{finite.max():.2f} degC after unit conversion; "
-            f"allowed: SST in {SST_RANGE_C} degC (is the units attribute {src.data.attrs.get('units')!r} right?)"
+            f"{src.label}: {src.name!r} spans {finite.min():.2f}..{finite.max():.2f} degC after unit "
+            "conversion; "
+            f"allowed: SST in {SST_RANGE_C} degC (is the units attribute {src.data.attrs.get('units')!r} "
+            "right?)"
         )
     fields = regrid(block)
     position = {int(k): i for i, k in enumerate(needed)}
     # A frame that falls on a source time copies it (weight 0 or 1): the neighbour is not even loaded.
-    ia = np.array([position[int(k)] if w < 1 else position[int(k) + 1] for k, w in zip(left, weight, strict=True)])
-    ib = np.array([position[int(k) + 1] if w > 0 else position[int(k)] for k, w in zip(left, weight, strict=True)])
+    ia = np.array(
+        [position[int(k)] if w < 1 else position[int(k) + 1] for k, w in zip(left, weight, strict=True)]
+    )
+    ib = np.array(
+        [position[int(k) + 1] if w > 0 else position[int(k)] for k, w in zip(left, weight, strict=True)]
+    )
     return _lerp(fields[ia], fields[ib], weight[:, None, None])
 
 
-def _frames(step: float | None, n: int | None, default_step: float, default_n: int,
-            stored: np.ndarray | None) -> np.ndarray:
+def _frames(
+    step: float | None, n: int | None, default_step: float, default_n: int, stored: np.ndarray | None
+) -> np.ndarray:
     """Frame offsets from the window start, hours: a scenario file's own when nothing overrides them."""
     if stored is not None and step is None and n is None:
         return stored
-    return (default_step if step is None else step) * np.arange(default_n if n is None else n, dtype=np.float64)
+    return (default_step if step is None else step) * np.arange(
+        default_n if n is None else n, dtype=np.float64
+    )
 
 
 def _background_name(opts: ReadOptions, ds: xr.Dataset, label: str) -> str:
@@ -860,8 +945,15 @@ def _background_name(opts: ReadOptions, ds: xr.Dataset, label: str) -> str:
     return _find_variable(ds, None, label)
 
 
-def _read(opts: ReadOptions, barrier: np.ndarray | None, truth_ds: xr.Dataset, truth_label: str,
-          bg_ds: xr.Dataset, bg_label: str, same_source: bool) -> Scenario:
+def _read(
+    opts: ReadOptions,
+    barrier: np.ndarray | None,
+    truth_ds: xr.Dataset,
+    truth_label: str,
+    bg_ds: xr.Dataset,
+    bg_label: str,
+    same_source: bool,
+) -> Scenario:
     truth_file, bg_file = _is_scenario_file(truth_ds), _is_scenario_file(bg_ds)
     truth_name = _find_variable(truth_ds, opts.variable or ("truth" if truth_file else None), truth_label)
     bg_name = _background_name(opts, bg_ds, bg_label)
@@ -882,14 +974,25 @@ def _read(opts: ReadOptions, barrier: np.ndarray | None, truth_ds: xr.Dataset, t
             "truth; allowed: background_start earlier than start (a time-lagged twin) or a forecast file"
         )
     own = truth_file and opts.start is None
-    truth_offsets = _frames(opts.truth_step_h, opts.n_truth_frames, TRUTH_STEP_H, TRUTH_FRAMES,
-                            _hours_since(truth_src.times, start) if own else None)
+    truth_offsets = _frames(
+        opts.truth_step_h,
+        opts.n_truth_frames,
+        TRUTH_STEP_H,
+        TRUTH_FRAMES,
+        _hours_since(truth_src.times, start) if own else None,
+    )
     bg_own = own and bg_file and opts.background_start is None
-    bg_offsets = _frames(opts.background_step_h, opts.n_background_frames, FORECAST_STEP_H, FORECAST_FRAMES,
-                         _hours_since(bg_src.times, start) if bg_own else None)
+    bg_offsets = _frames(
+        opts.background_step_h,
+        opts.n_background_frames,
+        FORECAST_STEP_H,
+        FORECAST_FRAMES,
+        _hours_since(bg_src.times, start) if bg_own else None,
+    )
     if not (np.isclose(truth_offsets[0], bg_offsets[0]) and np.isclose(truth_offsets[-1], bg_offsets[-1])):
         raise ValueError(
-            f"truth frames cover {truth_offsets[0]:g}..{truth_offsets[-1]:g} h of the window but background frames "
+            f"truth frames cover {truth_offsets[0]:g}..{truth_offsets[-1]:g} h of the window but background "
+            "frames "
             f"{bg_offsets[0]:g}..{bg_offsets[-1]:g} h; allowed: (n_truth_frames - 1) * truth_step_h == "
             "(n_background_frames - 1) * background_step_h"
         )
@@ -900,24 +1003,31 @@ def _read(opts: ReadOptions, barrier: np.ndarray | None, truth_ds: xr.Dataset, t
     truth = _resample(truth_src, truth_regrid, start, truth_offsets, "truth window")
     bg_native = _native(bg_src, opts.box if opts.box is not None else _grid_box(grid))
     # A lagged background is read at background_start + offset and stands for start + offset.
-    background = _resample(bg_src, _regridder_onto(bg_native, grid, bg_label), bg_origin, bg_offsets,
-                           "background window")
+    background = _resample(
+        bg_src, _regridder_onto(bg_native, grid, bg_label), bg_origin, bg_offsets, "background window"
+    )
 
     truth_sea = np.all(np.isfinite(truth), axis=0)
     if not truth_sea.any():
         raise ValueError(
-            f"{truth_label}: {truth_name!r} is NaN (land or _FillValue) in every cell of the window on the target "
+            f"{truth_label}: {truth_name!r} is NaN (land or _FillValue) in every cell of the window on the "
+            "target "
             "grid; allowed: a box with sea cells that are valid in every frame"
         )
     sea = truth_sea & np.all(np.isfinite(background), axis=0)
     if not sea.any():
-        raise ValueError(f"{bg_label}: {bg_name!r} is NaN on every sea cell of the truth; no cell can be scored")
+        raise ValueError(
+            f"{bg_label}: {bg_name!r} is NaN on every sea cell of the truth; no cell can be scored"
+        )
     if truth_file and "sea" in truth_ds.variables:
         sea &= ~_stored_mask(truth_ds, "sea", truth_regrid, blocked_value=0)
     blocked = _barrier(barrier, grid, truth_label)
     if blocked is None:
-        blocked = (_stored_mask(truth_ds, "barrier", truth_regrid, blocked_value=1)
-                   if truth_file and "barrier" in truth_ds.variables else np.zeros(grid.shape, dtype=bool))
+        blocked = (
+            _stored_mask(truth_ds, "barrier", truth_regrid, blocked_value=1)
+            if truth_file and "barrier" in truth_ds.variables
+            else np.zeros(grid.shape, dtype=bool)
+        )
 
     if opts.season is not None:
         season = opts.season
@@ -931,7 +1041,8 @@ def _read(opts: ReadOptions, barrier: np.ndarray | None, truth_ds: xr.Dataset, t
     else:
         seed = None
         provenance = (
-            f"read_scenario: truth {truth_label} variable {truth_name!r} ({truth_src.level_note}); background "
+            f"read_scenario: truth {truth_label} variable {truth_name!r} ({truth_src.level_note}); "
+            "background "
             f"{bg_label} variable {bg_name!r} ({bg_src.level_note}) from {bg_origin}; window start {start}; "
             f"grid {grid.shape[0]}x{grid.shape[1]} lon {grid.lon[0]:g}..{grid.lon[-1]:g} lat "
             f"{grid.lat[0]:g}..{grid.lat[-1]:g} ({grid_note}); frames linear in time"
@@ -961,10 +1072,15 @@ def _grid_box(grid: Grid) -> Box:
 def _regridder_onto(native: _Native, grid: Grid, label: str) -> _Regridder:
     lon_min, lon_max, lat_min, lat_max = _extent(native)
     tol = 1e-9 * max(1.0, grid.dlon)
-    if (grid.lon[0] < lon_min - tol or grid.lon[-1] > lon_max + tol or grid.lat[0] < lat_min - tol
-            or grid.lat[-1] > lat_max + tol):
+    if (
+        grid.lon[0] < lon_min - tol
+        or grid.lon[-1] > lon_max + tol
+        or grid.lat[0] < lat_min - tol
+        or grid.lat[-1] > lat_max + tol
+    ):
         raise ValueError(
-            f"{label} does not cover the truth's grid (cell centres lon {grid.lon[0]:g}..{grid.lon[-1]:g}, lat "
+            f"{label} does not cover the truth's grid (cell centres lon {grid.lon[0]:g}..{grid.lon[-1]:g}, "
+            "lat "
             f"{grid.lat[0]:g}..{grid.lat[-1]:g}); its cell centres span lon {lon_min:g}..{lon_max:g}, lat "
             f"{lat_min:g}..{lat_max:g}; allowed: a background that covers the box"
         )
@@ -979,7 +1095,9 @@ def _stored_mask(ds: xr.Dataset, name: str, regrid: _Regridder, blocked_value: i
     """
     var = ds[name]
     if var.ndim != 2:
-        raise ValueError(f"scenario file variable {name!r} must be a 2-D (lat, lon) mask, got dims {var.dims}")
+        raise ValueError(
+            f"scenario file variable {name!r} must be a 2-D (lat, lon) mask, got dims {var.dims}"
+        )
     values = var.transpose("lat", "lon").values[np.ix_(regrid.y_file, regrid.x_file)]
     field = np.where(values == blocked_value, np.nan, 0.0)[None]
     return np.isnan(regrid(field)[0])
@@ -990,9 +1108,13 @@ def _barrier(barrier: np.ndarray | None, grid: Grid, label: str) -> np.ndarray |
         return None
     mask = np.asarray(barrier)
     if mask.dtype != bool:
-        raise ValueError(f"barrier must be a boolean array (True = a vessel may not enter), got dtype {mask.dtype}")
+        raise ValueError(
+            f"barrier must be a boolean array (True = a vessel may not enter), got dtype {mask.dtype}"
+        )
     if mask.shape != grid.shape:
-        raise ValueError(f"barrier must have the target grid's shape {grid.shape} (from {label}), got {mask.shape}")
+        raise ValueError(
+            f"barrier must have the target grid's shape {grid.shape} (from {label}), got {mask.shape}"
+        )
     return mask
 
 
@@ -1002,8 +1124,13 @@ def _barrier(barrier: np.ndarray | None, grid: Grid, label: str) -> np.ndarray |
 
 def _time_attrs(origin: np.datetime64, long_name: str) -> dict[str, str]:
     stamp = str(origin).replace("T", " ")
-    return {"standard_name": "time", "long_name": long_name, "units": f"hours since {stamp}",
-            "calendar": "proleptic_gregorian", "axis": "T"}
+    return {
+        "standard_name": "time",
+        "long_name": long_name,
+        "units": f"hours since {stamp}",
+        "calendar": "proleptic_gregorian",
+        "axis": "T",
+    }
 
 
 def _scenario_dataset(scenario: Scenario, origin: np.datetime64) -> xr.Dataset:
@@ -1011,24 +1138,53 @@ def _scenario_dataset(scenario: Scenario, origin: np.datetime64) -> xr.Dataset:
     flag = {"flag_values": np.array([0, 1], dtype=np.int8), "valid_range": np.array([0, 1], dtype=np.int8)}
     ds = xr.Dataset(
         data_vars={
-            "truth": (("time", "lat", "lon"), scenario.truth,
-                      {**sst, "long_name": "nature run (truth) sea surface temperature"}),
-            "background": (("background_time", "lat", "lon"), scenario.background,
-                           {**sst, "long_name": "background forecast of sea surface temperature"}),
-            "sea": (("lat", "lon"), scenario.sea.astype(np.int8),
-                    {**flag, "long_name": "sea mask (cells scored and sampled)", "flag_meanings": "land sea"}),
-            "barrier": (("lat", "lon"), scenario.barrier.astype(np.int8),
-                        {**flag, "long_name": "cells a vessel may not enter (land, islands, restricted zones)",
-                         "flag_meanings": "open blocked"}),
+            "truth": (
+                ("time", "lat", "lon"),
+                scenario.truth,
+                {**sst, "long_name": "nature run (truth) sea surface temperature"},
+            ),
+            "background": (
+                ("background_time", "lat", "lon"),
+                scenario.background,
+                {**sst, "long_name": "background forecast of sea surface temperature"},
+            ),
+            "sea": (
+                ("lat", "lon"),
+                scenario.sea.astype(np.int8),
+                {**flag, "long_name": "sea mask (cells scored and sampled)", "flag_meanings": "land sea"},
+            ),
+            "barrier": (
+                ("lat", "lon"),
+                scenario.barrier.astype(np.int8),
+                {
+                    **flag,
+                    "long_name": "cells a vessel may not enter (land, islands, restricted zones)",
+                    "flag_meanings": "open blocked",
+                },
+            ),
         },
         coords={
             "time": ("time", scenario.truth_times_h, _time_attrs(origin, "time of the truth frames")),
-            "background_time": ("background_time", scenario.background_times_h,
-                                _time_attrs(origin, "time of the background frames")),
-            "lat": ("lat", scenario.grid.lat, {"standard_name": "latitude", "long_name": "latitude",
-                                               "units": "degrees_north", "axis": "Y"}),
-            "lon": ("lon", scenario.grid.lon, {"standard_name": "longitude", "long_name": "longitude",
-                                               "units": "degrees_east", "axis": "X"}),
+            "background_time": (
+                "background_time",
+                scenario.background_times_h,
+                _time_attrs(origin, "time of the background frames"),
+            ),
+            "lat": (
+                "lat",
+                scenario.grid.lat,
+                {"standard_name": "latitude", "long_name": "latitude", "units": "degrees_north", "axis": "Y"},
+            ),
+            "lon": (
+                "lon",
+                scenario.grid.lon,
+                {
+                    "standard_name": "longitude",
+                    "long_name": "longitude",
+                    "units": "degrees_east",
+                    "axis": "X",
+                },
+            ),
         },
         attrs={
             "Conventions": "CF-1.8",

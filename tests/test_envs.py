@@ -1,4 +1,4 @@
-"""The single-vessel survey env: API checks, eq. (1), (10)-(12) value by value, samples, settings, bad input."""
+"""The single-vessel survey env: API checks, eq. (1) and (10)-(12) value by value, samples, bad input."""
 
 from __future__ import annotations
 
@@ -109,11 +109,11 @@ def test_registration_is_idempotent_and_make_works_after_import():
 
 
 def rollout(env, seed, actions):
-    obs, info = env.reset(seed=seed)
+    obs, _ = env.reset(seed=seed)
     out = [obs]
     rewards = []
     for a in actions:
-        obs, r, term, trunc, info = env.step(a)
+        obs, r, _, _, _ = env.step(a)
         out.append(obs)
         rewards.append(r)
     return np.array(out), np.array(rewards), env.unwrapped.tracks, env.unwrapped.scenario
@@ -568,8 +568,8 @@ def test_wrong_scenarios(scenarios):
 
 def test_bad_reset_option_action_and_render_mode(scenarios):
     env = USVSamplingEnv(scenarios=scenarios)
-    with pytest.raises(ValueError, match="unknown reset option"):
-        env.reset(options={"scenario": 1})
+    with pytest.raises(ValueError, match="scenario_index"):
+        env.reset(options={"scenario_index": "1"})
     with pytest.raises(ValueError, match="pool index"):
         env.reset(options={"scenario_index": 5})
     env.reset(seed=0)

@@ -83,13 +83,11 @@ class SurveyRuntime:
         """Draw a scenario (or take ``options["scenario_index"]``), place the fleet, sample frame 0.
 
         :param rng: the env's ``np_random``
-        :param options: reset options; ``scenario_index`` picks a pool entry
+        :param options: reset options; ``scenario_index`` picks a pool entry, other keys are ignored
         :return: the frame-0 samples, SAMPLE_DTYPE (n,)
         """
+        # Other keys are ignored, as Gymnasium envs do (PettingZoo's API test passes arbitrary ones).
         options = options or {}
-        unknown = sorted(set(options) - set(RESET_OPTIONS))
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}; allowed: {list(RESET_OPTIONS)}")
         if "scenario_index" in options:
             index = options["scenario_index"]
             if isinstance(index, bool) or not isinstance(index, (int, np.integer)):

@@ -1,0 +1,100 @@
+"""The layer rule of DESIGN.md, enforced over every module of the package by walking its imports.
+
+- ``sb3_ocean/ocean/`` and ``sb3_ocean/assimilation/`` import neither torch, gymnasium nor SB3;
+- ``sb3_ocean/envs/`` imports neither torch nor SB3;
+- only ``sb3_ocean/ocean/io.py`` imports xarray or netCDF4.
+
+Imports inside functions count (a lazy import still ties the layer to the library).
+"""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "sb3_ocean"
+SB3 = {"stable_baselines3", "sb3_contrib"}
+RULES: dict[str, set[str]] = {
+    "ocean": {"torch", "gymnasium", "gym"} | SB3,
+    "assimilation": {"torch", "gymnasium", "gym"} | SB3,
+    "envs": {"torch"} | SB3,
+}
+NETCDF = {"xarray", "netCDF4", "netcdf4", "h5netcdf"}
+NETCDF_ALLOWED = {"ocean/io.py"}
+
+
+def imported_roots(source: str) -> set[str]:
+    """Top-level names of every module a source file imports (absolute imports only)."""
+    roots = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            roots.update(alias.name.split(".")[0] for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            roots.add(node.module.split(".")[0])
+        elif (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, (ast.Name, ast.Attribute))
+            and getattr(node.func, "id", getattr(node.func, "attr", "")) in ("import_module", "__import__")
+            and node.args
+            and isinstance(node.args[0], ast.Constant)
+            and isinstance(node.args[0].value, str)
+        ):
+            roots.add(node.args[0].value.split(".")[0])
+    return roots
+
+
+def violations(relative: str, source: str) -> list[str]:
+    """Rule breaches of one module, given its path relative to the package root."""
+    found = []
+    roots = imported_roots(source)
+    layer = relative.split("/")[0]
+    for name in sorted(roots & RULES.get(layer, set())):
+        found.append(f"sb3_ocean/{relative} imports {name} (forbidden in sb3_ocean/{layer}/)")
+    if relative not in NETCDF_ALLOWED:
+        for name in sorted(roots & NETCDF):
+            found.append(f"sb3_ocean/{relative} imports {name} (only sb3_ocean/ocean/io.py may)")
+    return found
+
+
+def modules() -> list[Path]:
+    return sorted(PACKAGE.rglob("*.py"))
+
+
+def test_the_checker_catches_breaches():
+    assert violations("ocean/grid.py", "import torch\n") == [
+        "sb3_ocean/ocean/grid.py imports torch (forbidden in sb3_ocean/ocean/)"
+    ]
+    assert violations("envs/survey.py", "def f():\n    from stable_baselines3.common import utils\n")
+    assert violations("assimilation/oi.py", "import gymnasium.spaces as s\n")
+    assert violations("assimilation/oi.py", "import importlib\nimportlib.import_module('torch.nn')\n")
+    assert violations("envs/x.py", "import xarray as xr\n")
+    assert violations("ocean/io.py", "import xarray as xr\nimport netCDF4\n") == []
+    assert violations("envs/fleet.py", "import gymnasium\nimport pettingzoo\nimport numpy\n") == []
+    assert violations("d3qn/d3qn.py", "import torch\nimport stable_baselines3\n") == []
+    # Relative imports stay inside the package and are not library imports.
+    assert violations("ocean/grid.py", "from . import torch\n") == []
+
+
+def test_the_package_has_modules_in_every_layer():
+    layers = {p.relative_to(PACKAGE).parts[0] for p in modules() if len(p.relative_to(PACKAGE).parts) > 1}
+    assert {"ocean", "assimilation", "envs"} <= layers
+
+
+@pytest.mark.parametrize("path", modules(), ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_layer_rule(path):
+    relative = path.relative_to(PACKAGE).as_posix()
+    assert violations(relative, path.read_text(encoding="utf-8")) == []
+
+
+def test_importing_envs_loads_no_torch_or_sb3():
+    code = (
+        "import sys, sb3_ocean.envs, sb3_ocean.ocean.preprocessing, sb3_ocean.ocean.generator;"
+        "bad = sorted(m for m in ('torch', 'stable_baselines3', 'sb3_contrib', 'xarray') if m in sys.modules);"
+        "print(','.join(bad))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""

@@ -1,0 +1,84 @@
+"""Rendering: rgb_array frames from both envs, plot_survey's drawing, bad input."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from sb3_ocean.envs import USVFleetEnv, USVSamplingEnv, plot_survey  # noqa: E402
+from sb3_ocean.envs.config import paper_grid  # noqa: E402
+from sb3_ocean.ocean.samples import empty_samples  # noqa: E402
+from sb3_ocean.ocean.scenario import Scenario  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def scenario() -> Scenario:
+    grid = paper_grid()
+    ny, nx = grid.shape
+    yy, xx = np.mgrid[0:ny, 0:nx]
+    truth = np.stack([25.0 + 0.05 * xx + 0.02 * yy + 0.01 * t for t in range(21)])
+    sea = np.ones((ny, nx), dtype=bool)
+    return Scenario(grid=grid, truth=truth, background=truth[::2] + 0.1, sea=sea, barrier=~sea)
+
+
+def test_rgb_array_frames_change_as_the_vessel_moves(scenario):
+    env = USVSamplingEnv(scenarios=[scenario], barrier_map="paper", render_mode="rgb_array")
+    env.reset(seed=0)
+    first = env.render()
+    assert first.ndim == 3 and first.shape[2] == 3 and first.dtype == np.uint8
+    assert first.std() > 10  # a field, not a blank canvas
+    for _ in range(5):
+        env.step(3)
+    later = env.render()
+    assert later.shape == first.shape and not np.array_equal(first, later)
+    env.close()
+
+
+def test_fleet_rgb_array(scenario):
+    env = USVFleetEnv(scenarios=[scenario], setting="five_barrier", render_mode="rgb_array")
+    env.reset(seed=0)
+    env.step({a: 3 for a in env.agents})
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.shape[2] == 3
+
+
+def test_render_without_mode_warns_and_returns_none(scenario):
+    env = USVSamplingEnv(scenarios=[scenario])
+    env.reset(seed=0)
+    with pytest.warns(UserWarning, match="render_mode"):
+        assert env.render() is None
+
+
+def test_plot_survey_draws_field_barriers_and_one_track_per_vessel(scenario):
+    env = USVFleetEnv(scenarios=[scenario], setting="dual_barrier")
+    env.reset(seed=0)
+    for _ in range(20):
+        env.step({a: 3 for a in env.agents})
+    fig, ax = plt.subplots()
+    out = plot_survey(scenario, env.tracks, ax, barrier=env.survey.data.blocked)
+    assert out is ax
+    assert len(ax.images) == 1
+    np.testing.assert_array_equal(ax.images[0].get_array(), scenario.truth[20])
+    # Three lines per vessel: the track, its sample dots, its end marker.
+    assert len(ax.lines) == 6
+    np.testing.assert_allclose(ax.lines[0].get_xdata(), env.tracks["lon"][env.tracks["vessel"] == 0])
+    assert len(ax.collections) >= 1  # the hatched barrier contour
+    assert ax.get_title() == "winter, truth frame 20"
+    plt.close(fig)
+
+
+def test_plot_survey_without_samples_and_bad_input(scenario):
+    ax = plot_survey(scenario, empty_samples(0), colorbar=False)
+    assert ax.get_title() == "winter, truth frame 0"
+    with pytest.raises(ValueError, match="field"):
+        plot_survey(scenario, empty_samples(0), field="analysis")
+    with pytest.raises(ValueError, match="frame"):
+        plot_survey(scenario, empty_samples(0), frame=21)
+    with pytest.raises(ValueError, match="barrier"):
+        plot_survey(scenario, empty_samples(0), barrier=np.zeros((3, 3), dtype=bool))
+    plt.close("all")

@@ -321,10 +321,8 @@ def read_scenario(
             if not _is_scenario_file(truth_ds):
                 raise ValueError(
                     f"background is required for {truth_label}: pass the forecast as background=, or the "
-                    "same "
-                    "product with background_start earlier than start (a time-lagged twin); only files "
-                    "written "
-                    "by write_scenario hold their own background"
+                    "same product with background_start earlier than start (a time-lagged twin); only "
+                    "files written by write_scenario hold their own background"
                 )
             return _read(options, barrier, truth_ds, truth_label, truth_ds, truth_label, same_source=True)
         with _opened(background, "background") as (bg_ds, bg_label):
@@ -505,8 +503,7 @@ def _time_axis(ds: xr.Dataset, name: str, label: str) -> tuple[np.ndarray, str]:
             return _decode_times(coord.values, f"{label}: time coordinate {dim!r}"), str(dim)
     raise ValueError(
         f"{label}: variable {name!r} has no time dimension (dims {list(map(str, da.dims))}); allowed: a "
-        "dimension "
-        f"with a CF time coordinate, such as {list(_TIME_NAMES)}"
+        f"dimension with a CF time coordinate, such as {list(_TIME_NAMES)}"
     )
 
 
@@ -602,8 +599,7 @@ def _locate(ds: xr.Dataset, name: str, label: str) -> _Source:
     if len(rest) != 2:
         raise ValueError(
             f"{label}: variable {name!r} must have a time, an optional vertical and two horizontal "
-            "dimensions; "
-            f"got dims {list(map(str, ds[name].dims))}"
+            f"dimensions; got dims {list(map(str, ds[name].dims))}"
         )
     lon_var = _find_coordinate(ds, rest, _LON_NAMES, _LON_UNITS, "longitude", label, name)
     lat_var = _find_coordinate(ds, rest, _LAT_NAMES, _LAT_UNITS, "latitude", label, name)
@@ -618,8 +614,8 @@ def _locate(ds: xr.Dataset, name: str, label: str) -> _Source:
         lat = lat_var.transpose(ydim, xdim).values
     else:
         raise ValueError(
-            f"{label}: longitude {lon_var.name!r} and latitude {lat_var.name!r} of {name!r} must both be 1-D "
-            "or both 2-D"
+            f"{label}: longitude {lon_var.name!r} and latitude {lat_var.name!r} of {name!r} must both be "
+            "1-D or both 2-D"
         )
     data = da.transpose(tdim, ydim, xdim)
     return _Source(
@@ -650,8 +646,7 @@ def _find_coordinate(
     if not candidates:
         raise ValueError(
             f"{label}: no {standard_name} found for {var!r} over dims {dims}; allowed: a variable named one "
-            "of "
-            f"{list(names)} or with standard_name {standard_name!r}"
+            f"of {list(names)} or with standard_name {standard_name!r}"
         )
     return ds[min(candidates)[1]]
 
@@ -699,9 +694,8 @@ def _native(src: _Source, box: Box | None) -> _Native:
             k = int(np.argmax(steps))
             raise ValueError(
                 f"{src.label}: {axis} of {src.name!r} jumps from {values[k]:g} to {values[k + 1]:g}; the "
-                "data "
-                "cross the antimeridian or have a gap: pass a box that lies inside the data on one side of "
-                "180"
+                "data cross the antimeridian or have a gap: pass a box that lies inside the data on one "
+                "side of 180"
             )
     return _Native(False, lon, lat, x_order, y_order)
 
@@ -893,10 +887,8 @@ def _resample(
         ends = origin + np.round(offsets_h[[0, -1]] * 3600).astype("timedelta64[s]")
         raise ValueError(
             f"{src.label}: time axis of {src.name!r} covers {src.times[0]}..{src.times[-1]} "
-            f"({src.times.size} "
-            f"times) but the {what} needs {ends[0]}..{ends[1]} ({offsets_h.size} frames); allowed: a start "
-            "and "
-            "frame count whose window lies inside the data"
+            f"({src.times.size} times) but the {what} needs {ends[0]}..{ends[1]} ({offsets_h.size} frames); "
+            "allowed: a start and frame count whose window lies inside the data"
         )
     left, weight = _axis_weights(hours, offsets_h)
     needed = np.unique(np.concatenate([left[weight < 1], left[weight > 0] + 1]))
@@ -908,9 +900,8 @@ def _resample(
     if finite.size and (finite.min() < SST_RANGE_C[0] or finite.max() > SST_RANGE_C[1]):
         raise ValueError(
             f"{src.label}: {src.name!r} spans {finite.min():.2f}..{finite.max():.2f} degC after unit "
-            "conversion; "
-            f"allowed: SST in {SST_RANGE_C} degC (is the units attribute {src.data.attrs.get('units')!r} "
-            "right?)"
+            f"conversion; allowed: SST in {SST_RANGE_C} degC (is the units attribute "
+            f"{src.data.attrs.get('units')!r} right?)"
         )
     fields = regrid(block)
     position = {int(k): i for i, k in enumerate(needed)}
@@ -992,9 +983,8 @@ def _read(
     if not (np.isclose(truth_offsets[0], bg_offsets[0]) and np.isclose(truth_offsets[-1], bg_offsets[-1])):
         raise ValueError(
             f"truth frames cover {truth_offsets[0]:g}..{truth_offsets[-1]:g} h of the window but background "
-            "frames "
-            f"{bg_offsets[0]:g}..{bg_offsets[-1]:g} h; allowed: (n_truth_frames - 1) * truth_step_h == "
-            "(n_background_frames - 1) * background_step_h"
+            f"frames {bg_offsets[0]:g}..{bg_offsets[-1]:g} h; allowed: (n_truth_frames - 1) * truth_step_h "
+            "== (n_background_frames - 1) * background_step_h"
         )
 
     truth_native = _native(truth_src, opts.box)
@@ -1011,8 +1001,7 @@ def _read(
     if not truth_sea.any():
         raise ValueError(
             f"{truth_label}: {truth_name!r} is NaN (land or _FillValue) in every cell of the window on the "
-            "target "
-            "grid; allowed: a box with sea cells that are valid in every frame"
+            "target grid; allowed: a box with sea cells that are valid in every frame"
         )
     sea = truth_sea & np.all(np.isfinite(background), axis=0)
     if not sea.any():
@@ -1042,9 +1031,8 @@ def _read(
         seed = None
         provenance = (
             f"read_scenario: truth {truth_label} variable {truth_name!r} ({truth_src.level_note}); "
-            "background "
-            f"{bg_label} variable {bg_name!r} ({bg_src.level_note}) from {bg_origin}; window start {start}; "
-            f"grid {grid.shape[0]}x{grid.shape[1]} lon {grid.lon[0]:g}..{grid.lon[-1]:g} lat "
+            f"background {bg_label} variable {bg_name!r} ({bg_src.level_note}) from {bg_origin}; window "
+            f"start {start}; grid {grid.shape[0]}x{grid.shape[1]} lon {grid.lon[0]:g}..{grid.lon[-1]:g} lat "
             f"{grid.lat[0]:g}..{grid.lat[-1]:g} ({grid_note}); frames linear in time"
         )
     return Scenario(
@@ -1080,9 +1068,8 @@ def _regridder_onto(native: _Native, grid: Grid, label: str) -> _Regridder:
     ):
         raise ValueError(
             f"{label} does not cover the truth's grid (cell centres lon {grid.lon[0]:g}..{grid.lon[-1]:g}, "
-            "lat "
-            f"{grid.lat[0]:g}..{grid.lat[-1]:g}); its cell centres span lon {lon_min:g}..{lon_max:g}, lat "
-            f"{lat_min:g}..{lat_max:g}; allowed: a background that covers the box"
+            f"lat {grid.lat[0]:g}..{grid.lat[-1]:g}); its cell centres span lon {lon_min:g}..{lon_max:g}, "
+            f"lat {lat_min:g}..{lat_max:g}; allowed: a background that covers the box"
         )
     return _Regridder(native, grid, label)
 

@@ -1,0 +1,73 @@
+"""A memory task as long as a survey episode, which a feed-forward Q-network cannot solve."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+
+class CueMemoryEnv(gym.Env[np.ndarray, np.int64]):
+    """T-maze style recall: a cue shown only at the first step, the answer asked at the last.
+
+    ## Description
+    At step 0 the observation shows a cue, left (-1) or right (+1), drawn uniformly. For the next
+    ``episode_length - 2`` steps the agent walks a corridor that shows no cue; its actions there do not
+    matter. At the last step (step ``episode_length - 1``, the 21st observation by default, as in a
+    21-sample survey) the observation says "junction" and the agent must turn to the side of the cue.
+    A policy of the current observation alone sees the same junction observation after both cues, so it
+    cannot beat 50% correct; a window of ``episode_length`` observations holds the cue.
+
+    ## Action Space
+    ``Discrete(2)``: 0 turn left, 1 turn right (only read at the junction).
+
+    ## Observation Space
+    ``Box(-1, 1, (3,), float32)``:
+
+    | index | meaning                                              |
+    |-------|------------------------------------------------------|
+    | 0     | cue: -1 left, +1 right at step 0; 0 afterwards       |
+    | 1     | corridor progress, step / (episode_length - 1)       |
+    | 2     | 1 at the junction (last step), 0 before              |
+
+    ## Rewards
+    0 in the corridor; at the junction +1 for the cue's side, -1 otherwise.
+
+    ## Episode End
+    Terminates after the answer at step ``episode_length - 1``; ``info["is_success"]`` tells whether it
+    was right.
+
+    ## Arguments
+    :param episode_length: number of steps (observations) per episode, >= 2; 21 as a survey episode
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}
+
+    def __init__(self, episode_length: int = 21) -> None:
+        if not isinstance(episode_length, int) or episode_length < 2:
+            raise ValueError(f"episode_length must be an integer >= 2, got {episode_length!r}")
+        self.episode_length = episode_length
+        self.observation_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+        self.action_space = spaces.Discrete(2)
+        self._step = 0
+        self._cue = 1
+
+    def _obs(self) -> np.ndarray:
+        cue = float(2 * self._cue - 1) if self._step == 0 else 0.0
+        junction = float(self._step == self.episode_length - 1)
+        return np.array([cue, self._step / (self.episode_length - 1), junction], dtype=np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        self._step = 0
+        self._cue = int(self.np_random.integers(2))
+        return self._obs(), {}
+
+    def step(self, action: Any):
+        if self._step == self.episode_length - 1:
+            correct = int(action) == self._cue
+            return self._obs(), 1.0 if correct else -1.0, True, False, {"is_success": correct}
+        self._step += 1
+        return self._obs(), 0.0, False, False, {}

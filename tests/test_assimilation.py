@@ -98,6 +98,8 @@ def dense_reference(xb, grid, times, samples, cfg, sea):
         ("correlation", "exponential"),
         ("localization_km", 0.0),
         ("localization_km", -5.0),
+        ("obs_error_std", True),
+        ("sigma_b", "0.2"),
     ],
 )
 def test_config_rejects_bad_values_naming_the_field(field, value):
@@ -128,7 +130,8 @@ def test_gaspari_cohn_values():
     assert g[3] == pytest.approx(r15**5 / 12 - r15**4 / 2 + 0.625 * r15**3 + 5 / 3 * r15**2 - 5 * r15 + 4
                                  - 2 / (3 * r15), abs=1e-14)
     assert g[4] == 0.0 and g[5] == 0.0
-    assert np.all(np.diff(gaspari_cohn(np.linspace(0, c, 200), c)) <= 0)
+    fine = gaspari_cohn(np.linspace(0, c, 100001), c)
+    assert np.all(np.diff(fine) <= 1e-15) and np.all(fine >= 0)
 
 
 def test_gaspari_cohn_taper_is_positive_definite_in_2d():
@@ -243,11 +246,13 @@ def test_localized_analysis_tends_to_the_unlocalized_one():
     assert errors[0] > 1e-2 and errors[-1] < 1e-6
 
 
-def test_localization_keeps_columns_within_the_cut_off():
-    grid = Grid.from_box(110.0, 140.0, 0.0, 30.0, 0.1)  # 300 x 300 cells
+@pytest.mark.parametrize("box", [(110.0, 140.0, 0.0, 30.0), (-20.0, 10.0, 60.0, 75.0)])
+def test_localization_keeps_columns_within_the_cut_off(box):
+    grid = Grid.from_box(*box, 0.1)  # 300 x 300 cells in the tropics, 300 x 150 at high latitude
     space = StateSpace(grid, np.ones(grid.shape, dtype=bool))
     cfg = AssimilationConfig(localization_km=100.0)
-    x, y = np.array([10.3, 150.5, 298.9]), np.array([20.7, 290.2, 5.5])
+    ny = grid.shape[0]
+    x, y = np.array([10.3, 150.5, 298.9]), np.array([20.7, ny - 9.8, 5.5])
     cells, weights = bilinear_weights(grid, x, y)
     G = covariance_columns(space, cells, weights, cfg)
     # Every cell within the cut-off of any stencil cell is present, and none farther away.
@@ -257,7 +262,7 @@ def test_localization_keeps_columns_within_the_cut_off():
         inside = np.flatnonzero(d < cfg.localization_km - 1e-6)
         assert np.all(col[inside] > 0)
         assert np.all(col[d >= cfg.localization_km] == 0)
-        assert G[:, [j]].nnz < 0.01 * space.n_cells
+        assert G[:, [j]].nnz == np.count_nonzero(d < cfg.localization_km) < 0.03 * space.n_cells
         dense = (spatial_correlation(d_all := chord_distance_km(space.xyz_km[inside], space.xyz_km[cells[j]]),
                                      cfg) * gaspari_cohn(d_all, 100.0)) @ weights[j]
         np.testing.assert_allclose(col[inside], dense, rtol=1e-12)

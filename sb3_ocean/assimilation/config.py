@@ -8,6 +8,11 @@ from dataclasses import dataclass
 CORRELATIONS: tuple[str, ...] = ("gaussian", "soar")
 
 
+def _is_number(value: object) -> bool:
+    # bool is an int subclass; True as an error scale is a mistake, not 1 K.
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 @dataclass(frozen=True)
 class AssimilationConfig:
     """Error model of the analysis: a separable space-time background covariance and white obs error.
@@ -39,10 +44,10 @@ class AssimilationConfig:
     def __post_init__(self) -> None:
         for name in ("sigma_b", "length_scale_km", "obs_error_std"):
             value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            if not _is_number(value) or not math.isfinite(value) or value <= 0:
                 raise ValueError(f"AssimilationConfig.{name} must be a finite number > 0, got {value!r}")
         tau = self.time_scale_h
-        if not isinstance(tau, (int, float)) or math.isnan(tau) or tau <= 0:
+        if not _is_number(tau) or math.isnan(tau) or tau <= 0:
             raise ValueError(f"AssimilationConfig.time_scale_h must be > 0 hours (inf allowed), got {tau!r}")
         if self.correlation not in CORRELATIONS:
             raise ValueError(
@@ -50,7 +55,7 @@ class AssimilationConfig:
                 f"got {self.correlation!r}"
             )
         cut = self.localization_km
-        if cut is not None and (not isinstance(cut, (int, float)) or not math.isfinite(cut) or cut <= 0):
+        if cut is not None and (not _is_number(cut) or not math.isfinite(cut) or cut <= 0):
             raise ValueError(
                 f"AssimilationConfig.localization_km must be None or a finite distance > 0 km, got {cut!r}"
             )

@@ -32,9 +32,9 @@ def gaspari_cohn(d_km: np.ndarray, cutoff_km: float) -> np.ndarray:
     ri = r[inner]
     out[inner] = ((((-0.25 * ri + 0.5) * ri + 0.625) * ri - 5.0 / 3.0) * ri**2) + 1.0
     ro = r[outer]
-    out[outer] = (
-        ((((ro / 12.0 - 0.5) * ro + 0.625) * ro + 5.0 / 3.0) * ro - 5.0) * ro + 4.0 - 2.0 / (3.0 * ro)
-    )
+    # r^5/12 - r^4/2 + 5r^3/8 + 5r^2/3 - 5r + 4 - 2/(3r), factored: the expanded form cancels to
+    # rounding near r = 2 (and dips below zero); this one is exactly >= 0 and monotone there.
+    out[outer] = (2.0 - ro) ** 4 * (ro * ro + 2.0 * ro - 0.5) / (12.0 * ro)
     return out
 
 

@@ -270,5 +270,3 @@ class SequentialAnalysis:
         assert self._truth is not None
         return rmse(state[:, None, :], self._truth[:, None, :], np.ones((1, state.shape[1]), dtype=bool))
 
-
-__all__ = ["Observations", "SequentialAnalysis"]

@@ -309,13 +309,14 @@ def test_oisst_land_block_is_land_and_only_grows_by_one_source_cell(tmp_path: Pa
     assert np.all(np.isnan(scenario.truth[:, ~scenario.sea]))
 
 
-def test_oisst_box_in_either_longitude_convention_is_the_same(tmp_path: Path) -> None:
-    t, b = oisst(tmp_path / "t.nc"), oisst(tmp_path / "b.nc", offset=0.3)
-    east = read_scenario(t, b, box=(124.0, 129.0, 16.0, 21.0), resolution=0.1)
-    assert np.array_equal(east.truth, east.truth, equal_nan=True)
-    # A box written as -236..-231 (the same meridians) lands on the same cells.
-    west = read_scenario(t, b, box=(-236.0 + 360.0, -231.0 + 360.0, 16.0, 21.0), resolution=0.1)
-    np.testing.assert_array_equal(west.grid.lon, east.grid.lon)
+def test_box_in_either_longitude_convention_reads_the_same_cells(tmp_path: Path) -> None:
+    """HYCOM stores 0-360 degrees; a box east of 180 given either way lands on the same -180..180 grid."""
+    t, b = hycom(tmp_path / "t.nc"), hycom(tmp_path / "b.nc", offset=0.3)
+    west = read_scenario(t, b, box=(-78.0, -73.0, 18.0, 23.0), resolution=0.1)
+    east = read_scenario(t, b, box=(282.0, 287.0, 18.0, 23.0), resolution=0.1)
+    assert west.grid.lon[0] == pytest.approx(-77.95)
+    np.testing.assert_allclose(east.grid.lon, west.grid.lon, atol=1e-12)
+    np.testing.assert_allclose(east.truth, west.truth, atol=1e-12)
 
 
 def test_oisst_native_grid_is_kept_without_box_or_resolution(tmp_path: Path) -> None:
@@ -755,3 +756,54 @@ def test_convert_arguments(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="background is required"):
         convert([oisst(tmp_path / "t.nc")], tmp_path / "s.nc")
     assert not (tmp_path / "s.nc").exists()
+
+
+def test_failed_write_keeps_the_old_file_and_no_temporary(tmp_path: Path, monkeypatch) -> None:
+    """A write that dies after bytes hit the disk (disk full) must not touch the existing file."""
+    target = write_scenario(make_scenario(), tmp_path / "s.nc")
+    before = target.read_bytes()
+    real = xr.Dataset.to_netcdf
+
+    def write_then_fail(self, path, *args, **kwargs):
+        real(self, path, *args, **kwargs)
+        raise OSError("No space left on device")
+
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", write_then_fail)
+    with pytest.raises(ValueError, match="writing the scenario failed"):
+        write_scenario(make_scenario(seed=None), target)
+    assert target.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.nc"]
+
+
+def test_scenario_file_regridded_to_a_sub_box(tmp_path: Path) -> None:
+    """Target centres on source centres: values and masks are copied exactly, masks do not grow."""
+    scenario = make_scenario()
+    path = write_scenario(scenario, tmp_path / "s.nc")
+    sub = read_scenario(path, box=(125.0, 128.0, 16.5, 20.5), resolution=0.1)
+    rows, cols = slice(5, 45), slice(10, 40)
+    assert sub.shape == (40, 30)
+    assert np.array_equal(sub.truth, scenario.truth[:, rows, cols], equal_nan=True)
+    assert np.array_equal(sub.background, scenario.background[:, rows, cols], equal_nan=True)
+    np.testing.assert_array_equal(sub.sea, scenario.sea[rows, cols])
+    np.testing.assert_array_equal(sub.barrier, scenario.barrier[rows, cols])
+    # Between source centres a blocked source cell blocks every target cell it touches.
+    coarse = read_scenario(path, box=(124.5, 128.5, 16.5, 20.5), resolution=0.25)
+    lon2, lat2 = np.meshgrid(coarse.grid.lon, coarse.grid.lat)
+    land_src = ~scenario.sea
+    slon, slat = np.meshgrid(scenario.grid.lon, scenario.grid.lat)
+    touches = np.zeros(coarse.shape, dtype=bool)
+    for x, y in zip(slon[land_src], slat[land_src], strict=True):
+        touches |= (np.abs(lon2 - x) < 0.1 - 1e-9) & (np.abs(lat2 - y) < 0.1 - 1e-9)
+    np.testing.assert_array_equal(~coarse.sea, touches)
+
+
+def test_noleap_calendar_and_caller_dataset_left_open(tmp_path: Path) -> None:
+    ds = small()
+    days = np.arange(7.0)
+    ds = ds.assign_coords(time=("time", days, {"units": "days since 2021-01-01", "calendar": "noleap"}))
+    path = write(ds, tmp_path / "noleap.nc")
+    with xr.open_dataset(path) as opened:
+        assert opened["time"].dtype == object  # cftime dates
+        scenario = read_scenario(opened, opened, start="2021-01-02", background_start="2021-01-01")
+        assert float(opened["sst"].isel(time=0, lat=0, lon=0)) == pytest.approx(float(small()["sst"][0, 0, 0]))
+    np.testing.assert_allclose(scenario.truth, expected(scenario, np.datetime64("2021-01-02", "s")), atol=1e-12)

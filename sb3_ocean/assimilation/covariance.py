@@ -112,11 +112,19 @@ class StateSpace:
         return int(self.cells.size)
 
     def to_state(self, field: np.ndarray) -> np.ndarray:
-        """(T, ny, nx) -> (T, P), the sea cells."""
+        """The sea cells of a field.
+
+        :param field: values on the grid, shape (T, ny, nx)
+        :return: values on the sea cells, shape (T, P)
+        """
         return field.reshape(field.shape[0], -1)[:, self.cells]
 
     def to_field(self, state: np.ndarray) -> np.ndarray:
-        """(T, P) -> (T, ny, nx) with NaN on land."""
+        """A field from sea-cell values.
+
+        :param state: values on the sea cells, shape (T, P)
+        :return: values on the grid, shape (T, ny, nx), NaN on land
+        """
         out = np.full((state.shape[0], self.sea.size), np.nan)
         out[:, self.cells] = state
         return out.reshape(state.shape[0], *self.grid.shape)

@@ -51,11 +51,19 @@ class Observations:
         return int(self.value.size)
 
     def apply(self, state: np.ndarray) -> np.ndarray:
-        """``H x`` for a state (T, P): the bilinear value at each sample's frame, shape (m,)."""
+        """``H x``: the bilinear value of a state at each sample's place and frame.
+
+        :param state: values on the sea cells, shape (T, P)
+        :return: shape (m,)
+        """
         return np.einsum("mk,mk->m", state[self.frame[:, None], self.state_index], self.weights)
 
     def matrix(self, n_cells: int) -> sp.csr_matrix:
-        """The spatial part of ``H`` as a sparse matrix, shape (m, P)."""
+        """The spatial part of ``H`` as a sparse matrix (each sample's frame is applied separately).
+
+        :param n_cells: P, the number of sea cells
+        :return: CSR matrix, shape (m, P), rows summing to 1
+        """
         m = self.n_obs
         rows = np.repeat(np.arange(m), 4)
         return sp.csr_matrix(

@@ -805,5 +805,6 @@ def test_noleap_calendar_and_caller_dataset_left_open(tmp_path: Path) -> None:
     with xr.open_dataset(path) as opened:
         assert opened["time"].dtype == object  # cftime dates
         scenario = read_scenario(opened, opened, start="2021-01-02", background_start="2021-01-01")
-        assert float(opened["sst"].isel(time=0, lat=0, lon=0)) == pytest.approx(float(small()["sst"][0, 0, 0]))
-    np.testing.assert_allclose(scenario.truth, expected(scenario, np.datetime64("2021-01-02", "s")), atol=1e-12)
+        assert float(opened["sst"][0, 0, 0]) == pytest.approx(float(small()["sst"][0, 0, 0]))  # still open
+    start = np.datetime64("2021-01-02", "s")
+    np.testing.assert_allclose(scenario.truth, expected(scenario, start), atol=1e-12)

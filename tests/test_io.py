@@ -34,8 +34,8 @@ def sst_c(
 
     ``lon0`` is a reference meridian near the data, in -180..180, so that the field is plausible SST.
     """
-    lon = (np.asarray(lon) + 180.0) % 360.0 - 180.0  # the same water whichever longitude convention
-    return 22.0 + offset + 0.005 * np.asarray(t_h) + 0.4 * (lon - lon0) - 0.4 * (np.asarray(lat) - 16.0)
+    dlon = (np.asarray(lon) - lon0 + 180.0) % 360.0 - 180.0  # the same water in either convention
+    return 22.0 + offset + 0.005 * np.asarray(t_h) + 0.4 * dlon - 0.4 * (np.asarray(lat) - 16.0)
 
 
 def hours(times: np.ndarray) -> np.ndarray:
@@ -808,3 +808,24 @@ def test_noleap_calendar_and_caller_dataset_left_open(tmp_path: Path) -> None:
         assert float(opened["sst"][0, 0, 0]) == pytest.approx(float(small()["sst"][0, 0, 0]))  # still open
     start = np.datetime64("2021-01-02", "s")
     np.testing.assert_allclose(scenario.truth, expected(scenario, start), atol=1e-12)
+
+
+def test_data_across_the_antimeridian(tmp_path: Path) -> None:
+    """0-360 data from 170 E to 170 W: no box is refused (the grid would cross 180); boxes beside it work."""
+    lon, lat = np.arange(170.05, 190.0, 0.1), np.arange(10.05, 15.0, 0.1)
+    lon2, lat2 = np.meshgrid(lon, lat)
+    times = daily(7)
+    values = np.stack([sst_c(h, lon2, lat2, lon0=180.0) for h in hours(times)])
+    ds = xr.Dataset(
+        {"sst": (("time", "lat", "lon"), values, {"units": "degC"})},
+        coords={"time": times, "lat": lat, "lon": lon},
+    )
+    with pytest.raises(ValueError, match="cross the antimeridian"):
+        read_scenario(ds, ds, start="2021-01-02", background_start="2021-01-01")
+    for box in ((172.0, 178.0, 11.0, 14.0), (182.0, 188.0, 11.0, 14.0), (-178.0, -172.0, 11.0, 14.0)):
+        scenario = read_scenario(
+            ds, ds, box=box, resolution=0.1, start="2021-01-02", background_start="2021-01-01"
+        )
+        assert -180.0 <= scenario.grid.lon[0] < scenario.grid.lon[-1] <= 180.0
+        start = np.datetime64("2021-01-02", "s")
+        np.testing.assert_allclose(scenario.truth, expected(scenario, start, lon0=180.0), atol=1e-9)

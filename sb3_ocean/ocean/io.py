@@ -690,7 +690,8 @@ def _native(src: _Source, box: Box | None) -> _Native:
         steps = np.diff(values)
         if values.size < 2 or np.any(steps <= 0):
             raise ValueError(f"{src.label}: {axis} of {src.name!r} must hold at least 2 distinct values")
-        if steps.max() > 2.5 * np.median(steps):
+        # Stretched latitudes are legitimate (Mercator grids); a longitude jump means a seam.
+        if axis == "longitude" and steps.max() > 2.5 * np.median(steps):
             k = int(np.argmax(steps))
             raise ValueError(
                 f"{src.label}: {axis} of {src.name!r} jumps from {values[k]:g} to {values[k + 1]:g}; the "

@@ -145,9 +145,21 @@ def covariance_columns(
     """
     m = cells.shape[0]
     if config.localization_km is None:
-        sq = squared_chord_distance_km2(space.xyz_km[space.cells], space.xyz_km[cells.reshape(-1)])  # (P, 4m)
-        rho = _correlation_of_squared(sq, config).reshape(space.n_cells, m, 4)
-        return np.einsum("pmk,mk->pm", rho, weights)
+        # The hot loop of a dense analysis (P x 4m kernel values): in place, one temporary.
+        work = space.xyz_km[space.cells] @ space.xyz_km[cells.reshape(-1)].T  # (P, 4m) a.b, km^2
+        if config.correlation == "gaussian":
+            # -|a - b|^2 / (2 L^2) = (a.b - R^2) / L^2 on the sphere
+            work -= EARTH_RADIUS_KM**2
+            work *= 1.0 / config.length_scale_km**2
+            np.minimum(work, 0.0, out=work)
+            np.exp(work, out=work)
+            rho = work
+        else:
+            work *= -2.0
+            work += 2.0 * EARTH_RADIUS_KM**2
+            np.maximum(work, 0.0, out=work)
+            rho = _correlation_of_squared(work, config)
+        return np.einsum("pmk,mk->pm", rho.reshape(space.n_cells, m, 4), weights)
     cutoff = config.localization_km
     nx = space.grid.shape[1]
     rows_out: list[np.ndarray] = []

@@ -138,7 +138,7 @@ def _key_value(text: str) -> str:
     return text
 
 
-def _add_algo_env(parser: argparse.ArgumentParser) -> None:
+def _add_algo_env(parser: argparse.ArgumentParser, seed: int = -1) -> None:
     parser.add_argument(
         "--algo",
         default=DEFAULT_ALGO,
@@ -169,7 +169,9 @@ def _add_algo_env(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--num-threads", type=int, default=-1, help="PyTorch CPU threads (-1: PyTorch's default; 1 is fastest on CPU)"
     )
-    parser.add_argument("--seed", type=int, default=-1, help="random seed (-1: draw one and print it)")
+    parser.add_argument(
+        "--seed", type=int, default=seed, help="random seed (-1: draw one and print it)" if seed < 0 else "random seed"
+    )
     parser.add_argument("--verbose", type=int, default=1, choices=[0, 1, 2], help="0 quiet, 1 info, 2 debug")
 
 
@@ -303,7 +305,7 @@ def _add_optimize(parser: argparse.ArgumentParser) -> None:
 
 
 def _add_enjoy(parser: argparse.ArgumentParser) -> None:
-    _add_algo_env(parser)
+    _add_algo_env(parser, seed=0)
     parser.add_argument("-f", "--folder", default="logs", help="log folder the model was trained into")
     parser.add_argument("--exp-id", type=int, default=0, help="run number <env>_<k> (0: the newest; -1: no run folder)")
     parser.add_argument("-n", "--n-timesteps", type=int, default=1000, help="environment steps to play")

@@ -288,28 +288,31 @@ class FleetSetting:
 
     :param env_id: the id rl_zoo3 is given (``--env``), registered by :func:`register_fleet_ids`
     :param n_vessels: vessels in the fleet (>= 2; one VecEnv slot each)
-    :param barrier: whether the survey box holds the paper's barrier setting
+    :param setting: the env's scenario setting (a YAML of the top-level ``envs/`` folder)
     """
 
     env_id: str
     n_vessels: int
-    barrier: bool
+    setting: str
 
     def __post_init__(self) -> None:
         if self.n_vessels < 2:
             raise ValueError(f"n_vessels must be >= 2 for a fleet setting (one vessel is the plain env), got {self.n_vessels}")
         if not self.env_id.startswith("sb3_ocean/"):
             raise ValueError(f"env_id must be in the sb3_ocean namespace, got {self.env_id!r}")
+        if not self.setting:
+            raise ValueError("setting must name a scenario setting, got an empty string")
 
 
-#: The paper's dual and five-vessel settings, barrier-free and with barrier.
+#: The paper's dual and five-vessel settings, barrier-free and with barrier (Sec. 4.1). The single-vessel
+#: settings are the gymnasium ids ``sb3_ocean/USVSampling-v0`` and ``sb3_ocean/USVSamplingBarrier-v0``.
 FLEET_SETTINGS: dict[str, FleetSetting] = {
     setting.env_id: setting
     for setting in (
-        FleetSetting("sb3_ocean/USVFleet2-v0", 2, barrier=False),
-        FleetSetting("sb3_ocean/USVFleet2Barrier-v0", 2, barrier=True),
-        FleetSetting("sb3_ocean/USVFleet5-v0", 5, barrier=False),
-        FleetSetting("sb3_ocean/USVFleet5Barrier-v0", 5, barrier=True),
+        FleetSetting("sb3_ocean/USVFleet2-v0", 2, "dual_barrier_free"),
+        FleetSetting("sb3_ocean/USVFleet2Barrier-v0", 2, "dual_barrier"),
+        FleetSetting("sb3_ocean/USVFleet5-v0", 5, "five_barrier_free"),
+        FleetSetting("sb3_ocean/USVFleet5Barrier-v0", 5, "five_barrier"),
     )
 }
 
@@ -336,20 +339,18 @@ def make_fleet_env(env_id: str, n_envs: int = 1, seed: int | None = None, **env_
     :param env_id: a key of :data:`FLEET_SETTINGS`
     :param n_envs: number of independent fleets (VecEnv slots = ``n_envs * n_vessels``)
     :param seed: seed of the first fleet (the others get ``seed + i``), ``None`` for a random one
-    :param env_kwargs: survey configuration passed to the fleet env (as ``--env-kwargs``)
+    :param env_kwargs: ``make_fleet_vec_env`` arguments (as ``--env-kwargs``): SurveyConfig fields to
+        change, or ``setting`` to replace the id's scenario setting
     :return: the VecEnv
     :raises ValueError: for an id that is not a fleet setting
     """
     if env_id not in FLEET_SETTINGS:
         raise ValueError(f"env_id must be one of the fleet settings {sorted(FLEET_SETTINGS)}, got {env_id!r}")
-    setting = FLEET_SETTINGS[env_id]
-    from sb3_ocean.envs import make_fleet_vec_env  # type: ignore[attr-defined]  # lazy: env layer
+    fleet = FLEET_SETTINGS[env_id]
+    from sb3_ocean.common.vec_env import make_fleet_vec_env
 
-    kwargs = dict(env_kwargs)
-    if setting.barrier:
-        kwargs.setdefault("barrier", "paper")
-    vec_env: VecEnv = make_fleet_vec_env(setting.n_vessels, n_envs=n_envs, seed=seed, **kwargs)
-    return vec_env
+    kwargs = {"setting": fleet.setting, **env_kwargs}
+    return make_fleet_vec_env(fleet.n_vessels, n_envs=n_envs, seed=seed, **kwargs)
 
 
 # ---------------------------------------------------------------------------------------------------

@@ -3,11 +3,12 @@
 # (`python -m rl_zoo3.train --algo drqn -conf zoo_configs/drqn.yml` once it is in rl_zoo3.ALGOS).
 #
 # The survey settings use the paper's Table 1 (block `paper` below). Units: steps are environment steps
-# summed over VecEnv slots (a fleet of N vessels adds N per env step); an episode is 21 steps.
+# summed over VecEnv slots (a fleet of N vessels adds N per env step); an episode is 20 steps
+# (21 samples: the start point, taken at reset, counts).
 #
 # Table 1 -> SB3:
 #   minibatch size 64           -> batch_size: 64
-#   episodes 10,000             -> n_timesteps: 10,000 x 21 = 210,000 (x N vessels for a fleet)
+#   episodes 10,000             -> n_timesteps: 10,000 x 20 = 200,000 (x N vessels for a fleet)
 #   replay memory size 20,000   -> buffer_size: 20000
 #   memory warmup size 200      -> learning_starts: 200
 #   discount factor 0.99        -> gamma: 0.99
@@ -27,22 +28,21 @@
 #   - the stream parameters alpha of eq. 8: network weights, not a hyperparameter value;
 #   - the epsilon-greedy decay, the one schedule parameter Table 1 does not otherwise give.
 # We take the last: epsilon falls by alpha = 0.005 per episode, from 1.0 to 0.1 in 0.9 / 0.005 = 180
-# episodes = 3,780 steps, i.e. SB3's linear schedule over 180 / 10,000 = 0.018 of training (the same
-# fraction for fleets, whose episodes also count N x 21 steps).
+# episodes = 3,600 steps, i.e. SB3's linear schedule over 180 / 10,000 = 0.018 of training (the same
+# fraction for fleets, whose episodes also count N x 20 steps).
 #
 # Not in Table 1, filled in (departures from SB3 defaults are marked):
 #   train_freq 4, gradient_steps 1: the paper gives no update frequency; DeepMind's DQN and SB3's
 #   default update every 4 steps. RMSprop's smoothing constant alpha 0.95: DeepMind's "squared
-#   gradient momentum", the setting Table 1's "min squared gradient" comes from. net_arch: SB3's
-#   default [64, 64] after the recurrent encoder (the paper's network is not specified for vector
-#   observations).
+#   gradient momentum", the setting Table 1's "min squared gradient" comes from. net_arch and the LSTM size:
+#   the algorithm's defaults (the paper's network is not specified for vector observations).
 # Recurrent additions (not in Table 1): window_length 21, the whole survey episode, so Q_t reads every
-# earlier observation o_0..o_t (the paper does not give the window); the LSTM size is the algorithm's
-# default (policy_kwargs lstm_hidden_size, n_lstm_layers to change it).
+# earlier observation o_0..o_t (the paper does not give the window); policy_kwargs lstm_hidden_size
+# and n_lstm_layers change the LSTM.
 
 # The paper's six settings: single / dual / five vessels x barrier-free / barrier.
 sb3_ocean/USVSampling-v0: &paper
-  n_timesteps: 210000
+  n_timesteps: 200000
   policy: MlpPolicy
   batch_size: 64
   buffer_size: 20000
@@ -68,16 +68,16 @@ sb3_ocean/USVSamplingBarrier-v0:
   <<: *paper
 sb3_ocean/USVFleet2-v0:
   <<: *paper
-  n_timesteps: 420000           # 10,000 episodes x 21 steps x 2 vessels
+  n_timesteps: 400000           # 10,000 episodes x 20 steps x 2 vessels
 sb3_ocean/USVFleet2Barrier-v0:
   <<: *paper
-  n_timesteps: 420000
+  n_timesteps: 400000
 sb3_ocean/USVFleet5-v0:
   <<: *paper
-  n_timesteps: 1050000          # 10,000 episodes x 21 steps x 5 vessels
+  n_timesteps: 1000000          # 10,000 episodes x 20 steps x 5 vessels
 sb3_ocean/USVFleet5Barrier-v0:
   <<: *paper
-  n_timesteps: 1050000
+  n_timesteps: 1000000
 
 # Test envs. CartPole-v1 (fully observable): rl_zoo3's tuned DQN entry with a short window, to check
 # the recurrent agent does not lose what DQN has.

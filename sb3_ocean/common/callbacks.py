@@ -360,6 +360,7 @@ _ALGORITHM_HPARAMS = (
     "n_steps",
     "window_length",
     "sequence_length",
+    "double_q",
     "n_envs",
     "seed",
 )

@@ -1,0 +1,260 @@
+"""rl_zoo3 integration: configs read by rl_zoo3 itself, registration, samplers, fleets, tiny zoo runs."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import optuna
+import pytest
+import yaml
+from rl_zoo3.exp_manager import ExperimentManager
+from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
+from rl_zoo3.utils import ALGOS
+from stable_baselines3 import DQN
+from stable_baselines3.common.sb2_compat.rmsprop_tf_like import RMSpropTFLike
+
+from sb3_ocean import zoo
+
+ZOO_CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs"
+ALGO_NAMES = ("dqn", "d3qn", "drqn", "d3rqn")
+CLASS_NAMES = {"dqn": "DQN", "d3qn": "D3QN", "drqn": "DRQN", "d3rqn": "D3RQN"}
+SURVEY_IDS = (
+    "sb3_ocean/USVSampling-v0",
+    "sb3_ocean/USVSamplingBarrier-v0",
+    "sb3_ocean/USVFleet2-v0",
+    "sb3_ocean/USVFleet2Barrier-v0",
+    "sb3_ocean/USVFleet5-v0",
+    "sb3_ocean/USVFleet5Barrier-v0",
+)
+VESSELS = {env_id: zoo.FLEET_SETTINGS[env_id].n_vessels if env_id in zoo.FLEET_SETTINGS else 1 for env_id in SURVEY_IDS}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _zoo_ready() -> None:
+    zoo.prepare_zoo()
+
+
+def _entries() -> list[tuple[str, str]]:
+    pairs = []
+    for algo in ALGO_NAMES:
+        content = yaml.safe_load((ZOO_CONFIGS / f"{algo}.yml").read_text(encoding="utf-8"))
+        pairs += [(algo, env_id) for env_id in content]
+    return pairs
+
+
+def _manager(algo: str, env_id: str, **kwargs: Any) -> ExperimentManager:
+    return ExperimentManager(
+        argparse.Namespace(),
+        algo,
+        env_id,
+        log_folder="unused",
+        config=str(ZOO_CONFIGS / f"{algo}.yml"),
+        verbose=0,
+        **kwargs,
+    )
+
+
+def test_every_config_has_the_six_settings_and_the_test_envs() -> None:
+    for algo in ALGO_NAMES:
+        content = yaml.safe_load((ZOO_CONFIGS / f"{algo}.yml").read_text(encoding="utf-8"))
+        assert set(content) == {*SURVEY_IDS, "CartPole-v1", "CartPoleNoVel-v1"}, algo
+
+
+@pytest.mark.parametrize(("algo", "env_id"), _entries())
+def test_config_entry_reads_through_rl_zoo3(algo: str, env_id: str) -> None:
+    manager = _manager(algo, env_id)
+    hyperparams, saved = manager.read_hyperparameters()
+    zoo.check_hyperparameter_names(algo, hyperparams, f"{algo}.yml [{env_id}]")
+    processed, _, callbacks, _ = manager._preprocess_hyperparams(hyperparams)
+    assert "n_timesteps" not in processed and manager.n_timesteps == saved["n_timesteps"]
+    assert isinstance(processed.get("policy_kwargs", {}), dict)
+    assert callbacks == []
+    if env_id in SURVEY_IDS:
+        # Table 1, value by value; 10,000 episodes of 20 steps per vessel.
+        assert manager.n_timesteps == 10_000 * 20 * VESSELS[env_id]
+        assert processed["batch_size"] == 64
+        assert processed["buffer_size"] == 20_000
+        assert processed["learning_starts"] == 200
+        assert processed["gamma"] == 0.99
+        assert processed["learning_rate"](1.0) == pytest.approx(5e-4)
+        assert processed["learning_rate"](0.0) == pytest.approx(5e-4)  # constant, not decayed
+        assert processed["exploration_initial_eps"] == 1.0
+        assert processed["exploration_final_eps"] == 0.1
+        # alpha = 0.005 per episode: 0.9 / 0.005 = 180 episodes of the 10,000.
+        assert processed["exploration_fraction"] == pytest.approx(180 / 10_000)
+        assert processed["tau"] == 0.003
+        assert processed["target_update_interval"] == 1
+        assert processed["policy_kwargs"]["optimizer_class"] is RMSpropTFLike
+        assert processed["policy_kwargs"]["optimizer_kwargs"] == {"alpha": 0.95, "eps": 0.01}
+        if algo in ("drqn", "d3rqn"):
+            assert processed["window_length"] == 21
+
+
+def test_table1_optimizer_reaches_the_model() -> None:
+    manager = _manager("dqn", "sb3_ocean/USVSampling-v0")
+    hyperparams, _ = manager.read_hyperparameters()
+    processed, *_ = manager._preprocess_hyperparams(hyperparams)
+    model = DQN(env="CartPole-v1", **processed)
+    optimizer = model.policy.optimizer
+    assert type(optimizer) is RMSpropTFLike
+    assert optimizer.param_groups[0]["eps"] == 0.01 and optimizer.param_groups[0]["alpha"] == 0.95
+    assert optimizer.param_groups[0]["lr"] == pytest.approx(5e-4)
+
+
+def test_our_algorithms_are_registered_in_rl_zoo3() -> None:
+    registered = zoo.register_algorithms()
+    assert zoo.register_algorithms().keys() == registered.keys()  # idempotent
+    for name in ("d3qn", "drqn", "d3rqn"):
+        assert name in registered, zoo.UNAVAILABLE_ALGORITHMS.get(name)
+        assert ALGOS[name] is registered[name]
+        assert ALGOS[name].__name__ == CLASS_NAMES[name]
+        assert HYPERPARAMS_SAMPLER[name] is zoo._SAMPLERS[name][0]
+        assert HYPERPARAMS_CONVERTER[name] is zoo._SAMPLERS[name][1]
+
+
+def test_unimportable_algorithm_is_reported_not_registered(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(zoo.OCEAN_ALGORITHMS, "nope", ("sb3_ocean.no_such_module", "Nope"))
+    monkeypatch.setitem(zoo._SAMPLERS, "nope", zoo._SAMPLERS["d3qn"])
+    registered = zoo.register_algorithms()
+    assert "nope" not in registered and "nope" not in ALGOS
+    assert "sb3_ocean.no_such_module" in zoo.UNAVAILABLE_ALGORITHMS.pop("nope")
+
+
+D3QN_TRIAL = {
+    "train_freq": 8,
+    "one_minus_gamma": 0.01,
+    "learning_rate": 3e-4,
+    "batch_size_pow": 6,
+    "subsample_steps": 2,
+    "exploration_fraction": 0.1,
+    "exploration_final_eps": 0.05,
+    "tau": 0.01,
+    "net_arch": "medium",
+}
+
+
+def test_d3qn_sampler_values_and_converter_agree() -> None:
+    sampled = zoo.sample_d3qn_params(optuna.trial.FixedTrial(D3QN_TRIAL), 0, 1, {})
+    assert sampled["gamma"] == pytest.approx(0.99)
+    assert sampled["batch_size"] == 64
+    assert sampled["gradient_steps"] == 4  # train_freq // subsample_steps
+    assert sampled["target_update_interval"] == 1  # soft update every step, as the paper
+    assert sampled["tau"] == 0.01
+    assert sampled["policy_kwargs"] == {"net_arch": [256, 256]}
+    # --trial-id rebuilds the kwargs from trial.params with the converter: same result.
+    assert zoo.convert_d3qn_params(dict(D3QN_TRIAL)) == sampled
+    zoo.check_hyperparameter_names("d3qn", {**sampled, "n_timesteps": 1}, "sampler")
+
+
+@pytest.mark.parametrize("algo", ["drqn", "d3rqn"])
+def test_recurrent_sampler_adds_window_and_lstm_size(algo: str) -> None:
+    params = {**D3QN_TRIAL, "window_length": 8, "lstm_hidden_size": 32}
+    sampler, converter = zoo._SAMPLERS[algo]
+    sampled = sampler(optuna.trial.FixedTrial(params), 0, 1, {})
+    assert sampled["window_length"] == 8
+    assert sampled["policy_kwargs"] == {"net_arch": [256, 256], "lstm_hidden_size": 32}
+    assert converter(dict(params)) == sampled
+    zoo.check_hyperparameter_names(algo, {**sampled, "n_timesteps": 1}, "sampler")
+    model = ALGOS[algo]("MlpPolicy", "CartPole-v1", **{**sampled, "buffer_size": 100})
+    assert model.policy.q_net.lstm.hidden_size == 32
+    assert model.window_length == 8
+
+
+def test_unknown_hyperparameter_names_are_rejected() -> None:
+    with pytest.raises(ValueError, match=r"unknown hyperparameter 'learning_rat' for d3qn \(did you mean 'learning_rate'\?\)"):
+        zoo.check_hyperparameter_names("d3qn", {"n_timesteps": 1, "learning_rat": 1e-3}, "x.yml [E]")
+    with pytest.raises(ValueError, match="'seed' is set by sb3-ocean itself"):
+        zoo.check_hyperparameter_names("d3qn", {"n_timesteps": 1, "seed": 3}, "x.yml [E]")
+    with pytest.raises(ValueError, match="'n_timesteps' is required"):
+        zoo.check_hyperparameter_names("d3qn", {"batch_size": 3}, "x.yml [E]")
+    # rl_zoo3's own keys and the algorithm's are accepted
+    zoo.check_hyperparameter_names("drqn", {"n_timesteps": 1, "window_length": 3, "normalize": True}, "x")
+
+
+def test_fleet_ids_are_registered_and_refuse_gym_make() -> None:
+    for env_id in zoo.FLEET_SETTINGS:
+        assert env_id in gym.registry
+        with pytest.raises(ValueError, match="fleet setting"):
+            gym.make(env_id)
+    with pytest.raises(ValueError, match="fleet settings"):
+        zoo.make_fleet_env("CartPole-v1")
+    with pytest.raises(ValueError, match="n_vessels must be >= 2"):
+        zoo.FleetSetting("sb3_ocean/X-v0", 1, "single_barrier_free")
+
+
+@pytest.mark.parametrize(("env_id", "n_envs"), [("sb3_ocean/USVFleet2-v0", 1), ("sb3_ocean/USVFleet5Barrier-v0", 2)])
+def test_fleet_env_has_one_slot_per_vessel(env_id: str, n_envs: int) -> None:
+    env = zoo.make_fleet_env(env_id, n_envs=n_envs, seed=0)
+    try:
+        assert env.num_envs == zoo.FLEET_SETTINGS[env_id].n_vessels * n_envs
+        assert env.reset().shape[0] == env.num_envs
+    finally:
+        env.close()
+
+
+def test_fleet_setting_trains_through_rl_zoo3(tmp_path: Path) -> None:
+    zoo.run_train(
+        [
+            "--algo", "dqn", "--env", "sb3_ocean/USVFleet2-v0", "-n", "120", "--seed", "0", "--verbose", "0",
+            "-f", str(tmp_path / "logs"), "--eval-freq", "-1", "--num-threads", "1",
+            "-conf", str(ZOO_CONFIGS / "dqn.yml"), "-params", "learning_starts:40", "buffer_size:500",
+        ]
+    )  # fmt: skip
+    model = DQN.load(tmp_path / "logs" / "dqn" / "sb3_ocean-USVFleet2-v0_1" / "sb3_ocean-USVFleet2-v0.zip")
+    assert model.n_envs == 2
+    assert model.num_timesteps == 120  # 60 env steps x 2 vessel slots
+    assert (tmp_path / "logs" / "dqn" / "sb3_ocean-USVFleet2-v0_1" / "fleet.monitor.csv").is_file()
+
+
+def _cli(*args: str, cwd: Path, timeout: float = 60) -> subprocess.CompletedProcess[str]:
+    script = Path(sys.executable).parent / "sb3-ocean"
+    command = [str(script)] if script.exists() else [sys.executable, "-m", "sb3_ocean.cli"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    return subprocess.run([*command, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+
+
+def _hparams(event_file: Path) -> dict[str, Any]:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+    from tensorboard.plugins.hparams import plugin_data_pb2
+
+    accumulator = EventAccumulator(str(event_file))
+    accumulator.Reload()
+    content = accumulator.PluginTagToContent("hparams")["_hparams_/session_start_info"]
+    info = plugin_data_pb2.HParamsPluginData.FromString(content).session_start_info
+    values = {key: value.string_value or value.number_value for key, value in info.hparams.items()}
+    values["_scalars"] = accumulator.Tags()["scalars"]
+    return values
+
+
+@pytest.mark.parametrize("algo", ALGO_NAMES)
+def test_tiny_train_writes_model_and_tensorboard_then_enjoy_plays_it(algo: str, tmp_path: Path) -> None:
+    train = _cli(
+        "train", "--algo", algo, "--env", "CartPole-v1", "-n", "300", "--seed", "0", "--num-threads", "1",
+        "-tb", "tb", "-f", "logs", "--eval-freq", "-1", "--verbose", "0",
+        "-params", "learning_starts:100", "train_freq:4", "gradient_steps:1", "buffer_size:1000",
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert train.returncode == 0, train.stderr[-3000:]
+    assert (tmp_path / "logs" / algo / "CartPole-v1_1" / "CartPole-v1.zip").is_file()
+    runs = sorted(p.name for p in (tmp_path / "tb" / "CartPole-v1").iterdir())
+    assert runs == [f"{CLASS_NAMES[algo]}_1"]  # learn() names the run after the algorithm
+    (event_file,) = (tmp_path / "tb" / "CartPole-v1" / runs[0]).glob("events.out.tfevents.*")
+    hparams = _hparams(event_file)
+    assert hparams["algorithm"] == CLASS_NAMES[algo]
+    assert hparams["env"] == "CartPole-v1"
+    assert hparams["learning_rate"] == pytest.approx(2.3e-3)  # the CartPole-v1 entries' value
+    assert hparams["batch_size"] == 64 and hparams["buffer_size"] == 1000 and hparams["gamma"] == pytest.approx(0.99)
+    assert {"rollout/ep_rew_mean", "rollout/exploration_rate", "train/loss"} <= set(hparams["_scalars"])
+
+    enjoy = _cli(
+        "enjoy", "--algo", algo, "--env", "CartPole-v1", "-f", "logs", "--no-render", "-n", "60",
+        "--num-threads", "1", cwd=tmp_path,
+    )  # fmt: skip
+    assert enjoy.returncode == 0, enjoy.stderr[-3000:]
+    assert "Episode Reward" in enjoy.stdout

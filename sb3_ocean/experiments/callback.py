@@ -121,7 +121,8 @@ class AssimilationEvalCallback(EvalCallback):
             config = survey_config_of(eval_env)
         elif not isinstance(config, SurveyConfig):
             raise ValueError(f"config must be a SurveyConfig, got {type(config).__name__}")
-        if isinstance(n_eval_scenarios, bool) or not isinstance(n_eval_scenarios, int) or n_eval_scenarios <= 0:
+        n = n_eval_scenarios
+        if isinstance(n, bool) or not isinstance(n, int) or n <= 0:
             raise ValueError(f"n_eval_scenarios must be a positive integer, got {n_eval_scenarios!r}")
         if isinstance(eval_freq, bool) or not isinstance(eval_freq, int):
             raise ValueError(f"eval_freq must be an integer, got {eval_freq!r}")

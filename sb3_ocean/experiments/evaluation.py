@@ -319,7 +319,7 @@ class AssimilationEvaluator:
                 raise ValueError("scenarios must be a sequence of Scenario objects, not one Scenario")
             scenarios = list(scenarios)
             if not scenarios:
-                raise ValueError("scenarios is empty: give at least one Scenario, or None for the eval stream")
+                raise ValueError("scenarios is empty: give at least one Scenario, or None for the eval seeds")
             for i, s in enumerate(scenarios):
                 if not isinstance(s, Scenario):
                     raise ValueError(f"scenarios[{i}] must be a Scenario, got {type(s).__name__}")

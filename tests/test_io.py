@@ -829,3 +829,32 @@ def test_data_across_the_antimeridian(tmp_path: Path) -> None:
         assert -180.0 <= scenario.grid.lon[0] < scenario.grid.lon[-1] <= 180.0
         start = np.datetime64("2021-01-02", "s")
         np.testing.assert_allclose(scenario.truth, expected(scenario, start, lon0=180.0), atol=1e-9)
+
+
+def test_curvilinear_grid_across_the_antimeridian(tmp_path: Path) -> None:
+    """nav_lon stored in -180..180 jumps from 180 to -180 inside the mesh: no cell may span the seam."""
+    jj, ii = np.meshgrid(np.arange(50), np.arange(100), indexing="ij")
+    lon = 170.0 + 0.2 * ii + 0.02 * jj
+    lat = 10.0 + 0.1 * jj + 0.01 * ii
+    wrapped = (lon + 180.0) % 360.0 - 180.0
+    times = daily(7)
+    values = np.stack([sst_c(h, lon, lat, lon0=180.0) for h in hours(times)])
+    ds = xr.Dataset(
+        {
+            "tos": (("time_counter", "y", "x"), values, {"units": "degC"}),
+            "nav_lon": (("y", "x"), wrapped),
+            "nav_lat": (("y", "x"), lat),
+        },
+        coords={"time_counter": times},
+    )
+    start = np.datetime64("2021-01-02", "s")
+    options = {"resolution": 0.1, "start": "2021-01-02", "background_start": "2021-01-01"}
+    for box in ((172.0, 179.8, 12.0, 14.0), (-179.8, -172.0, 12.0, 14.0)):
+        scenario = read_scenario(ds, ds, box=box, **options)
+        assert scenario.sea.all()
+        np.testing.assert_allclose(scenario.truth, expected(scenario, start, lon0=180.0), atol=1e-9)
+    # Without a box the grid is -180..180: the seam cells are land, the rest is exact.
+    whole = read_scenario(ds, ds, **{**options, "resolution": 0.5})
+    sea = whole.sea
+    assert sea.any() and not sea.all()
+    np.testing.assert_allclose(whole.truth[:, sea], expected(whole, start, lon0=180.0)[:, sea], atol=1e-9)

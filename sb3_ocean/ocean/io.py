@@ -118,6 +118,7 @@ SCENARIO_FORMAT_VERSION = 1
 NOMINAL_START = np.datetime64("2000-01-01T00:00:00", "s")
 
 _HOUR = np.timedelta64(3600, "s")
+_LOCATE_CHUNK = 16384  # target points located at a time on a curvilinear mesh
 _SNAP = 1e-9  # interpolation weights this close to 0 or 1 are exactly 0 or 1, so a node is copied bit for bit
 
 Source = str | Path | xr.Dataset
@@ -767,6 +768,67 @@ def _lerp(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
     return np.where(w == 0, a, np.where(w == 1, b, (1 - w) * a + w * b))
 
 
+def _locate_in_mesh(
+    target: np.ndarray,
+    lon: np.ndarray,
+    lat: np.ndarray,
+    finite: np.ndarray,
+    vertices: np.ndarray,
+    ncol: int,
+    nrow: int,
+    tree: cKDTree,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The source-mesh triangle holding each target point and its barycentric weights.
+
+    :param target: target points (lon, lat), degrees, shape (m, 2)
+    :param lon: source cell-centre longitudes of the loaded block, raveled row-major, shape (nrow * ncol,)
+    :param lat: the same for latitudes
+    :param finite: whether a source centre has finite coordinates, shape (nrow * ncol,)
+    :param vertices: flat indices of the finite centres (the points ``tree`` was built on)
+    :param ncol: columns of the loaded block
+    :param nrow: rows of the loaded block
+    :param tree: KD-tree of the finite centres
+    :return: ``(inside, corner, weight)``: whether a triangle holds the point, shape (m,); its corners'
+        flat indices, shape (m, 3); weights summing to 1 (0 outside), shape (m, 3)
+    """
+    m = len(target)
+    # The cell holding a point has a corner among its nearest centres (8 covers cells up to about
+    # 1:4 aspect ratio); the four cells around each of those are the candidates.
+    k = min(8, vertices.size)
+    _, nearest = tree.query(target, k=k)
+    vj, vi = np.divmod(vertices[nearest.reshape(m, k)], ncol)
+    qj = (vj[:, :, None] + np.array([-1, -1, 0, 0])).reshape(m, -1)
+    qi = (vi[:, :, None] + np.array([-1, 0, -1, 0])).reshape(m, -1)
+    quad_ok = (qj >= 0) & (qj < nrow - 1) & (qi >= 0) & (qi < ncol - 1)
+    c00 = np.where(quad_ok, qj * ncol + qi, 0)
+    c01, c10 = c00 + 1, c00 + ncol
+    c11 = c10 + 1
+    tris = np.concatenate([np.stack([c00, c01, c11], axis=-1), np.stack([c00, c11, c10], axis=-1)], axis=1)
+    px, py = lon[tris], lat[tris]  # (m, candidates, 3)
+    # A cell on the longitude seam has corners ~360 degrees apart once wrapped: it is not a cell.
+    tri_ok = (
+        np.concatenate([quad_ok, quad_ok], axis=1)
+        & np.all(finite[tris], axis=-1)
+        & (np.ptp(np.where(np.isfinite(px), px, 0.0), axis=-1) < 180.0)
+    )
+    x, y = target[:, 0, None], target[:, 1, None]
+    ax, ay = px[..., 0], py[..., 0]
+    ux, uy = px[..., 1] - ax, py[..., 1] - ay
+    vx, vy = px[..., 2] - ax, py[..., 2] - ay
+    det = ux * vy - vx * uy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        l1 = ((x - ax) * vy - vx * (y - ay)) / det
+        l2 = (ux * (y - ay) - (x - ax) * uy) / det
+    bary = np.stack([1 - l1 - l2, l1, l2], axis=-1)
+    hit = tri_ok & (det != 0) & np.all(bary >= -_SNAP, axis=-1)
+    first = np.argmax(hit, axis=1)
+    rows = np.arange(m)
+    inside = hit[rows, first]
+    weights = bary[rows, first]
+    weights[np.abs(weights) < _SNAP] = 0.0
+    return inside, tris[rows, first], np.where(inside[:, None], weights, 0.0)
+
+
 class _Regridder:
     """Interpolation of one source grid onto the target grid, built once and applied to every frame."""
 
@@ -821,42 +883,17 @@ class _Regridder:
             raise ValueError(f"{self.label}: fewer than 3 finite source cell centres near the box")
         tlon, tlat = np.meshgrid(grid.lon, grid.lat)
         target = np.column_stack([tlon.ravel(), tlat.ravel()])
-        # The cell holding a point has a corner among its nearest centres (8 covers cells up to
-        # about 1:4 aspect ratio); the four cells around each of those are the candidates.
-        k = min(8, vertices.size)
-        _, nearest = cKDTree(np.column_stack([lon[vertices], lat[vertices]])).query(target, k=k)
-        vj, vi = np.divmod(vertices[nearest.reshape(len(target), k)], ncol)
-        qj = (vj[:, :, None] + np.array([-1, -1, 0, 0])).reshape(len(target), -1)
-        qi = (vi[:, :, None] + np.array([-1, 0, -1, 0])).reshape(len(target), -1)
-        quad_ok = (qj >= 0) & (qj < nrow - 1) & (qi >= 0) & (qi < ncol - 1)
-        c00 = np.where(quad_ok, qj * ncol + qi, 0)
-        c01, c10 = c00 + 1, c00 + ncol
-        c11 = c10 + 1
-        tris = np.concatenate(
-            [np.stack([c00, c01, c11], axis=-1), np.stack([c00, c11, c10], axis=-1)], axis=1
-        )
-        tri_ok = np.concatenate([quad_ok, quad_ok], axis=1) & np.all(finite[tris], axis=-1)
-        px, py = lon[tris], lat[tris]  # (m, candidates, 3)
-        x, y = target[:, 0, None], target[:, 1, None]
-        det = (px[..., 1] - px[..., 0]) * (py[..., 2] - py[..., 0]) - (px[..., 2] - px[..., 0]) * (
-            py[..., 1] - py[..., 0]
-        )
-        with np.errstate(divide="ignore", invalid="ignore"):
-            l1 = (
-                (x - px[..., 0]) * (py[..., 2] - py[..., 0]) - (px[..., 2] - px[..., 0]) * (y - py[..., 0])
-            ) / det
-            l2 = (
-                (px[..., 1] - px[..., 0]) * (y - py[..., 0]) - (x - px[..., 0]) * (py[..., 1] - py[..., 0])
-            ) / det
-        bary = np.stack([1 - l1 - l2, l1, l2], axis=-1)
-        hit = tri_ok & (det != 0) & np.all(bary >= -_SNAP, axis=-1)
-        first = np.argmax(hit, axis=1)
-        rows_m = np.arange(len(target))
-        weights = bary[rows_m, first]
-        weights[np.abs(weights) < _SNAP] = 0.0
-        self.inside = hit[rows_m, first]
-        self.corner = tris[rows_m, first]  # (m, 3) indices into the loaded block's ravel
-        self.weights = np.where(self.inside[:, None], weights, 0.0)
+        tree = cKDTree(np.column_stack([lon[vertices], lat[vertices]]))
+        self.inside = np.zeros(len(target), dtype=bool)
+        self.corner = np.zeros((len(target), 3), dtype=np.int64)  # indices into the loaded block's ravel
+        self.weights = np.zeros((len(target), 3))
+        # Chunks bound the (points x candidates x 3) work arrays on large target grids.
+        for lo in range(0, len(target), _LOCATE_CHUNK):
+            part = slice(lo, lo + _LOCATE_CHUNK)
+            inside, corner, weights = _locate_in_mesh(
+                target[part], lon, lat, finite, vertices, ncol, nrow, tree
+            )
+            self.inside[part], self.corner[part], self.weights[part] = inside, corner, weights
 
     def __call__(self, block: np.ndarray) -> np.ndarray:
         """Regrid loaded frames (nt, rows, cols) in file order to (nt, ny, nx) on the target grid."""

@@ -9,7 +9,8 @@ Hyperparameters are rl_zoo3's DQN CartPole-v1 entry (train_freq 256, gradient_st
 [256, 256]), so the time is dominated by gradient steps, which is where D3QN differs from DQN: one more
 forward pass of the online network per update for the double-Q target (eq. 7) and one more output
 unit for the value stream (eq. 8). Runs alternate between the algorithms and the median of the
-repeats is reported, to damp the noise of a shared machine. One torch thread.
+repeats is reported, to damp the noise of a shared machine; rates per CPU second of this process
+are printed beside wall-clock rates because they are less sensitive to other load. One torch thread.
 """
 
 from __future__ import annotations
@@ -40,19 +41,19 @@ ZOO_CARTPOLE: dict[str, Any] = dict(
 )
 
 
-def steps_per_second(algo: type[DQN], steps: int, seed: int, **extra: Any) -> float:
-    """Environment steps per wall-clock second of ``learn(steps)``, collection and training together.
+def steps_per_second(algo: type[DQN], steps: int, seed: int, **extra: Any) -> tuple[float, float]:
+    """Environment steps per second of ``learn(steps)``, collection and training together.
 
     :param algo: ``DQN`` or ``D3QN``
     :param steps: environment steps to train for
     :param seed: random seed
     :param extra: further constructor arguments (``double_q`` for D3QN)
-    :return: steps per second
+    :return: steps per second of this process's CPU time, and steps per wall-clock second
     """
     model = algo("MlpPolicy", "CartPole-v1", seed=seed, **ZOO_CARTPOLE, **extra)
-    start = time.perf_counter()
+    cpu, wall = time.process_time(), time.perf_counter()
     model.learn(steps)
-    return steps / (time.perf_counter() - start)
+    return steps / (time.process_time() - cpu), steps / (time.perf_counter() - wall)
 
 
 def main() -> None:
@@ -73,18 +74,23 @@ def main() -> None:
         "DQN (SB3)": (DQN, {}),
         "D3QN": (D3QN, {}),
     }
-    rates: dict[str, list[float]] = {name: [] for name in variants}
+    cpu_rates: dict[str, list[float]] = {name: [] for name in variants}
+    wall_rates: dict[str, list[float]] = {name: [] for name in variants}
     for repeat in range(repeats):
         for name, (algo, extra) in variants.items():
-            rates[name].append(steps_per_second(algo, steps, seed=repeat, **extra))
+            cpu_rate, wall_rate = steps_per_second(algo, steps, seed=repeat, **extra)
+            cpu_rates[name].append(cpu_rate)
+            wall_rates[name].append(wall_rate)
 
     print(f"CartPole-v1, rl_zoo3 DQN hyperparameters, {steps} steps x {repeats} repeats, 1 torch thread")
-    print(f"{'algorithm':<12} {'median steps/s':>15} {'runs':>30}")
-    for name, values in rates.items():
-        runs = ", ".join(f"{v:.0f}" for v in values)
-        print(f"{name:<12} {statistics.median(values):>15.0f} {runs:>30}")
-    ratio = statistics.median(rates["D3QN"]) / statistics.median(rates["DQN (SB3)"])
-    print(f"ratio D3QN / DQN: {ratio:.3f} (aim >= 0.9)")
+    print(f"{'algorithm':<12} {'steps/CPU-s':>12} {'steps/wall-s':>13}   runs (steps/CPU-s)")
+    for name in variants:
+        runs = ", ".join(f"{v:.0f}" for v in cpu_rates[name])
+        cpu_median, wall_median = statistics.median(cpu_rates[name]), statistics.median(wall_rates[name])
+        print(f"{name:<12} {cpu_median:>12.0f} {wall_median:>13.0f}   {runs}")
+    for label, rates in (("CPU", cpu_rates), ("wall", wall_rates)):
+        ratio = statistics.median(rates["D3QN"]) / statistics.median(rates["DQN (SB3)"])
+        print(f"ratio D3QN / DQN ({label} time): {ratio:.3f} (aim >= 0.9)")
 
 
 if __name__ == "__main__":

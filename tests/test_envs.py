@@ -581,3 +581,18 @@ def test_bad_reset_option_action_and_render_mode(scenarios):
 
 def test_headings_lattice():
     assert N_HEADINGS == 24
+
+
+def test_generator_config_sets_the_grid():
+    from sb3_ocean.ocean.generator import GeneratorConfig
+
+    gen = GeneratorConfig(lon_min=124.0, lon_max=126.0, lat_min=16.0, lat_max=18.0)
+    env = USVSamplingEnv(generator=gen, scenario_pool_size=1)
+    obs, info = env.reset(seed=0)
+    assert env.scenario.shape == (20, 20)
+    assert env.observation_space.contains(obs)
+    np.testing.assert_allclose(
+        obs[LAYOUT["position"]], [info["sample"]["x"] / 19 * 2 - 1, info["sample"]["y"] / 19 * 2 - 1], atol=1e-6
+    )
+    with pytest.raises(ValueError, match=r"start_cells\[0\].*outside the box"):
+        USVSamplingEnv(generator=gen, start_cells=((25.0, 5.0),))

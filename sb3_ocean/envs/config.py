@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from sb3_ocean.envs.rewards import registered_rewards
+from sb3_ocean.ocean.generator import GeneratorConfig
 from sb3_ocean.ocean.grid import Grid
 from sb3_ocean.ocean.scenario import SEASONS
 
@@ -67,7 +68,7 @@ class SurveyConfig:
     season: str = "winter"
     split: str = "train"
     scenario_pool_size: int = 16  # scenarios
-    generator: Any = None  # GeneratorConfig | None
+    generator: GeneratorConfig | None = None
     barrier_map: str | None = None
     start_cells: tuple[tuple[float, float], ...] | None = None  # cells (x, y) per vessel
     start_headings_deg: tuple[float, ...] | None = None  # degrees from east, counter-clockwise
@@ -90,8 +91,6 @@ class SurveyConfig:
             raise ValueError(f"SurveyConfig.split must be one of {list(SPLITS)}, got {self.split!r}")
         _positive("scenario_pool_size", self.scenario_pool_size, integer=True)
         if self.generator is not None:
-            from sb3_ocean.ocean.generator import GeneratorConfig
-
             if not isinstance(self.generator, GeneratorConfig):
                 raise ValueError(
                     f"SurveyConfig.generator must be a GeneratorConfig or None, "

@@ -39,15 +39,15 @@ def resolve_config(
     return default_config(**overrides)
 
 
+_SAMPLE_FIELDS = tuple(SAMPLE_DTYPE.names or ())
+
+
 def sample_dict(row: np.void) -> dict[str, float | int]:
-    """One SAMPLE_DTYPE row as a plain dict (ints for ``vessel`` and ``frame``, floats otherwise).
+    """One SAMPLE_DTYPE row as a plain dict of Python numbers (ints for ``vessel`` and ``frame``).
 
     :param row: a SAMPLE_DTYPE record
     """
-    return {
-        name: (int(row[name]) if SAMPLE_DTYPE[name].kind == "i" else float(row[name]))
-        for name in SAMPLE_DTYPE.names or ()
-    }
+    return dict(zip(_SAMPLE_FIELDS, row.item(), strict=True))
 
 
 class SurveyRuntime:

@@ -199,8 +199,8 @@ class PaperReward:
         """
         grad = gradient_reward(outcome.eta)
         meas = measurement_penalty(outcome.interval_h, outcome.heading_change_deg, self.penalty)
-        obst = np.where(outcome.refused, self.penalty, 0.0)
-        coll = np.where(outcome.collided, self.penalty, 0.0)
+        obst = outcome.refused * self.penalty
+        coll = outcome.collided * self.penalty
         self._terms = {"grad": grad, "meas": meas, "obst": obst, "collision": coll}
         return grad + meas + obst + coll
 

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from scipy.ndimage import distance_transform_edt
 
 from sb3_ocean.envs.config import HEADING_STEP_DEG, SurveyConfig, paper_grid
 from sb3_ocean.envs.rewards import HEADING_CHANGES_DEG, SAMPLING_INTERVAL_H, StepOutcome
@@ -68,10 +69,7 @@ def scenario_grid(config: SurveyConfig) -> Grid:
 
     :param config: the survey configuration
     """
-    gen = config.generator
-    if gen is None:
-        return paper_grid()
-    return Grid.from_box(gen.lon_min, gen.lon_max, gen.lat_min, gen.lat_max, gen.resolution)
+    return paper_grid() if config.generator is None else config.generator.grid()
 
 
 def _pad_width(config: SurveyConfig) -> int:
@@ -97,6 +95,9 @@ class SurveyData:
     :param blocked_pad: ``blocked`` padded with True, (ny + 2 pad, nx + 2 pad)
     :param blocked_flat: ``blocked_pad`` flattened row-major, ((ny + 2 pad) (nx + 2 pad),)
     :param quality_pad: quality class, padded and blocked cells set to 8 (no class), int8 (T, H * W)
+    :param clearance: distance from each cell centre to the nearest blocked cell centre inside the box,
+        cells, (ny, nx); inf without barriers (moves from cells with clearance > speed + 1.5 cannot touch
+        a barrier, so their segment test is skipped)
     :param eta_pad: ``eta / ETA_SCALE`` clipped to [-1, 1] and mapped to 0..255 (128 where blocked or
         padded), uint8 (T, H, W)
     """
@@ -111,6 +112,7 @@ class SurveyData:
     blocked_pad: np.ndarray
     blocked_flat: np.ndarray
     quality_pad: np.ndarray
+    clearance: np.ndarray
     eta_pad: np.ndarray
 
     @classmethod
@@ -142,7 +144,12 @@ class SurveyData:
         # uint8 so that SB3 treats the patch as an image (its CNN divides by 255): eta/4 = -1..1 -> 0..255.
         eta_img = np.rint((np.where(blocked[None], 0.0, eta_img) + 1.0) * 127.5).astype(np.uint8)
         eta_pad = np.pad(eta_img, ((0, 0), (pad, pad), (pad, pad)), constant_values=128)
+        if blocked.any():
+            clearance = distance_transform_edt(~blocked)
+        else:
+            clearance = np.full((ny, nx), np.inf)
         arrays = {
+            "clearance": clearance,
             "truth": scenario.truth.reshape(t, ny * nx),
             "forecast": pre.forecast.reshape(t, ny * nx),
             "eta": pre.eta.reshape(t, ny * nx),
@@ -281,6 +288,9 @@ class Survey:
         self._xy_scale = np.array([2.0 / (nx - 1), 2.0 / (ny - 1)])
         self._hull = np.array([nx - 1.0, ny - 1.0])  # bilinear needs x in [0, nx - 1], y in [0, ny - 1]
         self._segment_shifted = self._segment + (self.pad + 0.5)
+        # A segment point lies within speed of the position, its nearest cell within 0.71 of it, and the
+        # position within 0.71 of its own cell: beyond speed + 1.5 cells no barrier can be touched.
+        self._clear_cells = float(config.speed_cells) + 1.5
         self._eye = np.eye(TRUTH_FRAMES, dtype=np.float32)
         self._rows = np.arange(self.n)
         self._obs = np.zeros((self.n, self.obs_dim), dtype=np.float32)
@@ -288,6 +298,9 @@ class Survey:
         self._heading_vec = np.stack([np.cos(angles), np.sin(angles)], axis=1)
         self._sector_inv = 1.0 / self._sector_size
         self._off_diagonal = ~np.eye(self.n, dtype=bool)
+        self._changes = np.asarray(HEADING_CHANGES_DEG)
+        self._no_collision = np.zeros(self.n, dtype=bool)
+        self._no_collision.setflags(write=False)
         self._samples = np.zeros(TRUTH_FRAMES * self.n, dtype=SAMPLE_DTYPE)
         self.data: SurveyData | None = None
         self.frame = 0
@@ -355,12 +368,12 @@ class Survey:
             np.fill_diagonal(dist, np.inf)
             collided = (dist < self.config.safety_distance_cells).any(axis=1)
         else:
-            collided = np.zeros(1, dtype=bool)
+            collided = self._no_collision
         self._candidates()
         return StepOutcome(
             frame=self.frame,
             interval_h=SAMPLING_INTERVAL_H,
-            heading_change_deg=np.asarray(HEADING_CHANGES_DEG)[a],
+            heading_change_deg=self._changes[a],
             eta=eta,
             refused=~legal,
             collided=collided,
@@ -386,17 +399,23 @@ class Survey:
         truth = (data.truth[k][index] * weight).sum(axis=1)
         background = (data.forecast[k][index] * weight).sum(axis=1)
         value = truth + rng.normal(0.0, self.config.obs_error_std, size=self.n)
-        rows = self._samples[k * self.n : (k + 1) * self.n]
         lon, lat = self.grid.xy_to_lonlat(self.pos[:, 0], self.pos[:, 1])
-        rows["vessel"] = self._rows
-        rows["frame"] = k
-        rows["time_h"] = data.scenario.truth_times_h[k]
-        rows["lon"] = lon
-        rows["lat"] = lat
-        rows["x"] = self.pos[:, 0]
-        rows["y"] = self.pos[:, 1]
-        rows["value"] = value
-        rows["background"] = background
+        time_h = float(data.scenario.truth_times_h[k])
+        first = k * self.n
+        # Row by row as tuples: one structured assignment per vessel beats nine field writes.
+        for v in range(self.n):
+            self._samples[first + v] = (
+                v,
+                k,
+                time_h,
+                lon[v],
+                lat[v],
+                self.pos[v, 0],
+                self.pos[v, 1],
+                value[v],
+                background[v],
+            )
+        rows = self._samples[first : first + self.n]
         self._innovation = value - background
         self._index, self._weight = index, weight
         return rows
@@ -409,11 +428,16 @@ class Survey:
         heading = (self.heading[:, None] + TURN_STEPS) % N_HEADINGS  # (n, 7)
         end = self.pos[:, None, :] + self._step[heading]  # (n, 7, 2), eq. (1)
         inside = ((end >= 0.0) & (end <= self._hull)).all(axis=-1)
-        # Nearest cell of every point along each move, as a flat index into the padded mask; adding
-        # pad + 0.5 and truncating rounds (the padded coordinates are positive), at half the cost of rint.
-        seg = (self.pos[:, None, None, :] + self._segment_shifted[heading]).astype(np.intp)
-        hit = data.blocked_flat[seg[..., 1] * self.width + seg[..., 0]].any(axis=-1)
-        legal = inside & ~hit
+        cell = (self.pos + 0.5).astype(np.intp)  # nearest cell (positions are >= 0 inside the hull)
+        self._cell = cell
+        if (data.clearance[cell[:, 1], cell[:, 0]] > self._clear_cells).all():
+            legal = inside  # no barrier within reach of any segment
+        else:
+            # Nearest cell of every point along each move, as a flat index into the padded mask; adding
+            # pad + 0.5 and truncating rounds (the padded coordinates are positive), faster than rint.
+            seg = (self.pos[:, None, None, :] + self._segment_shifted[heading]).astype(np.intp)
+            hit = data.blocked_flat[seg[..., 1] * self.width + seg[..., 0]].any(axis=-1)
+            legal = inside & ~hit
         pts = np.where(legal[..., None], end, self.pos[:, None, :]).reshape(-1, 2)
         index, weight = bilinear_weights(self.grid, pts[:, 0], pts[:, 1])
         eta = (data.eta[k][index] * weight).sum(axis=1).reshape(self.n, N_ACTIONS)
@@ -448,7 +472,7 @@ class Survey:
         eta = self._cand_eta * (1.0 / ETA_SCALE)
         obs[:, lay["eta_ahead"]] = np.minimum(np.maximum(eta, -1.0), 1.0)
         obs[:, lay["legal"]] = self._legal
-        cell = (self.pos + (self.pad + 0.5)).astype(np.intp)
+        cell = self._cell + self.pad
         base = cell[:, 1] * self.width + cell[:, 0]
         quality = data.quality_pad[k]
         qs = lay["quality_counts"]

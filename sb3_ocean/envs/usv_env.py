@@ -157,9 +157,12 @@ class USVSamplingEnv(gym.Env):
 
         :param action: 0..6
         """
-        if not self.action_space.contains(action):
+        # Plain ints first (the common case, and cheaper than Space.contains), then anything else.
+        if not (isinstance(action, (int, np.integer)) and 0 <= action < 7) and not self.action_space.contains(
+            action
+        ):
             raise ValueError(f"action must be an int in 0..6, got {action!r}")
-        rewards, outcome = self._runtime.step(np.array([action]), self.np_random)
+        rewards, outcome = self._runtime.step(np.array([int(action)]), self.np_random)
         terms = self._runtime.reward.terms
         info: dict[str, Any] = {
             "sample": sample_dict(outcome.samples[0]),

@@ -592,7 +592,58 @@ def test_generator_config_sets_the_grid():
     assert env.scenario.shape == (20, 20)
     assert env.observation_space.contains(obs)
     np.testing.assert_allclose(
-        obs[LAYOUT["position"]], [info["sample"]["x"] / 19 * 2 - 1, info["sample"]["y"] / 19 * 2 - 1], atol=1e-6
+        obs[LAYOUT["position"]],
+        [info["sample"]["x"] / 19 * 2 - 1, info["sample"]["y"] / 19 * 2 - 1],
+        atol=1e-6,
     )
     with pytest.raises(ValueError, match=r"start_cells\[0\].*outside the box"):
         USVSamplingEnv(generator=gen, start_cells=((25.0, 5.0),))
+
+
+def land_scenario() -> Scenario:
+    """The analytic twin with a land block at columns 20-29, rows 20-29 (NaN there)."""
+    base = make_scenario(0)
+    sea = np.ones(base.shape, dtype=bool)
+    sea[20:30, 20:30] = False
+    return Scenario(grid=base.grid, truth=base.truth, background=base.background, sea=sea, barrier=~sea)
+
+
+def test_land_blocks_moves_and_random_starts_avoid_its_stencil():
+    env = USVSamplingEnv(scenarios=[land_scenario()], start_cells=None, obs_error_std=0.0)
+    rng = np.random.default_rng(0)
+    for seed in range(30):
+        _, info = env.reset(seed=seed)
+        for _ in range(20):
+            _, _, _, _, info = env.step(int(rng.integers(7)))
+            assert np.isfinite(info["sample"]["value"]) and np.isfinite(info["sample"]["background"])
+        i, j = np.rint(env.tracks["x"]).astype(int), np.rint(env.tracks["y"]).astype(int)
+        assert env.scenario.sea[j, i].all()
+    # A start just south-west of the land: its stencil touches a NaN cell.
+    with pytest.raises(ValueError, match=r"start_cells\[0\].*samples land"):
+        USVSamplingEnv(scenarios=[land_scenario()], start_cells=((19.0, 19.0),))
+    with pytest.raises(ValueError, match=r"start_cells\[0\].*barrier"):
+        USVSamplingEnv(scenarios=[land_scenario()], start_cells=((25.0, 25.0),))
+
+
+def test_moving_onto_land_is_refused():
+    env = USVSamplingEnv(
+        scenarios=[land_scenario()], start_cells=((14.0, 25.0),), start_headings_deg=(0.0,), obs_error_std=0.0
+    )
+    obs, _ = env.reset(seed=0)
+    assert obs[LAYOUT["legal"]][3] == 0
+    _, r, _, _, info = env.step(3)
+    assert info["refused"] and info["sample"]["x"] == 14.0
+    eta = bilinear(env.survey.data.pre.eta[1], env.scenario.grid, [14.0], [25.0])[0]
+    assert r == pytest.approx(eq10_as_printed(eta) - 50.0, abs=1e-12)
+
+
+def test_user_scenarios_on_different_grids():
+    other = Scenario(
+        grid=paper_grid().from_box(124, 126, 16, 18, 0.1),
+        truth=np.full((21, 20, 20), 26.0),
+        background=np.full((11, 20, 20), 26.0),
+        sea=np.ones((20, 20), dtype=bool),
+        barrier=np.zeros((20, 20), dtype=bool),
+    )
+    with pytest.raises(ValueError, match=r"scenarios\[1\] is on a different grid"):
+        USVSamplingEnv(scenarios=[make_scenario(0), other])

@@ -17,7 +17,7 @@ import numpy as np
 from sb3_ocean.envs.config import SurveyConfig
 from sb3_ocean.envs.settings import barrier_mask
 from sb3_ocean.envs.survey import SurveyData, _pad_width, check_starts, scenario_grid
-from sb3_ocean.ocean.grid import Grid
+from sb3_ocean.ocean.grid import Grid, bilinear_weights
 from sb3_ocean.ocean.preprocessing import Preprocessed, preprocess
 from sb3_ocean.ocean.scenario import Scenario
 
@@ -87,6 +87,16 @@ class ScenarioPool:
                 scenario, pre = _generated(cfg.season, cfg.split, index, cfg.generator)
             check_starts(self.config, self.grid, scenario.barrier | self._map)
             entry = SurveyData.build(scenario, pre, self._map, self._pad)
+            if self.config.start_cells is not None:
+                x, y = np.asarray(self.config.start_cells).T
+                stencil, weight = bilinear_weights(self.grid, x, y)
+                wet = np.isfinite((scenario.truth[0].reshape(-1)[stencil] * weight).sum(axis=1))
+                if not wet.all():
+                    v = int(np.flatnonzero(~wet)[0])
+                    raise ValueError(
+                        f"SurveyConfig.start_cells[{v}] = ({x[v]:g}, {y[v]:g}) samples land in scenario "
+                        f"{index}: its bilinear stencil touches a land (NaN) cell"
+                    )
             self._entries[index] = entry
         return entry
 

@@ -95,6 +95,7 @@ class SurveyData:
     :param blocked_pad: ``blocked`` padded with True, (ny + 2 pad, nx + 2 pad)
     :param blocked_flat: ``blocked_pad`` flattened row-major, ((ny + 2 pad) (nx + 2 pad),)
     :param quality_pad: quality class, padded and blocked cells set to 8 (no class), int8 (T, H * W)
+    :param start_cells: cells a vessel may start on (off blocked cells, bilinear stencil on sea), (m, 2)
     :param clearance: distance from each cell centre to the nearest blocked cell centre inside the box,
         cells, (ny, nx); inf without barriers (moves from cells with clearance > speed + 1.5 cannot touch
         a barrier, so their segment test is skipped)
@@ -112,6 +113,7 @@ class SurveyData:
     blocked_pad: np.ndarray
     blocked_flat: np.ndarray
     quality_pad: np.ndarray
+    start_cells: np.ndarray
     clearance: np.ndarray
     eta_pad: np.ndarray
 
@@ -148,7 +150,11 @@ class SurveyData:
             clearance = distance_transform_edt(~blocked)
         else:
             clearance = np.full((ny, nx), np.inf)
+        start_cells = legal_start_cells(scenario.grid, blocked, scenario.sea)
+        if len(start_cells) == 0:
+            raise ValueError("no cell of the scenario is free of barriers and land to start on")
         arrays = {
+            "start_cells": start_cells,
             "clearance": clearance,
             "truth": scenario.truth.reshape(t, ny * nx),
             "forecast": pre.forecast.reshape(t, ny * nx),
@@ -188,13 +194,32 @@ def _heading_tables(
     return step, segment, tuple(offsets), np.asarray(sizes, dtype=np.float64)
 
 
-def legal_start_cells(grid: Grid, blocked: np.ndarray) -> np.ndarray:
+def wet_stencil(sea: np.ndarray) -> np.ndarray:
+    """Cells whose bilinear stencil at the cell centre is all sea, bool (ny, nx).
+
+    ``bilinear_weights`` at a cell centre reads the cell and its east, north and north-east neighbours
+    (the west/south ones on the last column/row), weights 0 included, so a NaN (land) neighbour makes the
+    sample NaN even where its weight is 0: such cells cannot be sampled, nor started on.
+
+    :param sea: True over sea, (ny, nx)
+    """
+    ny, nx = sea.shape
+    i0 = np.minimum(np.arange(nx), nx - 2)
+    j0 = np.minimum(np.arange(ny), ny - 2)
+    rows = sea[j0] & sea[j0 + 1]
+    return rows[:, i0] & rows[:, i0 + 1]
+
+
+def legal_start_cells(grid: Grid, blocked: np.ndarray, sea: np.ndarray | None = None) -> np.ndarray:
     """Cell centres a vessel may start on, (m, 2) as (x, y), row-major order.
 
     :param grid: the grid
     :param blocked: cells a vessel may not enter, (ny, nx)
+    :param sea: True over sea, (ny, nx); where given, cells whose bilinear stencil touches land are left
+        out (see :func:`wet_stencil`)
     """
-    j, i = np.nonzero(~blocked)
+    free = ~blocked if sea is None else ~blocked & wet_stencil(sea)
+    j, i = np.nonzero(free)
     return np.stack([i, j], axis=1).astype(np.float64)
 
 
@@ -322,7 +347,7 @@ class Survey:
         if cfg.start_cells is not None:
             pos = np.asarray(cfg.start_cells, dtype=np.float64)
         else:
-            cells = legal_start_cells(self.grid, data.blocked)
+            cells = data.start_cells
             drawn = pack_starts(cells, self.n, cfg.safety_distance_cells, rng.permutation(len(cells)))
             if drawn is None:  # a random order can pack worse than row-major; that one was checked
                 drawn = pack_starts(cells, self.n, cfg.safety_distance_cells)

@@ -1,0 +1,217 @@
+"""A genetic algorithm over heading sequences, minimising the posterior variance of the whole path.
+
+The paper's "traditional" method (and Heaney et al.'s GA-based optimal sampling): at the episode's
+first predict the GA plans every remaining step of every vessel, then the plan is replayed.
+
+- Genome: one action (heading change, 0..6) per remaining step and vessel, step-major, vessel-minor.
+- Decoding: the genome is flown with the survey core's own kinematics and legality
+  (:class:`~sb3_ocean.planners.moves.MoveProbe`, the whole population at once). An illegal gene is
+  repaired to the legal action with the smallest change of turn (ties to the smaller turn), so a
+  decoded path is feasible wherever a legal move exists; the replayed plan is the repaired one.
+- Fitness: ``-(tr(Pa) + tr(B) (refusals + collisions))``, tr(Pa) of the analysis of the samples already
+  taken plus the path's samples (:func:`~sb3_ocean.assimilation.oi.analysis`, the evaluation's own
+  numerics). tr(Pa) < tr(B), so any feasible path beats any path with a refusal or a collision.
+
+Built on PyGAD (maintained, numpy-native, integer gene spaces, per-instance seeded generators, batch
+fitness so that a population is decoded in one vectorised flight); DEAP would need its toolbox
+boilerplate and pymoo brings an optimisation framework we do not use.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from sb3_ocean.assimilation.config import AssimilationConfig
+from sb3_ocean.assimilation.oi import analysis
+from sb3_ocean.envs.assimilation_reward import assimilation_config_for
+from sb3_ocean.envs.survey import N_ACTIONS
+from sb3_ocean.ocean.scenario import TRUTH_FRAMES
+from sb3_ocean.planners.base import BasePlanner
+from sb3_ocean.planners.moves import FleetState, MoveProbe, advance, current_state, samples_at
+
+
+def _int_param(name: str, value: Any, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise ValueError(f"GeneticPlanner {name} must be an int >= {low}, got {value!r}")
+    return int(value)
+
+
+class GeneticPlanner(BasePlanner):
+    """Plans the whole heading sequence by a GA at the episode start and replays it.
+
+    :param env: the env it acts in
+    :param population: solutions per generation, >= 2
+    :param generations: generations, >= 1
+    :param parents: parents mating per generation, 1..population
+    :param mutation_probability: probability that a gene is redrawn, in [0, 1]
+    :param seed: seed of the GA's generators (None: fresh entropy)
+    :param assimilation: the analysis error model (default: the env's, see
+        :func:`~sb3_ocean.envs.assimilation_reward.assimilation_config_for`); use the evaluation's
+    """
+
+    def __init__(
+        self,
+        env: Any,
+        population: int = 24,
+        generations: int = 30,
+        parents: int = 8,
+        mutation_probability: float = 0.1,
+        seed: int | None = None,
+        assimilation: AssimilationConfig | None = None,
+    ) -> None:
+        super().__init__(env)
+        self.population = _int_param("population", population, 2)
+        self.generations = _int_param("generations", generations, 1)
+        self.parents = _int_param("parents", parents, 1)
+        if self.parents > self.population:
+            raise ValueError(f"GeneticPlanner parents must be <= population ({population}), got {parents}")
+        if (
+            isinstance(mutation_probability, bool)
+            or not isinstance(mutation_probability, (int, float))
+            or not 0.0 <= mutation_probability <= 1.0
+        ):
+            raise ValueError(
+                f"GeneticPlanner mutation_probability must be a number in [0, 1], got {mutation_probability!r}"
+            )
+        self.mutation_probability = float(mutation_probability)
+        if seed is not None:
+            _int_param("seed", seed, 0)
+        self.seed = seed
+        if assimilation is not None and not isinstance(assimilation, AssimilationConfig):
+            raise ValueError(
+                f"GeneticPlanner assimilation must be an AssimilationConfig or None, got {type(assimilation).__name__}"
+            )
+        self.assimilation = assimilation_config_for(self.survey.config) if assimilation is None else assimilation
+        self._probe = MoveProbe(self.survey)
+        self._plan = np.zeros((0, 0), dtype=np.intp)  # (steps, n) repaired actions
+        self._plan_start = -1
+        self._plan_key: tuple[Any, ...] | None = None
+        #: Fitness of the replayed plan (see the module docstring), set by :meth:`plan`.
+        self.best_fitness = float("nan")
+
+    # -- decoding and fitness --------------------------------------------------------------------
+
+    def fly(self, genomes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Fly genomes from the survey's current state with the core's kinematics, repairing illegal genes.
+
+        :param genomes: actions, (B, steps, n)
+        :return: repaired actions (B, steps, n), sample positions (B, steps, n, 2) in cells, refusals
+            (B,) and collisions (B,) counted per vessel and step
+        """
+        survey = self.survey
+        genomes = np.asarray(genomes, dtype=np.intp)
+        n_sol, steps, n = genomes.shape
+        start = current_state(survey)
+        state = FleetState(
+            pos=np.tile(start.pos, (n_sol, 1)),
+            heading=np.tile(start.heading, n_sol),
+            index=np.tile(start.index, (n_sol, 1)),
+            weight=np.tile(start.weight, (n_sol, 1)),
+            frame=start.frame,
+        )
+        actions = np.empty_like(genomes)
+        pos = np.empty((n_sol, steps, n, 2))
+        refused = np.zeros(n_sol, dtype=np.int64)
+        collided = np.zeros(n_sol, dtype=np.int64)
+        turn_cost = np.abs(np.arange(N_ACTIONS)[None, :] - np.arange(N_ACTIONS)[:, None]) * 4.0
+        turn_cost += np.abs(np.arange(N_ACTIONS) - N_ACTIONS // 2)[None, :]  # ties go to the smaller turn
+        for t in range(steps):
+            moves = self._probe.moves(state)
+            gene = genomes[:, t, :].reshape(-1)
+            # Repair: the legal action nearest the gene; a state with no legal move keeps the gene.
+            cost = np.where(moves.legal, turn_cost[gene], np.inf)
+            repaired = np.where(moves.legal.any(axis=1), np.argmin(cost, axis=1), gene)
+            state, refusal = advance(state, moves, repaired)
+            actions[:, t, :] = repaired.reshape(n_sol, n)
+            pos[:, t] = state.pos.reshape(n_sol, n, 2)
+            refused += refusal.reshape(n_sol, n).sum(axis=1)
+            if n > 1:
+                p = pos[:, t]
+                dist = np.sqrt(((p[:, :, None, :] - p[:, None, :, :]) ** 2).sum(axis=-1))
+                dist[:, np.arange(n), np.arange(n)] = np.inf
+                collided += (dist < survey.config.safety_distance_cells).any(axis=2).sum(axis=1)
+        return actions, pos, refused, collided
+
+    def fitness(self, genomes: np.ndarray) -> np.ndarray:
+        """``-(tr(Pa) + tr(B) (refusals + collisions))`` of each genome's decoded path, K^2.
+
+        :param genomes: actions, (B, steps, n)
+        :return: (B,)
+        """
+        survey = self.survey
+        data = survey.data
+        assert data is not None
+        scenario = data.scenario
+        _, pos, refused, collided = self.fly(genomes)
+        n_sol, steps, n, _ = pos.shape
+        taken = survey.tracks
+        frames = np.repeat(survey.frame + 1 + np.arange(steps), n)
+        vessels = np.tile(np.arange(n), steps)
+        out = np.empty(n_sol)
+        for b in range(n_sol):
+            path = samples_at(survey, pos[b].reshape(-1, 2), frames, vessels)
+            result = analysis(
+                data.pre.forecast, scenario.grid, scenario.truth_times_h, np.concatenate([taken, path]),
+                self.assimilation, sea=scenario.sea, compute_variance=False,
+            )
+            out[b] = -(result.posterior_trace + result.prior_trace * (refused[b] + collided[b]))
+        return out
+
+    # -- planning and replay ---------------------------------------------------------------------
+
+    def plan(self) -> np.ndarray:
+        """Run the GA from the survey's current state; returns and stores the plan, (steps, n) actions."""
+        import pygad
+
+        survey = self.survey
+        n, steps = survey.n, TRUTH_FRAMES - 1 - survey.frame
+        shape = (steps, n)
+
+        def batch_fitness(ga: Any, solutions: np.ndarray, indices: Any) -> list[float]:
+            return list(self.fitness(np.asarray(solutions, dtype=np.intp).reshape(-1, *shape)))
+
+        # Seed the population with the straight path so the GA starts from a feasible, spread-out track.
+        rng = np.random.default_rng(self.seed)
+        initial = rng.integers(N_ACTIONS, size=(self.population, steps * n))
+        initial[0] = N_ACTIONS // 2
+        ga = pygad.GA(
+            num_generations=self.generations,
+            num_parents_mating=self.parents,
+            fitness_func=batch_fitness,
+            fitness_batch_size=self.population,
+            initial_population=initial,
+            gene_space=list(range(N_ACTIONS)),
+            gene_type=int,
+            parent_selection_type="tournament",
+            K_tournament=3,
+            keep_elitism=1,
+            crossover_type="two_points",
+            mutation_type="random",
+            mutation_probability=self.mutation_probability,
+            random_seed=self.seed,
+            suppress_warnings=True,
+        )
+        ga.run()
+        best, best_fitness, _ = ga.best_solution(ga.last_generation_fitness)
+        actions, *_ = self.fly(np.asarray(best, dtype=np.intp).reshape(1, *shape))
+        self._plan = actions[0]
+        self._plan_start = survey.frame
+        self.best_fitness = float(best_fitness)
+        return self._plan.copy()
+
+    def act(self, n: int, deterministic: bool) -> np.ndarray:
+        """The plan's actions for the current frame, planning first at a new episode, (n,).
+
+        :param n: vessels (the bound survey's)
+        :param deterministic: ignored: the plan is fixed once made (its randomness is ``seed``'s)
+        """
+        survey = self.survey
+        key = (id(survey.data), survey.pos.tobytes(), survey.heading.tobytes())
+        if survey.frame == 0 and key != self._plan_key or self._plan_start < 0 or not (
+            0 <= survey.frame - self._plan_start < self._plan.shape[0]
+        ):
+            self.plan()
+            self._plan_key = key if survey.frame == 0 else None
+        return self._plan[survey.frame - self._plan_start]

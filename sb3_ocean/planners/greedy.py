@@ -1,0 +1,126 @@
+"""Greedy planners: each step, each vessel takes the safe move whose next sample scores best.
+
+- :class:`GreedyEtaPlanner` scores a move by the paper's eq. (10) reward of eta at its next sample;
+- :class:`GreedyVariancePlanner` by the drop in total analysis error variance tr(Pa) its sample brings
+  given every sample so far, from :meth:`SequentialAnalysis.candidate_variance_drops` (the
+  assimilation's own numerics).
+
+Fleets choose vessel by vessel (vessel 0 first): a vessel keeps ``safety_distance_cells`` clear of
+where the earlier ones chose to go, and the variance planner counts their chosen samples as taken.
+Both only take moves after which a legal move remains for ``lookahead`` steps, so they never make an
+illegal move unless every move from a state is illegal.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import numpy as np
+
+from sb3_ocean.assimilation.config import AssimilationConfig
+from sb3_ocean.assimilation.sequential import SequentialAnalysis
+from sb3_ocean.envs.assimilation_reward import assimilation_config_for
+from sb3_ocean.envs.rewards import gradient_reward
+from sb3_ocean.planners.base import BasePlanner
+from sb3_ocean.planners.moves import MoveProbe, pick_moves, ranked_moves, samples_at
+
+
+def _check_lookahead(name: str, lookahead: Any) -> int:
+    if isinstance(lookahead, bool) or not isinstance(lookahead, (int, np.integer)) or lookahead < 0:
+        raise ValueError(f"{name} lookahead must be an int >= 0 (steps), got {lookahead!r}")
+    return int(lookahead)
+
+
+class GreedyEtaPlanner(BasePlanner):
+    """Each vessel takes the safe move with the largest eq. (10) reward of eta at its next sample.
+
+    :param env: the env it acts in
+    :param lookahead: steps for which a legal move must remain after the chosen one, >= 0
+    """
+
+    def __init__(self, env: Any, lookahead: int = 2) -> None:
+        super().__init__(env)
+        self.lookahead = _check_lookahead("GreedyEtaPlanner", lookahead)
+        self._probe = MoveProbe(self.survey)
+
+    def act(self, n: int, deterministic: bool) -> np.ndarray:
+        """The greedy-on-eta actions, (n,).
+
+        :param n: vessels (the bound survey's)
+        :param deterministic: ignored: the planner is deterministic
+        """
+        survey = self.survey
+        moves, preferred = ranked_moves(self._probe, self.lookahead)
+        r_grad = gradient_reward(moves.eta)
+        return pick_moves(moves, preferred, lambda v, chosen: r_grad[v], survey.config.safety_distance_cells)
+
+
+class GreedyVariancePlanner(BasePlanner):
+    """Each vessel takes the safe move whose sample most reduces tr(Pa) given all samples so far.
+
+    The planner keeps its own truth-free :class:`SequentialAnalysis` of the episode's samples (read from
+    the survey's tracks at each predict), so a step costs one incremental update plus one candidate
+    look-ahead per vessel.
+
+    :param env: the env it acts in
+    :param lookahead: steps for which a legal move must remain after the chosen one, >= 0
+    :param assimilation: the analysis error model (default: the env's, see
+        :func:`~sb3_ocean.envs.assimilation_reward.assimilation_config_for`); use the evaluation's
+    """
+
+    def __init__(self, env: Any, lookahead: int = 2, assimilation: AssimilationConfig | None = None) -> None:
+        super().__init__(env)
+        self.lookahead = _check_lookahead("GreedyVariancePlanner", lookahead)
+        if assimilation is not None and not isinstance(assimilation, AssimilationConfig):
+            raise ValueError(
+                f"GreedyVariancePlanner assimilation must be an AssimilationConfig or None, "
+                f"got {type(assimilation).__name__}"
+            )
+        self.assimilation = assimilation_config_for(self.survey.config) if assimilation is None else assimilation
+        self._probe = MoveProbe(self.survey)
+        self._analysis: SequentialAnalysis | None = None
+        self._seen = np.zeros(0)
+
+    def _synced_analysis(self) -> SequentialAnalysis:
+        """The analysis of the survey's tracks so far, rebuilt when a new episode started."""
+        survey = self.survey
+        tracks = survey.tracks
+        seen = self._seen.size
+        if self._analysis is None or tracks.size < seen or not np.array_equal(tracks[:seen], self._seen):
+            data = survey.data
+            assert data is not None
+            scenario = data.scenario
+            self._analysis = SequentialAnalysis(
+                scenario.grid, scenario.truth_times_h, data.pre.forecast, config=self.assimilation,
+                sea=scenario.sea,
+            )
+            seen = 0
+        if tracks.size > seen:
+            self._analysis.add(tracks[seen:])
+        self._seen = tracks
+        return self._analysis
+
+    def act(self, n: int, deterministic: bool) -> np.ndarray:
+        """The greedy-on-variance actions, (n,).
+
+        :param n: vessels (the bound survey's)
+        :param deterministic: ignored: the planner is deterministic
+        """
+        survey = self.survey
+        analysis = self._synced_analysis()
+        moves, preferred = ranked_moves(self._probe, self.lookahead)
+        frame = survey.frame + 1
+        work = {"analysis": analysis, "added": 0}
+
+        def score(v: int, chosen: np.ndarray) -> np.ndarray:
+            # The earlier vessels' chosen samples count as taken: add them to a copy, one vessel at a time.
+            if v > work["added"]:
+                if work["analysis"] is analysis:
+                    work["analysis"] = copy.deepcopy(analysis)
+                for u in range(int(work["added"]), v):
+                    work["analysis"].add(samples_at(survey, moves.end[u, chosen[u]][None], frame, u))
+                work["added"] = v
+            return work["analysis"].candidate_variance_drops(samples_at(survey, moves.end[v], frame, v))
+
+        return pick_moves(moves, preferred, score, survey.config.safety_distance_cells)

@@ -21,6 +21,7 @@ import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -45,6 +46,9 @@ METRICS: tuple[str, ...] = (
     "collisions",
     "n_samples",
 )
+#: Generated evaluation scenarios kept per process (about 1.1 MB each on the paper's grid): one
+#: season's 100 "groups" fit, so the cells of a season share them.
+SCENARIO_CACHE_SIZE = 128
 
 
 def episode_seed(seed: int, scenario_index: int) -> int:
@@ -224,6 +228,8 @@ def bind_policy(model_or_planner: Any, env: Any, planner_kwargs: Mapping[str, An
             planner = make_planner(model_or_planner, env, **kwargs)
         except KeyError as err:
             raise ValueError(f"model_or_planner: unknown planner name {model_or_planner!r}") from err
+        except ValueError as err:
+            raise ValueError(f"model_or_planner={model_or_planner!r}: {err}") from err
         return planner
     if kwargs:
         if hasattr(model_or_planner, "predict") or not callable(model_or_planner):
@@ -252,22 +258,32 @@ def _check_count(name: str, value: Any) -> int:
     return int(value)
 
 
+@lru_cache(maxsize=SCENARIO_CACHE_SIZE)
+def _eval_scenario(season: str, index: int, generator: Any) -> Scenario:
+    from sb3_ocean.ocean.generator import generate_scenario, scenario_seed
+
+    return generate_scenario(season, scenario_seed("eval", season, index), generator)
+
+
 def eval_scenarios(
     season: str, n_scenarios: int, generator: Any = None, start: int = 0
 ) -> list[Scenario]:
     """The held-out scenarios ``start .. start + n_scenarios - 1`` of a season's ``"eval"`` seed stream.
+
+    Generated scenarios are cached per process (the last :data:`SCENARIO_CACHE_SIZE`), so the cells
+    of a grid that share a season, and a callback's repeated evaluations, generate them once.
 
     :param season: one of :data:`~sb3_ocean.ocean.scenario.SEASONS`
     :param n_scenarios: how many, > 0
     :param generator: a ``GeneratorConfig``, None for the defaults
     :param start: index of the first, >= 0
     """
-    from sb3_ocean.ocean.generator import generate_scenario, scenario_seed
-
     if season not in SEASONS:
         raise ValueError(f"season must be one of {list(SEASONS)}, got {season!r}")
     n = _check_count("n_scenarios", n_scenarios)
-    return [generate_scenario(season, scenario_seed("eval", season, start + i), generator) for i in range(n)]
+    if isinstance(start, bool) or not isinstance(start, (int, np.integer)) or start < 0:
+        raise ValueError(f"start must be a non-negative integer, got {start!r}")
+    return [_eval_scenario(season, int(start) + i, generator) for i in range(n)]
 
 
 class AssimilationEvaluator:

@@ -1,0 +1,351 @@
+"""evaluate_assimilation and AssimilationEvalCallback: scores value by value, determinism, fleets,
+recurrent state threading, bad inputs, and the callback inside a tiny DQN learn()."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch as th
+
+from sb3_ocean.assimilation import AssimilationConfig, assimilate, rmse
+from sb3_ocean.envs import USVSamplingEnv, default_config
+from sb3_ocean.envs.survey import obs_layout
+from sb3_ocean.experiments.evaluation import (
+    METRICS,
+    AssimilationEvaluation,
+    AssimilationEvaluator,
+    MetricSummary,
+    ScenarioScore,
+    episode_seed,
+    eval_scenarios,
+    evaluate_assimilation,
+)
+from sb3_ocean.ocean.generator import scenario_seed
+from sb3_ocean.ocean.grid import Grid
+from sb3_ocean.ocean.preprocessing import interpolate_frames
+from sb3_ocean.ocean.scenario import TRUTH_FRAMES, Scenario
+
+th.set_num_threads(1)
+LAYOUT = obs_layout(TRUTH_FRAMES, 1)
+
+
+class UniformPolicy:
+    """The paper's random baseline, written here so these tests do not depend on sb3_ocean.planners."""
+
+    def __init__(self, seed: int = 0) -> None:
+        self.rng = np.random.default_rng(seed)
+        self.batch_shapes: list[tuple[int, ...]] = []
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        obs = np.asarray(observation)
+        self.batch_shapes.append(obs.shape)
+        return self.rng.integers(7, size=obs.shape[0]), state
+
+
+class GreedyEtaPolicy:
+    """Deterministic: the legal move with the largest eta ahead (reads only the observation)."""
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        obs = np.asarray(observation)
+        eta = obs[:, LAYOUT["eta_ahead"]] + 10.0 * obs[:, LAYOUT["legal"]]
+        return eta.argmax(axis=1), state
+
+
+class StatefulPolicy:
+    """Counts steps in its state; records every (state, episode_start) it is given."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[object, np.ndarray]] = []
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        self.calls.append((state, np.asarray(episode_start).copy()))
+        n = np.asarray(observation).shape[0]
+        count = 0 if state is None or np.any(episode_start) else state
+        return np.full(n, 3), count + 1
+
+
+@pytest.fixture(scope="module")
+def winter3() -> list[Scenario]:
+    return eval_scenarios("winter", 3)
+
+
+def test_rows_match_assimilate_value_by_value(winter3):
+    result = evaluate_assimilation(UniformPolicy(), winter3, keep_tracks=True)
+    assert len(result) == 3 and result.tracks is not None
+    for i, (row, tracks) in enumerate(zip(result.rows, result.tracks, strict=True)):
+        scenario = winter3[i]
+        ref = assimilate(scenario, tracks, AssimilationConfig())
+        xb = interpolate_frames(scenario.background, scenario.background_times_h, scenario.truth_times_h)
+        assert row.background_rmse == pytest.approx(rmse(xb, scenario.truth, scenario.sea), rel=1e-12)
+        assert row.analysis_rmse == ref.analysis_rmse
+        assert row.analysis_rmse_last == ref.analysis_rmse_last
+        assert row.reduction_percent == pytest.approx(
+            100 * (row.background_rmse - row.analysis_rmse) / row.background_rmse, rel=1e-12
+        )
+        assert row.trace_ratio == ref.trace_ratio and 0 < row.trace_ratio < 1
+        assert row.dfs == ref.dfs and 0 < row.dfs < 21
+        assert row.n_samples == 21 == tracks.size
+        assert row.scenario_seed == scenario_seed("eval", "winter", i)
+        # The tracks are what the env sampled: truth + noise, so innovations are not all zero.
+        assert np.all(np.isfinite(tracks["value"])) and np.std(tracks["value"] - tracks["background"]) > 0
+
+
+def test_summary_mean_std_sem_by_hand(winter3):
+    result = evaluate_assimilation(UniformPolicy(), winter3)
+    for m in METRICS:
+        values = np.array([getattr(r, m) for r in result.rows], dtype=float)
+        s = result.summary[m]
+        assert s.n == 3
+        assert s.mean == pytest.approx(values.mean(), rel=1e-12, abs=1e-15)
+        assert s.std == pytest.approx(values.std(ddof=1), rel=1e-12, abs=1e-15)
+        assert s.sem == pytest.approx(values.std(ddof=1) / math.sqrt(3), rel=1e-12, abs=1e-15)
+    assert MetricSummary.of([2.0]) == MetricSummary(mean=2.0, std=0.0, sem=0.0, n=1)
+
+
+def test_same_scenarios_same_numbers_and_prefix_stable(winter3):
+    a = evaluate_assimilation(GreedyEtaPolicy(), winter3)
+    b = evaluate_assimilation(GreedyEtaPolicy(), winter3)
+    assert a.rows == b.rows
+    # The default eval stream gives the same scenarios, and scenario i's episode does not depend on
+    # how many are evaluated.
+    c = evaluate_assimilation(GreedyEtaPolicy(), season="winter", n_scenarios=2)
+    assert c.rows == a.rows[:2]
+    # Another seed changes the sensor noise (and random starts), hence the analysis.
+    d = evaluate_assimilation(GreedyEtaPolicy(), winter3, seed=1)
+    assert [r.background_rmse for r in d.rows] == [r.background_rmse for r in a.rows]
+    assert all(x.analysis_rmse != y.analysis_rmse for x, y in zip(a.rows, d.rows, strict=True))
+    assert episode_seed(0, 1) != episode_seed(1, 0) != episode_seed(0, 0)
+
+
+def test_illegal_moves_and_return_counted(winter3):
+    # Heading east from x = 40 at 5 cells a step: step 1 reaches x = 45, every later move would pass
+    # x = 49 and is refused (eq. 12), so 19 refusals of -50 each.
+    config = default_config(start_cells=((40.0, 25.0),), start_headings_deg=(0.0,))
+
+    class Straight:
+        def predict(self, observation, state=None, episode_start=None, deterministic=True):
+            return np.array([3]), state
+
+    result = evaluate_assimilation(Straight(), winter3[:1], config=config, keep_tracks=True)
+    row = result.rows[0]
+    assert row.illegal_moves == 19 and row.collisions == 0
+    assert result.tracks is not None
+    assert np.all(result.tracks[0]["x"][1:] == 45.0)
+    # Return by replaying the same episode by hand in a fresh env with the same seed.
+    env = USVSamplingEnv(config.replace(split="eval", scenario_pool_size=1), scenarios=winter3[:1])
+    env.reset(seed=episode_seed(0, 0), options={"scenario_index": 0})
+    total = sum(env.step(3)[1] for _ in range(20))
+    assert row.episode_return == pytest.approx(total, rel=1e-12)
+    assert np.array_equal(env.tracks, result.tracks[0])
+
+
+def test_fleet_predict_sees_the_whole_fleet_batch(winter3):
+    policy = UniformPolicy()
+    result = evaluate_assimilation(policy, winter3[:2], setting="dual_barrier")
+    obs_dim = obs_layout(TRUTH_FRAMES, 2)["others"].stop
+    assert set(policy.batch_shapes) == {(2, obs_dim)}
+    assert len(policy.batch_shapes) == 2 * 20
+    assert all(r.n_vessels == 2 and r.n_samples == 42 for r in result.rows)
+    five = evaluate_assimilation(UniformPolicy(), winter3[:1], setting="five_barrier")
+    assert five.rows[0].n_samples == 105
+    # More samples leave less prior variance than one vessel's 21.
+    single = evaluate_assimilation(UniformPolicy(), winter3[:1])
+    assert five.rows[0].trace_ratio < single.rows[0].trace_ratio
+
+
+def test_recurrent_state_and_episode_start_threaded(winter3):
+    policy = StatefulPolicy()
+    evaluate_assimilation(policy, winter3[:2])
+    assert len(policy.calls) == 40
+    for episode in (policy.calls[:20], policy.calls[20:]):
+        assert episode[0][1].tolist() == [True]
+        assert all(start.tolist() == [False] for _, start in episode[1:])
+        # The state handed back is the one returned by the previous call: 1, 2, ..., 19.
+        assert [s for s, _ in episode[1:]] == list(range(1, 20))
+
+
+def test_sb3_models_evaluate_deterministically(winter3):
+    from stable_baselines3 import DQN
+
+    from sb3_ocean.drqn import DRQN
+
+    env = USVSamplingEnv(scenarios=winter3)
+    for cls in (DQN, DRQN):
+        model = cls("MlpPolicy", env, buffer_size=100, learning_starts=10, seed=0)
+        a = evaluate_assimilation(model, winter3[:2])
+        b = evaluate_assimilation(model, winter3[:2])
+        assert a.rows == b.rows
+
+
+def test_explicit_scenarios_with_land_give_finite_scores(winter3):
+    base = winter3[0]
+    sea = base.sea.copy()
+    sea[30:40, 10:20] = False  # an island
+    island = dataclasses.replace(base, sea=sea, barrier=~sea, seed=None)
+    result = evaluate_assimilation(UniformPolicy(), [island])
+    row = result.rows[0]
+    assert row.scenario_seed is None
+    assert all(math.isfinite(getattr(row, m)) for m in METRICS)
+
+
+def test_dataframe_and_records(winter3):
+    result = evaluate_assimilation(UniformPolicy(), winter3[:2])
+    records = result.to_records()
+    assert json.loads(json.dumps(records)) == records
+    df = result.to_dataframe()
+    assert list(df.columns) == [f.name for f in dataclasses.fields(ScenarioScore)]
+    assert df["analysis_rmse"].tolist() == [r.analysis_rmse for r in result.rows]
+
+
+def test_bad_inputs_name_the_argument(winter3):
+    with pytest.raises(ValueError, match="scenarios is empty"):
+        evaluate_assimilation(UniformPolicy(), [])
+    with pytest.raises(ValueError, match="n_scenarios"):
+        evaluate_assimilation(UniformPolicy(), n_scenarios=0)
+    with pytest.raises(ValueError, match="n_scenarios"):
+        evaluate_assimilation(UniformPolicy(), n_scenarios=-3)
+    with pytest.raises(ValueError, match=r"scenarios\[1\]"):
+        evaluate_assimilation(UniformPolicy(), [winter3[0], "winter"])
+    with pytest.raises(ValueError, match="season"):
+        evaluate_assimilation(UniformPolicy(), season="monsoon", n_scenarios=1)
+    with pytest.raises(ValueError, match="model_or_planner"):
+        evaluate_assimilation("no_such_planner", winter3[:1])
+    with pytest.raises(ValueError, match="model_or_planner"):
+        evaluate_assimilation(42, winter3[:1])
+    with pytest.raises(ValueError, match="seed"):
+        evaluate_assimilation(UniformPolicy(), winter3[:1], seed=-1)
+    # Scenarios on another grid than the first: one env, one grid.
+    s = winter3[0]
+    shifted = Grid(lon=s.grid.lon + 0.1, lat=s.grid.lat)
+    other = dataclasses.replace(s, grid=shifted)
+    with pytest.raises(ValueError, match="different grid"):
+        evaluate_assimilation(UniformPolicy(), [s, other])
+    # Truth frames that are not the survey's 21 six-hourly ones (times disagree with the sampling).
+    times = np.arange(21) * 6.0
+    times[5] += 1.0
+    uneven = dataclasses.replace(s, truth_times_h=times)
+    with pytest.raises(ValueError, match="6 h apart"):
+        evaluate_assimilation(UniformPolicy(), [uneven])
+
+
+def test_samples_on_another_grid_or_time_are_rejected_by_the_assimilation(winter3):
+    result = evaluate_assimilation(UniformPolicy(), winter3[:1], keep_tracks=True)
+    assert result.tracks is not None
+    tracks = result.tracks[0].copy()
+    s = winter3[0]
+    moved = dataclasses.replace(s, grid=Grid(lon=s.grid.lon + 0.5, lat=s.grid.lat))
+    with pytest.raises(ValueError, match="different grids"):
+        assimilate(moved, tracks)
+    tracks["time_h"] += 1.0
+    with pytest.raises(ValueError, match="time_h"):
+        assimilate(s, tracks)
+
+
+def test_nan_never_reaches_a_score():
+    values = dict.fromkeys(METRICS, 0.1)
+    row = ScenarioScore(scenario_index=0, season="winter", scenario_seed=0, n_vessels=1,
+                        **{**values, "illegal_moves": 0, "collisions": 0, "n_samples": 21})
+    with pytest.raises(ValueError, match="analysis_rmse"):
+        dataclasses.replace(row, analysis_rmse=float("nan"))
+    with pytest.raises(ValueError, match="rows"):
+        AssimilationEvaluation(rows=())
+    with pytest.raises(ValueError, match="finite"):
+        MetricSummary.of([1.0, float("inf")])
+
+
+def test_evaluator_reused_across_policies(winter3):
+    evaluator = AssimilationEvaluator(winter3[:2])
+    a = evaluator.evaluate(GreedyEtaPolicy())
+    b = evaluator.evaluate(UniformPolicy())
+    c = evaluator.evaluate(GreedyEtaPolicy())
+    assert a.rows == c.rows and a.rows != b.rows
+    assert set(a.timings_s) == {"scenarios", "episodes", "assimilation"}
+
+
+# -- the callback ------------------------------------------------------------------------------------
+
+
+def _read_tensorboard(folder: Path) -> tuple[set[str], set[str]]:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    (event_file,) = folder.glob("events.out.tfevents.*")
+    acc = EventAccumulator(str(event_file))
+    acc.Reload()
+    return set(acc.Tags()["scalars"]), set(acc.Tags()["images"])
+
+
+def test_callback_logs_keys_figure_and_best_model(tmp_path, winter3):
+    from stable_baselines3 import DQN
+    from stable_baselines3.common.logger import configure
+
+    from sb3_ocean.experiments.callback import AssimilationEvalCallback
+
+    env = USVSamplingEnv(scenario_pool_size=2)
+    callback = AssimilationEvalCallback(
+        env, scenarios=winter3[:2], eval_freq=25, best_model_save_path=str(tmp_path),
+        log_path=str(tmp_path), verbose=0,
+    )
+    model = DQN("MlpPolicy", env, learning_starts=10, buffer_size=200, seed=0)
+    model.set_logger(configure(str(tmp_path), ["csv", "json", "tensorboard"]))
+    model.learn(75, callback=callback)
+
+    lines = (tmp_path / "progress.json").read_text().splitlines()
+    evals = [json.loads(x) for x in lines if "eval/analysis_rmse" in json.loads(x)]
+    assert [e["time/total_timesteps"] for e in evals] == [25, 50, 75]
+    for key in ("eval/analysis_rmse", "eval/background_rmse", "eval/rmse_reduction", "eval/mean_reward"):
+        assert all(math.isfinite(e[key]) for e in evals)
+    assert "eval/paths" not in evals[0]  # figures go to TensorBoard only
+    scalars, images = _read_tensorboard(tmp_path)
+    assert {"eval/analysis_rmse", "eval/background_rmse", "eval/rmse_reduction"} <= scalars
+    assert "eval/paths" in images
+
+    # The logged numbers are those of evaluate_assimilation on the same scenarios (same seeds).
+    data = np.load(tmp_path / "evaluations.npz")
+    assert data["analysis_rmse"].shape == (3, 2)
+    assert np.allclose(data["analysis_rmse"].mean(axis=1), [e["eval/analysis_rmse"] for e in evals])
+    assert callback.best_analysis_rmse == data["analysis_rmse"].mean(axis=1).min()
+    assert (tmp_path / "best_model.zip").is_file()
+    best = DQN.load(tmp_path / "best_model.zip")
+    again = evaluate_assimilation(best, winter3[:2])
+    assert again.mean("analysis_rmse") == pytest.approx(callback.best_analysis_rmse, rel=1e-12)
+
+
+def test_callback_on_a_fleet_vec_env(tmp_path):
+    from stable_baselines3 import DQN
+    from stable_baselines3.common.logger import configure
+
+    from sb3_ocean.common.vec_env import make_fleet_vec_env
+    from sb3_ocean.experiments.callback import AssimilationEvalCallback
+
+    config = default_config(n_vessels=2, scenario_pool_size=2)
+    venv = make_fleet_vec_env(2, config, seed=0)
+    callback = AssimilationEvalCallback(
+        config=config, n_eval_scenarios=1, eval_freq=10, best_model_save_path=str(tmp_path), verbose=0,
+        plot_paths=False,
+    )
+    model = DQN("MlpPolicy", venv, learning_starts=10, buffer_size=200, seed=0)
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(40, callback=callback)  # 2 slots: 20 env.step calls, evaluations at 10 and 20
+    assert callback.n_calls == 20
+    assert callback.last_evaluation is not None
+    assert callback.last_evaluation.rows[0].n_samples == 42
+    header = (tmp_path / "progress.csv").read_text().splitlines()[0].split(",")
+    assert {"eval/analysis_rmse", "eval/background_rmse", "eval/rmse_reduction", "eval/mean_reward"} <= set(header)
+    assert (tmp_path / "best_model.zip").is_file()
+
+
+def test_callback_bad_inputs():
+    from sb3_ocean.common.vec_env import make_fleet_vec_env
+    from sb3_ocean.experiments.callback import AssimilationEvalCallback
+
+    with pytest.raises(ValueError, match="eval_env or config"):
+        AssimilationEvalCallback()
+    with pytest.raises(ValueError, match="n_eval_scenarios"):
+        AssimilationEvalCallback(config=default_config(), n_eval_scenarios=0)
+    with pytest.raises(ValueError, match="config="):
+        AssimilationEvalCallback(make_fleet_vec_env(2, default_config(n_vessels=2, scenario_pool_size=1)))

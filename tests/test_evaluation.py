@@ -335,7 +335,8 @@ def test_callback_on_a_fleet_vec_env(tmp_path):
     assert callback.last_evaluation is not None
     assert callback.last_evaluation.rows[0].n_samples == 42
     header = (tmp_path / "progress.csv").read_text().splitlines()[0].split(",")
-    assert {"eval/analysis_rmse", "eval/background_rmse", "eval/rmse_reduction", "eval/mean_reward"} <= set(header)
+    keys = {"eval/analysis_rmse", "eval/background_rmse", "eval/rmse_reduction", "eval/mean_reward"}
+    assert keys <= set(header)
     assert (tmp_path / "best_model.zip").is_file()
 
 

@@ -81,24 +81,41 @@ def test_dueling_head_is_eq_8_over_the_bilstm_encoding():
     th.testing.assert_close(net(obs, lengths).mean(dim=1, keepdim=True), value)
 
 
-def test_bidirectional_encoding_is_final_state_of_both_directions():
-    """Forward half: LSTM state after o_t; backward half: the reverse LSTM after reading o_t .. o_{t-n+1}."""
-    policy = make_policy(D3RQNPolicy)
+@pytest.mark.parametrize("n_layers", [1, 2])
+@pytest.mark.parametrize("bidirectional", [False, True])
+def test_encoding_equals_torch_lstm_over_packed_valid_steps(bidirectional, n_layers):
+    """Reference: nn.LSTM over packed sequences of the valid steps, with the same weights; its h_n of the
+    last layer (forward: after o_t; backward: after reading back to the window's first step)."""
+    policy = make_policy(DRQNPolicy, bidirectional=bidirectional, n_lstm_layers=n_layers)
     net = policy.q_net
-    obs = th.randn(1, LENGTH, 4)
-    n_valid = 4
-    encoding = net.encode(obs, th.tensor([n_valid]))
-    valid = obs[:, LENGTH - n_valid :]
-    lstm = net.lstm
-    forward = th.nn.LSTM(4, 16, batch_first=True)
-    backward = th.nn.LSTM(4, 16, batch_first=True)
+    obs = th.randn(5, LENGTH, 4)
+    lengths = th.tensor([4, 1, 6, 2, 6])
+    reference = th.nn.LSTM(4, 16, n_layers, batch_first=True, bidirectional=bidirectional)
     with th.no_grad():
-        for name in ("weight_ih", "weight_hh", "bias_ih", "bias_hh"):
-            getattr(forward, f"{name}_l0").copy_(getattr(lstm, f"{name}_l0"))
-            getattr(backward, f"{name}_l0").copy_(getattr(lstm, f"{name}_l0_reverse"))
-        _, (h_forward, _) = forward(valid)
-        _, (h_backward, _) = backward(valid.flip(1))
-    th.testing.assert_close(encoding, th.cat([h_forward[0], h_backward[0]], dim=1))
+        for layer in range(n_layers):
+            if bidirectional:
+                pairs = [("", net.lstm.forward_layers[layer]), ("_reverse", net.lstm.backward_layers[layer])]
+                for suffix, module in pairs:
+                    for name in ("weight_ih", "weight_hh", "bias_ih", "bias_hh"):
+                        getattr(reference, f"{name}_l{layer}{suffix}").copy_(getattr(module, f"{name}_l0"))
+            else:
+                for name in ("weight_ih", "weight_hh", "bias_ih", "bias_hh"):
+                    src = getattr(net.lstm.forward_layers[0], f"{name}_l{layer}")
+                    getattr(reference, f"{name}_l{layer}").copy_(src)
+        left = th.stack([th.roll(obs[b], int(lengths[b]) - LENGTH, dims=0) for b in range(5)])
+        packed = th.nn.utils.rnn.pack_padded_sequence(left, lengths, batch_first=True, enforce_sorted=False)
+        _, (h_n, _) = reference(packed)
+        expected = th.cat([h_n[-2], h_n[-1]], dim=1) if bidirectional else h_n[-1]
+        th.testing.assert_close(net.encode(obs, lengths), expected, rtol=0, atol=1e-6)
+
+
+def test_forget_gate_bias_is_initialised():
+    policy = make_policy(D3RQNPolicy, lstm_forget_bias=1.0)
+    for name, param in policy.q_net.lstm.named_parameters():
+        if "bias_ih" in name:
+            assert th.equal(param[16:32], th.ones(16))
+        if "bias_hh" in name:
+            assert th.equal(param[16:32], th.zeros(16))
 
 
 # --- causality, consistency, padding ----------------------------------------------------------------
@@ -159,8 +176,8 @@ def test_nothing_depends_on_the_padding_value(policy_class):
             assert th.equal(policy.q_net(other, lengths), reference)
 
 
-def test_full_window_path_and_packed_path_agree():
-    """Equal lengths skip packing; the result must match the packed path within float error."""
+def test_q_does_not_depend_on_the_rest_of_the_batch():
+    """A window's Q is the same alone, in a batch of equal lengths, or beside a longer window."""
     policy = make_policy(D3RQNPolicy)
     obs = th.randn(4, LENGTH, 4)
     with th.no_grad():

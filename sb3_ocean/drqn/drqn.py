@@ -251,7 +251,8 @@ class DRQN(RecurrentOffPolicyAlgorithm):
         if explore.all():
             actions = np.array([self.action_space.sample() for _ in range(n_envs)])
         else:
-            self.policy.set_training_mode(False)
+            if self.policy.training:  # set_training_mode walks every module: not on every step
+                self.policy.set_training_mode(False)
             actions = self.policy.window_actions(window, deterministic=True)
             for i in np.flatnonzero(explore):
                 actions[i] = self.action_space.sample()

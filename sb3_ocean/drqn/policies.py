@@ -17,7 +17,6 @@ from stable_baselines3.common.torch_layers import (
 )
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
-from torch.nn.utils.rnn import pack_padded_sequence
 
 from sb3_ocean.common.recurrent.policies import RecurrentWindowPolicy
 from sb3_ocean.common.recurrent.type_aliases import TensorObs, WindowState
@@ -46,13 +45,93 @@ def _left_align(obs: TensorObs, lengths: th.Tensor) -> TensorObs:
     return obs[rows, source]
 
 
+class WindowLSTM(nn.Module):
+    """(Bi)LSTM over left-aligned windows that reads only each window's valid steps.
+
+    A window's valid steps sit in slots 0..n-1, the padding after them. The forward direction is a causal
+    unroll, so its output at slot n-1 (the state after o_t) never depends on the padding. The backward
+    direction runs as a forward unroll over the valid steps reversed *within each row* (o_t first), so
+    the padding again comes last; its output at slot n-1 is the backward state after reading back to
+    the window's first step. Stacked bidirectional layers re-align the backward outputs before the next
+    layer. The result equals ``nn.LSTM`` over packed sequences (the tests check it against that) without
+    packing, which on CPU costs several times the unroll itself.
+
+    :param input_size: features per step
+    :param hidden_size: hidden size per direction
+    :param num_layers: stacked layers
+    :param bidirectional: add the backward direction
+    :param forget_bias: initial forget-gate bias (1.0: Jozefowicz et al. 2015; with PyTorch's default
+        init near 0, the gate halves the cell state every step and a 20-step memory is not learned)
+    """
+
+    def __init__(
+        self, input_size: int, hidden_size: int, num_layers: int, bidirectional: bool, forget_bias: float
+    ) -> None:
+        super().__init__()
+        self.hidden_size = hidden_size
+        self.num_layers = num_layers
+        self.bidirectional = bidirectional
+        if bidirectional:
+            sizes = [input_size] + [2 * hidden_size] * (num_layers - 1)
+            self.forward_layers = nn.ModuleList([nn.LSTM(n, hidden_size, batch_first=True) for n in sizes])
+            self.backward_layers = nn.ModuleList([nn.LSTM(n, hidden_size, batch_first=True) for n in sizes])
+        else:
+            # One multi-layer call: the unidirectional stack is causal as a whole.
+            self.forward_layers = nn.ModuleList(
+                [nn.LSTM(input_size, hidden_size, num_layers, batch_first=True)]
+            )
+            self.backward_layers = nn.ModuleList()
+        with th.no_grad():
+            for name, param in self.named_parameters():
+                # Gate order (input, forget, cell, output): the forget gate's bias is the second block.
+                if ".bias_ih" in name:
+                    param[hidden_size : 2 * hidden_size] = forget_bias
+                elif ".bias_hh" in name:
+                    param[hidden_size : 2 * hidden_size] = 0.0
+
+    @property
+    def device(self) -> th.device:
+        """Device of the weights (one attribute read, unlike SB3's ``BasePolicy.device``)."""
+        weight = self.forward_layers[0].weight_ih_l0
+        assert isinstance(weight, th.Tensor)
+        return weight.device
+
+    @property
+    def output_size(self) -> int:
+        """Size of the encoding: hidden size times the number of directions."""
+        return self.hidden_size * (2 if self.bidirectional else 1)
+
+    def forward(self, steps: th.Tensor, lengths: th.Tensor) -> th.Tensor:
+        """Final states of the last layer, shape (batch, output_size).
+
+        :param steps: shape (batch, T, input_size), valid steps left-aligned in slots 0..lengths-1
+        :param lengths: shape (batch,), int64, 1..T, on the device of ``steps``
+        """
+        batch, length = steps.shape[:2]
+        rows = th.arange(batch, device=steps.device)
+        last = lengths - 1
+        if not self.bidirectional:
+            out, _ = self.forward_layers[0](steps)
+            return out[rows, last]
+        slots = th.arange(length, device=steps.device)[None, :]
+        # Reverses the valid slots of each row and leaves the padding in place; it is its own inverse.
+        reverse = th.where(slots < lengths[:, None], last[:, None] - slots, slots)
+        column = rows[:, None]
+        layer_input = steps
+        for forward_lstm, backward_lstm in zip(self.forward_layers, self.backward_layers, strict=True):
+            out_forward, _ = forward_lstm(layer_input)
+            out_backward_reversed, _ = backward_lstm(layer_input[column, reverse])
+            layer_input = th.cat([out_forward, out_backward_reversed[column, reverse]], dim=2)
+        return th.cat([out_forward[rows, last], out_backward_reversed[rows, last]], dim=1)
+
+
 class RecurrentQNetwork(BasePolicy):
     """Q-network over a window: per-step features, an (bi)LSTM over the valid steps, then a Q head.
 
     The encoding of a window o_{t-n+1..t} (n = its length) is the final state of the LSTM's last layer:
     for one direction the state after o_t; for two directions that state concatenated with the
     backward direction's state after reading o_t back to o_{t-n+1}. The window holds no o_{>t}, so Q_t is
-    causal whichever the direction. Only the n valid steps are read (packed sequences), so results do
+    causal whichever the direction. Only the n valid steps are read (:class:`WindowLSTM`), so results do
     not depend on the padding.
 
     :param observation_space: observation space
@@ -66,6 +145,7 @@ class RecurrentQNetwork(BasePolicy):
     :param net_arch: hidden sizes of the head (of each stream when dueling)
     :param activation_fn: activation of the head
     :param normalize_images: divide image observations by 255
+    :param lstm_forget_bias: initial forget-gate bias of the LSTM (see :class:`WindowLSTM`)
     """
 
     action_space: spaces.Discrete
@@ -83,6 +163,7 @@ class RecurrentQNetwork(BasePolicy):
         net_arch: list[int] | None = None,
         activation_fn: type[nn.Module] = nn.ReLU,
         normalize_images: bool = True,
+        lstm_forget_bias: float = 1.0,
     ) -> None:
         super().__init__(
             observation_space,
@@ -97,14 +178,9 @@ class RecurrentQNetwork(BasePolicy):
         self.dueling = dueling
         self.net_arch = [64] if net_arch is None else list(net_arch)
         self.activation_fn = activation_fn
-        self.lstm = nn.LSTM(
-            features_dim,
-            lstm_hidden_size,
-            num_layers=n_lstm_layers,
-            batch_first=True,
-            bidirectional=bidirectional,
-        )
-        encoding_dim = lstm_hidden_size * (2 if bidirectional else 1)
+        self.lstm_forget_bias = lstm_forget_bias
+        self.lstm = WindowLSTM(features_dim, lstm_hidden_size, n_lstm_layers, bidirectional, lstm_forget_bias)
+        encoding_dim = self.lstm.output_size
         n_actions = int(action_space.n)
         self.head: nn.Module
         if dueling:
@@ -120,39 +196,28 @@ class RecurrentQNetwork(BasePolicy):
         """
         first = next(iter(obs.values())) if isinstance(obs, dict) else obs
         batch, length = first.shape[:2]
-        lengths_cpu = lengths.to("cpu", dtype=th.int64)
-        shortest, longest = int(lengths_cpu.min()), int(lengths_cpu.max())
+        lengths = lengths.to(first.device, dtype=th.int64)
+        shortest, longest = int(lengths.min()), int(lengths.max())
         if shortest < 1 or longest > length:
             raise ValueError(
                 f"lengths must lie in 1..{length} (the window length), got {shortest}..{longest}"
             )
-        equal = shortest == longest
-        if equal:
-            # All windows equally long (acting in lockstep, or full windows): the valid steps are the last
-            # `longest` slots of every row; no packing needed.
+        # Valid steps first, then only the slots some window uses: nothing past the longest is computed.
+        # With equal lengths (acting in lockstep, full windows) left-aligning is a slice.
+        if shortest == longest:
             steps: TensorObs = (
-                {key: value[:, length - longest :] for key, value in obs.items()}
+                {k: v[:, length - longest :] for k, v in obs.items()}
                 if isinstance(obs, dict)
                 else obs[:, length - longest :]
             )
         else:
-            steps = _left_align(obs, lengths.to(first.device))
-        steps_len = longest if equal else length
-        flat: Any = (
-            {key: value.reshape(batch * steps_len, *value.shape[2:]) for key, value in steps.items()}
-            if isinstance(steps, dict)
-            else steps.reshape(batch * steps_len, *steps.shape[2:])
-        )
-        features = self.extract_features(flat, self.features_extractor).reshape(batch, steps_len, -1)
-        if equal:
-            _, (h_n, _) = self.lstm(features)
+            steps = _left_align(obs, lengths)
+        if isinstance(steps, dict):
+            flat: Any = {k: v[:, :longest].reshape(batch * longest, *v.shape[2:]) for k, v in steps.items()}
         else:
-            packed = pack_padded_sequence(features, lengths_cpu, batch_first=True, enforce_sorted=False)
-            _, (h_n, _) = self.lstm(packed)
-        if self.bidirectional:
-            # h_n rows are (layer, direction); the last two are the last layer's forward and backward states.
-            return th.cat([h_n[-2], h_n[-1]], dim=1)
-        return h_n[-1]
+            flat = steps[:, :longest].reshape(batch * longest, *steps.shape[2:])
+        features = self.extract_features(flat, self.features_extractor).reshape(batch, longest, -1)
+        return self.lstm(features, lengths)
 
     def forward(self, obs: TensorObs, lengths: th.Tensor) -> th.Tensor:  # type: ignore[override]
         """Q-values of the windows, shape (batch, n_actions).
@@ -188,6 +253,7 @@ class RecurrentQNetwork(BasePolicy):
                 dueling=self.dueling,
                 net_arch=self.net_arch,
                 activation_fn=self.activation_fn,
+                lstm_forget_bias=self.lstm_forget_bias,
             )
         )
         return data
@@ -212,6 +278,7 @@ class DRQNPolicy(RecurrentWindowPolicy):
     :param normalize_images: divide image observations by 255
     :param optimizer_class: optimizer of the online network
     :param optimizer_kwargs: its keyword arguments, without the learning rate
+    :param lstm_forget_bias: initial forget-gate bias of the LSTM (1.0; see :class:`WindowLSTM`)
     """
 
     q_net: RecurrentQNetwork
@@ -234,6 +301,7 @@ class DRQNPolicy(RecurrentWindowPolicy):
         normalize_images: bool = True,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
+        lstm_forget_bias: float = 1.0,
     ) -> None:
         if not isinstance(action_space, spaces.Discrete):
             raise ValueError(f"action_space must be Discrete, got {action_space}")
@@ -262,6 +330,7 @@ class DRQNPolicy(RecurrentWindowPolicy):
         self.n_lstm_layers = int(n_lstm_layers)
         self.bidirectional = bool(bidirectional)
         self.dueling = bool(dueling)
+        self.lstm_forget_bias = float(lstm_forget_bias)
         self.net_args = {
             "observation_space": self.observation_space,
             "action_space": self.action_space,
@@ -272,6 +341,7 @@ class DRQNPolicy(RecurrentWindowPolicy):
             "net_arch": self.net_arch,
             "activation_fn": self.activation_fn,
             "normalize_images": normalize_images,
+            "lstm_forget_bias": self.lstm_forget_bias,
         }
         self._build(lr_schedule)
 
@@ -306,7 +376,8 @@ class DRQNPolicy(RecurrentWindowPolicy):
         :param state: windows, every length >= 1
         :param deterministic: unused (greedy)
         """
-        obs, lengths = self.window_to_tensor(state)
+        # The device of a known parameter: SB3's `device` property walks all modules on every call.
+        obs, lengths = self.window_to_tensor(state, self.q_net.lstm.device)
         with th.no_grad():
             q_values = self.q_net(obs, lengths)
         return q_values.argmax(dim=1).cpu().numpy()
@@ -319,6 +390,7 @@ class DRQNPolicy(RecurrentWindowPolicy):
                 n_lstm_layers=self.n_lstm_layers,
                 bidirectional=self.bidirectional,
                 dueling=self.dueling,
+                lstm_forget_bias=self.lstm_forget_bias,
                 net_arch=self.net_arch,
                 activation_fn=self.activation_fn,
                 lr_schedule=self._dummy_schedule,

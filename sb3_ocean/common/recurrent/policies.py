@@ -132,19 +132,23 @@ class RecurrentWindowPolicy(BasePolicy):
             observations = push(state.observations, observation_batch)
         return WindowState(observations, lengths)
 
-    def window_to_tensor(self, state: WindowState) -> tuple[TensorObs, th.Tensor]:
-        """The windows as tensors on the policy's device (observations) and on the CPU (lengths).
+    def window_to_tensor(
+        self, state: WindowState, device: th.device | None = None
+    ) -> tuple[TensorObs, th.Tensor]:
+        """The windows as tensors on ``device`` (the policy's device by default).
 
         :param state: windows of shape (n, L, *obs_shape)
+        :param device: target device, None for the policy's
         :return: observations (n, L, *obs_shape) and lengths (n,), int64
         """
+        device = self.device if device is None else device
         if isinstance(state.observations, dict):
             obs: TensorObs = {
-                key: th.as_tensor(value, device=self.device) for key, value in state.observations.items()
+                key: th.as_tensor(value, device=device) for key, value in state.observations.items()
             }
         else:
-            obs = th.as_tensor(state.observations, device=self.device)
-        return obs, th.as_tensor(state.lengths, dtype=th.int64)
+            obs = th.as_tensor(state.observations, device=device)
+        return obs, th.as_tensor(state.lengths, dtype=th.int64, device=device)
 
     def window_actions(self, state: WindowState, deterministic: bool = True) -> np.ndarray:
         """Actions for a batch of windows; shape (n, *action_shape).
@@ -170,7 +174,8 @@ class RecurrentWindowPolicy(BasePolicy):
         :param deterministic: passed to :meth:`window_actions`
         :return: actions (shape (n_envs,) for a batch, () for one observation) and the new windows
         """
-        self.set_training_mode(False)
+        if self.training:  # set_training_mode walks every module: not on every step
+            self.set_training_mode(False)
         batch, vectorized = self.observation_batch(observation)
         window = self.advance_window(batch, state if state is None else WindowState(*state), episode_start)
         actions = self.window_actions(window, deterministic=deterministic)

@@ -359,7 +359,9 @@ def _check_config(conf_file: str | None, algo: str, env_id: str) -> str | None:
 
     if conf_file is None:
         default = zoo.default_config_file(algo)
-        return None if default is None else str(default)
+        if default is None:
+            return None  # rl_zoo3's own hyperparams/<algo>.yml
+        conf_file = str(default)
     path = Path(conf_file)
     if path.suffix not in (".yml", ".yaml", ".py"):
         # rl_zoo3 also accepts an importable module holding a `hyperparams` dict.
@@ -381,7 +383,10 @@ def _check_config(conf_file: str | None, algo: str, env_id: str) -> str | None:
     if not isinstance(content, dict):
         raise UsageError(f"--conf-file {conf_file} must map env ids to hyperparameters")
     if env_id not in content and "default" not in content:
-        raise UsageError(f"--conf-file {conf_file} has no entry for {env_id!r} and no 'default' entry")
+        raise UsageError(
+            f"--conf-file {conf_file} has no entry for {env_id!r} and no 'default' entry; "
+            f"it configures: {', '.join(map(str, content))}"
+        )
     return conf_file
 
 

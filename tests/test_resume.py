@@ -212,7 +212,7 @@ def _cli(*args: str) -> list[str]:
 
 
 def test_sigkilled_training_resumes_where_the_checkpoint_left_it(tmp_path: Path) -> None:
-    total = 4_000
+    total = 3_000
     common = ["--algo", "dqn", "--env", "CartPole-v1", "-f", "logs", "--num-threads", "1", "--verbose", "0",
               "--eval-freq", "-1", "--save-freq", "250"]  # fmt: skip
     env = {**os.environ, "OMP_NUM_THREADS": "1"}

@@ -1,7 +1,7 @@
 """Environment throughput: single-vessel and 5-vessel steps per second, resets included.
 
-    python benchmarks/bench_env.py              # 50,000 steps per case (a stable figure)
-    python benchmarks/bench_env.py --steps 5000 # quick look
+    python benchmarks/bench_env.py                         # 50,000 steps per case, best of 3
+    python benchmarks/bench_env.py --steps 5000 --repeat 1 # quick look
 
 Actions are uniform random from a seeded generator; episodes are 20 steps, and each reset draws a
 scenario from an already filled pool (filling it, i.e. generating and preprocessing each scenario once,
@@ -46,6 +46,12 @@ def run_fleet(env: Any, steps: int, seed: int) -> tuple[float, float]:
     return steps / (time.perf_counter() - wall), steps / (time.process_time() - cpu)
 
 
+def best_of(repeat: int, run: Any, *args: Any) -> tuple[float, float]:
+    """The best wall-clock and the best CPU-second rate over ``repeat`` runs (timeit's convention)."""
+    rates = [run(*args) for _ in range(repeat)]
+    return max(r[0] for r in rates), max(r[1] for r in rates)
+
+
 def report(label: str, rates: tuple[float, float], unit: str = "steps/s") -> None:
     """One line: wall-clock rate and the rate per CPU second (what one free core would give)."""
     print(f"{label:<44}{rates[0]:>10,.0f} {unit} wall   {rates[1]:>10,.0f} {unit} per CPU second")
@@ -57,10 +63,11 @@ def main() -> None:
     )
     parser.add_argument("--steps", type=int, default=50_000, help="env steps per case (default 50,000)")
     parser.add_argument("--pool", type=int, default=4, help="scenarios in the pool (default 4)")
+    parser.add_argument("--repeat", type=int, default=3, help="runs per case, the best is reported")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    if args.steps < 1 or args.pool < 1:
-        parser.error("--steps and --pool must be >= 1")
+    if args.steps < 1 or args.pool < 1 or args.repeat < 1:
+        parser.error("--steps, --pool and --repeat must be >= 1")
 
     import gymnasium as gym
 
@@ -76,10 +83,13 @@ def main() -> None:
     fleet = USVFleetEnv(setting="five_barrier_free", scenario_pool_size=args.pool)
 
     print(f"pool entry (generate + preprocess + prepare): {fill * 1e3:.1f} ms")
-    report("single vessel, USVSamplingEnv:", run_single(single, args.steps, args.seed))
-    report("single vessel, barrier map:", run_single(barrier, args.steps, args.seed))
-    report("single vessel, gym.make (checker wrapped):", run_single(made, args.steps, args.seed))
-    report("five vessels, USVFleetEnv:", run_fleet(fleet, args.steps, args.seed), "fleet steps/s")
+    case = (args.repeat, run_single)
+    report("single vessel, USVSamplingEnv:", best_of(*case, single, args.steps, args.seed))
+    report("single vessel, barrier map:", best_of(*case, barrier, args.steps, args.seed))
+    report("single vessel, gym.make (checker wrapped):", best_of(*case, made, args.steps, args.seed))
+    fleet_rates = best_of(args.repeat, run_fleet, fleet, args.steps, args.seed)
+    report("five vessels, USVFleetEnv:", fleet_rates, "fleet steps/s")
+    print(f"{'five vessels, vessel steps:':<44}{5 * fleet_rates[0]:>10,.0f} vessel steps/s wall")
 
 
 if __name__ == "__main__":

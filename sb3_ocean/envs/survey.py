@@ -31,6 +31,8 @@ N_HEADINGS = round(360.0 / HEADING_STEP_DEG)  # 24 headings on the 15-degree lat
 N_ACTIONS = len(HEADING_CHANGES_DEG)
 #: Action -> heading-index change (-3..3 steps of 15 degrees).
 TURN_STEPS = np.array([round(d / HEADING_STEP_DEG) for d in HEADING_CHANGES_DEG], dtype=np.intp)
+#: Heading index after each action, for every heading index: (24, 7).
+NEXT_HEADING = (np.arange(N_HEADINGS)[:, None] + TURN_STEPS[None, :]) % N_HEADINGS
 #: RankGauss eta of a 50 x 50 x 20 window spans about +-4.3; dividing by 4 keeps it near [-1, 1].
 ETA_SCALE = 4.0
 #: Points tested along a move per cell of its length: 1/8 cell apart, so a barrier cell (1 x 1) is not
@@ -318,6 +320,7 @@ class Survey:
         self._clear_cells = float(config.speed_cells) + 1.5
         self._eye = np.eye(TRUTH_FRAMES, dtype=np.float32)
         self._rows = np.arange(self.n)
+        self._rows_x7 = self._rows * N_ACTIONS
         self._obs = np.zeros((self.n, self.obs_dim), dtype=np.float32)
         angles = np.deg2rad(np.arange(N_HEADINGS) * HEADING_STEP_DEG)
         self._heading_vec = np.stack([np.cos(angles), np.sin(angles)], axis=1)
@@ -380,13 +383,18 @@ class Survey:
         if self.frame >= TRUTH_FRAMES - 1:
             raise RuntimeError("the survey is over (all 21 frames sampled): reset first")
         a = np.asarray(actions, dtype=np.intp)
-        rows = self._rows
-        legal = self._legal[rows, a]
-        self.heading = self._cand_heading[rows, a]
-        self.pos = np.where(legal[:, None], self._cand_end[rows, a], self.pos)
+        if a.shape != (self.n,) or not (0 <= a.min() and a.max() < N_ACTIONS):
+            raise ValueError(f"actions must be {self.n} integers in 0..{N_ACTIONS - 1}, got {actions!r}")
+        # Row v, column a[v] of the (n, 7, ...) candidate tables, as one flat index into each.
+        pick = self._rows_x7 + a
+        legal = self._legal.reshape(-1)[pick]
+        self.heading = self._cand_heading.reshape(-1)[pick]
+        self.pos = np.where(legal[:, None], self._cand_end.reshape(-1, 2)[pick], self.pos)
         self.frame += 1
-        eta = self._cand_eta[rows, a]
-        samples = self._record(self._cand_index[rows, a], self._cand_weight[rows, a], rng)
+        eta = self._cand_eta.reshape(-1)[pick]
+        samples = self._record(
+            self._cand_index.reshape(-1, 4)[pick], self._cand_weight.reshape(-1, 4)[pick], rng
+        )
         if self.n > 1:
             diff = self.pos[:, None, :] - self.pos[None, :, :]
             dist = np.sqrt((diff**2).sum(axis=-1))
@@ -450,7 +458,7 @@ class Survey:
         data = self.data
         assert data is not None
         k = min(self.frame + 1, TRUTH_FRAMES - 1)
-        heading = (self.heading[:, None] + TURN_STEPS) % N_HEADINGS  # (n, 7)
+        heading = NEXT_HEADING[self.heading]  # (n, 7)
         end = self.pos[:, None, :] + self._step[heading]  # (n, 7, 2), eq. (1)
         inside = ((end >= 0.0) & (end <= self._hull)).all(axis=-1)
         cell = (self.pos + 0.5).astype(np.intp)  # nearest cell (positions are >= 0 inside the hull)

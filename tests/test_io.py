@@ -858,3 +858,31 @@ def test_curvilinear_grid_across_the_antimeridian(tmp_path: Path) -> None:
     sea = whole.sea
     assert sea.any() and not sea.all()
     np.testing.assert_allclose(whole.truth[:, sea], expected(whole, start, lon0=180.0)[:, sea], atol=1e-9)
+
+
+def test_sheared_curvilinear_cells_are_all_found(tmp_path: Path) -> None:
+    """Strongly sheared cells: the nearest centre is often not a corner of the cell holding a point."""
+    jj, ii = np.meshgrid(np.arange(120), np.arange(220), indexing="ij")
+    lon = 90.0 + 0.1 * ii + 0.3 * jj  # cells 0.1 wide, leaning 0.3 east per 0.02 north
+    lat = 14.0 + 0.02 * jj
+    times = daily(7)
+    values = np.stack([sst_c(h, lon, lat) for h in hours(times)])
+    ds = xr.Dataset(
+        {
+            "tos": (("time_counter", "y", "x"), values, {"units": "degC"}),
+            "nav_lon": (("y", "x"), lon),
+            "nav_lat": (("y", "x"), lat),
+        },
+        coords={"time_counter": times},
+    )
+    scenario = read_scenario(
+        ds,
+        ds,
+        box=(125.0, 126.0, 15.0, 16.0),
+        resolution=0.02,
+        start="2021-01-02",
+        background_start="2021-01-01",
+    )
+    assert scenario.sea.all()
+    start = np.datetime64("2021-01-02", "s")
+    np.testing.assert_allclose(scenario.truth, expected(scenario, start), atol=1e-9)

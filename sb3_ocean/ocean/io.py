@@ -768,49 +768,33 @@ def _lerp(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
     return np.where(w == 0, a, np.where(w == 1, b, (1 - w) * a + w * b))
 
 
-def _locate_in_mesh(
-    target: np.ndarray,
-    lon: np.ndarray,
-    lat: np.ndarray,
-    finite: np.ndarray,
-    vertices: np.ndarray,
-    ncol: int,
-    nrow: int,
-    tree: cKDTree,
+def _cell_corners(values: np.ndarray) -> np.ndarray:
+    """The four corners of every cell of a (ny, nx) mesh of centres, shape (4, ny - 1, nx - 1)."""
+    ny, nx = values.shape
+    return np.stack([values[dj : ny - 1 + dj, di : nx - 1 + di] for dj in (0, 1) for di in (0, 1)])
+
+
+def _locate_in_cells(
+    target: np.ndarray, lon: np.ndarray, lat: np.ndarray, cells: np.ndarray, ncol: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The source-mesh triangle holding each target point and its barycentric weights.
+    """The triangle holding each target point among candidate cells, and its barycentric weights.
 
     :param target: target points (lon, lat), degrees, shape (m, 2)
     :param lon: source cell-centre longitudes of the loaded block, raveled row-major, shape (nrow * ncol,)
     :param lat: the same for latitudes
-    :param finite: whether a source centre has finite coordinates, shape (nrow * ncol,)
-    :param vertices: flat indices of the finite centres (the points ``tree`` was built on)
+    :param cells: candidate cells per point as the flat index of their lower-left centre, shape (m, c);
+        -1 pads unused slots
     :param ncol: columns of the loaded block
-    :param nrow: rows of the loaded block
-    :param tree: KD-tree of the finite centres
-    :return: ``(inside, corner, weight)``: whether a triangle holds the point, shape (m,); its corners'
-        flat indices, shape (m, 3); weights summing to 1 (0 outside), shape (m, 3)
+    :return: ``(inside, corner, weight)``: whether a candidate holds the point, shape (m,); the
+        triangle's corners as flat indices, shape (m, 3); weights summing to 1 (0 outside), shape (m, 3)
     """
     m = len(target)
-    # The cell holding a point has a corner among its nearest centres (8 covers cells up to about
-    # 1:4 aspect ratio); the four cells around each of those are the candidates.
-    k = min(8, vertices.size)
-    _, nearest = tree.query(target, k=k)
-    vj, vi = np.divmod(vertices[nearest.reshape(m, k)], ncol)
-    qj = (vj[:, :, None] + np.array([-1, -1, 0, 0])).reshape(m, -1)
-    qi = (vi[:, :, None] + np.array([-1, 0, -1, 0])).reshape(m, -1)
-    quad_ok = (qj >= 0) & (qj < nrow - 1) & (qi >= 0) & (qi < ncol - 1)
-    c00 = np.where(quad_ok, qj * ncol + qi, 0)
+    used = cells >= 0
+    c00 = np.where(used, cells, 0)
     c01, c10 = c00 + 1, c00 + ncol
     c11 = c10 + 1
     tris = np.concatenate([np.stack([c00, c01, c11], axis=-1), np.stack([c00, c11, c10], axis=-1)], axis=1)
-    px, py = lon[tris], lat[tris]  # (m, candidates, 3)
-    # A cell on the longitude seam has corners ~360 degrees apart once wrapped: it is not a cell.
-    tri_ok = (
-        np.concatenate([quad_ok, quad_ok], axis=1)
-        & np.all(finite[tris], axis=-1)
-        & (np.ptp(np.where(np.isfinite(px), px, 0.0), axis=-1) < 180.0)
-    )
+    px, py = lon[tris], lat[tris]  # (m, 2c, 3)
     x, y = target[:, 0, None], target[:, 1, None]
     ax, ay = px[..., 0], py[..., 0]
     ux, uy = px[..., 1] - ax, py[..., 1] - ay
@@ -820,7 +804,7 @@ def _locate_in_mesh(
         l1 = ((x - ax) * vy - vx * (y - ay)) / det
         l2 = (ux * (y - ay) - (x - ax) * uy) / det
     bary = np.stack([1 - l1 - l2, l1, l2], axis=-1)
-    hit = tri_ok & (det != 0) & np.all(bary >= -_SNAP, axis=-1)
+    hit = np.concatenate([used, used], axis=1) & (det != 0) & np.all(bary >= -_SNAP, axis=-1)
     first = np.argmax(hit, axis=1)
     rows = np.arange(m)
     inside = hit[rows, first]
@@ -858,42 +842,78 @@ class _Regridder:
 
     def _build_curvilinear(self) -> None:
         native, grid = self.native, self.grid
-        margin = 3 * _native_resolution(native)
-        near = (
-            (native.lon >= grid.lon[0] - margin)
-            & (native.lon <= grid.lon[-1] + margin)
-            & (native.lat >= grid.lat[0] - margin)
-            & (native.lat <= grid.lat[-1] + margin)
-        )
-        if near.sum() < 3:
-            raise ValueError(f"{self.label}: fewer than 3 source cell centres lie near the box: no overlap")
-        rows, cols = np.flatnonzero(near.any(axis=1)), np.flatnonzero(near.any(axis=0))
-        self.y_file = np.arange(max(rows[0] - 1, 0), min(rows[-1] + 2, native.lon.shape[0]))
-        self.x_file = np.arange(max(cols[0] - 1, 0), min(cols[-1] + 2, native.lon.shape[1]))
-        lon = native.lon[np.ix_(self.y_file, self.x_file)].ravel()
-        lat = native.lat[np.ix_(self.y_file, self.x_file)].ravel()
-        nrow, ncol = self.y_file.size, self.x_file.size
         # The source mesh itself is triangulated: each cell (quad of neighbouring centres) is split
         # along a diagonal. Interpolation is linear inside a triangle, exact for a field linear in
         # lon/lat, and undefined (NaN) outside the mesh: past its edge, in a concave coastline or a
         # domain corner, where a convex-hull triangulation would invent values.
-        finite = np.isfinite(lon) & np.isfinite(lat)
-        vertices = np.flatnonzero(finite)
-        if vertices.size < 3:
-            raise ValueError(f"{self.label}: fewer than 3 finite source cell centres near the box")
+        corner_lon, corner_lat = _cell_corners(native.lon), _cell_corners(native.lat)
+        corner_finite = np.isfinite(corner_lon) & np.isfinite(corner_lat)
+        with np.errstate(invalid="ignore"):
+            lon_lo, lon_hi = np.min(corner_lon, axis=0), np.max(corner_lon, axis=0)
+            lat_lo, lat_hi = np.min(corner_lat, axis=0), np.max(corner_lat, axis=0)
+        # A cell on the longitude seam has corners ~360 degrees apart once wrapped: it is not a cell.
+        cell_ok = np.all(corner_finite, axis=0) & (lon_hi - lon_lo < 180.0)
+        # Only the cells whose lon/lat bounds meet the target grid are read and searched.
+        meets = (
+            cell_ok
+            & (lon_hi >= grid.lon[0])
+            & (lon_lo <= grid.lon[-1])
+            & (lat_hi >= grid.lat[0])
+            & (lat_lo <= grid.lat[-1])
+        )
+        if not meets.any():
+            raise ValueError(f"{self.label}: no cell of the curvilinear source grid overlaps the box")
+        rows, cols = np.flatnonzero(meets.any(axis=1)), np.flatnonzero(meets.any(axis=0))
+        self.y_file = np.arange(rows[0], rows[-1] + 2)
+        self.x_file = np.arange(cols[0], cols[-1] + 2)
+        lon = native.lon[np.ix_(self.y_file, self.x_file)].ravel()
+        lat = native.lat[np.ix_(self.y_file, self.x_file)].ravel()
+        nrow, ncol = self.y_file.size, self.x_file.size
+        cell_ok = cell_ok[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1].ravel()
+        vertices = np.flatnonzero(np.isfinite(lon) & np.isfinite(lat))
         tlon, tlat = np.meshgrid(grid.lon, grid.lat)
         target = np.column_stack([tlon.ravel(), tlat.ravel()])
         tree = cKDTree(np.column_stack([lon[vertices], lat[vertices]]))
+        # Cells by the flat index of their lower-left centre in the loaded block; a ball around each
+        # usable cell's centroid that reaches its farthest corner is sure to hold any point inside it.
+        ok_cells = np.flatnonzero(cell_ok)
+        oj, oi = np.divmod(ok_cells, ncol - 1)
+        ok_flat = oj * ncol + oi
+        quad = np.stack([ok_flat, ok_flat + 1, ok_flat + ncol, ok_flat + ncol + 1])  # (4, cells)
+        centroid = np.stack([lon[quad].mean(axis=0), lat[quad].mean(axis=0)], axis=1)
+        reach = float(np.max(np.hypot(lon[quad] - centroid[:, 0], lat[quad] - centroid[:, 1]))) * (1 + 1e-9)
+        cell_tree = cKDTree(centroid)
+        usable = np.zeros(nrow * ncol, dtype=bool)
+        usable[ok_flat] = True
         self.inside = np.zeros(len(target), dtype=bool)
         self.corner = np.zeros((len(target), 3), dtype=np.int64)  # indices into the loaded block's ravel
         self.weights = np.zeros((len(target), 3))
         # Chunks bound the (points x candidates x 3) work arrays on large target grids.
         for lo in range(0, len(target), _LOCATE_CHUNK):
-            part = slice(lo, lo + _LOCATE_CHUNK)
-            inside, corner, weights = _locate_in_mesh(
-                target[part], lon, lat, finite, vertices, ncol, nrow, tree
-            )
-            self.inside[part], self.corner[part], self.weights[part] = inside, corner, weights
+            part = target[lo : lo + _LOCATE_CHUNK]
+            # The cell holding a point nearly always has the point's nearest centre as a corner: try
+            # the four cells around it first, then, for the points missed (outside the mesh, or
+            # strongly sheared cells), every cell whose centroid ball holds the point.
+            _, nearest = tree.query(part)
+            vj, vi = np.divmod(vertices[nearest], ncol)
+            qj, qi = vj[:, None] + np.array([-1, -1, 0, 0]), vi[:, None] + np.array([-1, 0, -1, 0])
+            flat = np.clip(qj, 0, nrow - 1) * ncol + np.clip(qi, 0, ncol - 1)
+            in_block = (qj >= 0) & (qj < nrow - 1) & (qi >= 0) & (qi < ncol - 1)
+            cells = np.where(in_block & usable[flat], flat, -1)
+            inside, corner, weights = _locate_in_cells(part, lon, lat, cells, ncol)
+            miss = np.flatnonzero(~inside)
+            if miss.size:
+                balls = cell_tree.query_ball_point(part[miss], reach)
+                width = max(1, max(len(b) for b in balls))
+                padded = np.full((miss.size, width), -1, dtype=np.int64)
+                for row, ball in enumerate(balls):
+                    padded[row, : len(ball)] = ok_flat[ball]
+                inside[miss], corner[miss], weights[miss] = _locate_in_cells(
+                    part[miss], lon, lat, padded, ncol
+                )
+            self.inside[lo : lo + len(part)] = inside
+            self.corner[lo : lo + len(part)] = corner
+            self.weights[lo : lo + len(part)] = weights
 
     def __call__(self, block: np.ndarray) -> np.ndarray:
         """Regrid loaded frames (nt, rows, cols) in file order to (nt, ny, nx) on the target grid."""

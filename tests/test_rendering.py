@@ -6,14 +6,14 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
 
-from sb3_ocean.envs import USVFleetEnv, USVSamplingEnv, plot_survey  # noqa: E402
-from sb3_ocean.envs.config import paper_grid  # noqa: E402
-from sb3_ocean.ocean.samples import empty_samples  # noqa: E402
-from sb3_ocean.ocean.scenario import Scenario  # noqa: E402
+from sb3_ocean.envs import USVFleetEnv, USVSamplingEnv, plot_survey
+from sb3_ocean.envs.config import paper_grid
+from sb3_ocean.ocean.samples import empty_samples
+from sb3_ocean.ocean.scenario import Scenario
 
 
 @pytest.fixture(scope="module")
@@ -82,3 +82,18 @@ def test_plot_survey_without_samples_and_bad_input(scenario):
     with pytest.raises(ValueError, match="barrier"):
         plot_survey(scenario, empty_samples(0), barrier=np.zeros((3, 3), dtype=bool))
     plt.close("all")
+
+
+def test_human_mode_draws_into_a_pyplot_figure(scenario):
+    # Under the Agg backend "human" draws into a pyplot figure without a window.
+    env = USVSamplingEnv(scenarios=[scenario], render_mode="human")
+    before = set(plt.get_fignums())
+    env.reset(seed=0)
+    env.step(3)
+    assert env.render() is None
+    new = set(plt.get_fignums()) - before
+    assert len(new) == 1
+    ax = plt.figure(new.pop()).axes[0]
+    assert ax.get_title() == "winter, truth frame 1"
+    env.close()
+    assert set(plt.get_fignums()) == before

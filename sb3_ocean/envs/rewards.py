@@ -37,7 +37,8 @@ class StepOutcome:
     :param eta: observation efficiency at each vessel's sample (bilinear), dimensionless, shape (n,)
     :param refused: True where the move left the box or crossed a barrier and the vessel stayed, (n,)
     :param collided: True where another vessel ended closer than the safety distance, shape (n,)
-    :param samples: the step's SAMPLE_DTYPE rows, one per vessel, shape (n,)
+    :param samples: the step's SAMPLE_DTYPE rows, one per vessel, shape (n,); a view into the survey's
+        track buffer, so a reward that keeps them copies them
     """
 
     frame: int

@@ -332,6 +332,8 @@ class Survey:
         self._samples = np.zeros(TRUTH_FRAMES * self.n, dtype=SAMPLE_DTYPE)
         self.data: SurveyData | None = None
         self.frame = 0
+        self.pos = np.zeros((self.n, 2))  # cell coordinates (x, y) per vessel
+        self.heading = np.zeros(self.n, dtype=np.intp)  # heading index, 15 degrees each, from east
 
     # -- episode -----------------------------------------------------------------------------------
 

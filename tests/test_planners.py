@@ -157,7 +157,7 @@ def test_viable_moves_never_trap() -> None:
     probe = MoveProbe(env.survey)
     rng = np.random.default_rng(1)
     while env.agents:
-        moves, (viable, _, legal) = ranked_moves(probe, 2)
+        _, (viable, _, legal) = ranked_moves(probe, 2)
         assert np.all(viable <= legal)
         assert viable.any()
         _, _, _, _, infos = env.step({"usv_0": int(rng.choice(np.flatnonzero(viable[0])))})
@@ -166,7 +166,7 @@ def test_viable_moves_never_trap() -> None:
 
 def test_genetic_fly_is_the_env_path() -> None:
     env = USVFleetEnv(setting="five_barrier", scenario_pool_size=1)
-    obs, _ = env.reset(seed=1)
+    env.reset(seed=1)
     planner = GeneticPlanner(env, **SMALL_GA)
     genome = np.random.default_rng(3).integers(N_ACTIONS, size=(1, 20, 5))
     actions, pos, refused, _ = planner.fly(genome)

@@ -73,7 +73,8 @@ class GeneticPlanner(BasePlanner):
             or not 0.0 <= mutation_probability <= 1.0
         ):
             raise ValueError(
-                f"GeneticPlanner mutation_probability must be a number in [0, 1], got {mutation_probability!r}"
+                "GeneticPlanner mutation_probability must be a number in [0, 1], "
+                f"got {mutation_probability!r}"
             )
         self.mutation_probability = float(mutation_probability)
         if seed is not None:
@@ -81,9 +82,11 @@ class GeneticPlanner(BasePlanner):
         self.seed = seed
         if assimilation is not None and not isinstance(assimilation, AssimilationConfig):
             raise ValueError(
-                f"GeneticPlanner assimilation must be an AssimilationConfig or None, got {type(assimilation).__name__}"
+                "GeneticPlanner assimilation must be an AssimilationConfig or None, "
+                f"got {type(assimilation).__name__}"
             )
-        self.assimilation = assimilation_config_for(self.survey.config) if assimilation is None else assimilation
+        default = assimilation_config_for(self.survey.config)
+        self.assimilation = default if assimilation is None else assimilation
         self._probe = MoveProbe(self.survey)
         self._plan = np.zeros((0, 0), dtype=np.intp)  # (steps, n) repaired actions
         self._plan_start = -1
@@ -209,7 +212,7 @@ class GeneticPlanner(BasePlanner):
         """
         survey = self.survey
         key = (id(survey.data), survey.pos.tobytes(), survey.heading.tobytes())
-        if survey.frame == 0 and key != self._plan_key or self._plan_start < 0 or not (
+        if (survey.frame == 0 and key != self._plan_key) or self._plan_start < 0 or not (
             0 <= survey.frame - self._plan_start < self._plan.shape[0]
         ):
             self.plan()

@@ -56,6 +56,21 @@ class GreedyEtaPlanner(BasePlanner):
         return pick_moves(moves, preferred, lambda v, chosen: r_grad[v], survey.config.safety_distance_cells)
 
 
+class _Lookahead:
+    """The episode's analysis plus this step's already chosen samples, copied on the first addition."""
+
+    def __init__(self, analysis: SequentialAnalysis) -> None:
+        self.analysis = analysis
+        self.added = 0
+        self._copied = False
+
+    def add(self, sample: np.ndarray) -> None:
+        if not self._copied:
+            self.analysis, self._copied = copy.deepcopy(self.analysis), True
+        self.analysis.add(sample)
+        self.added += 1
+
+
 class GreedyVariancePlanner(BasePlanner):
     """Each vessel takes the safe move whose sample most reduces tr(Pa) given all samples so far.
 
@@ -77,7 +92,8 @@ class GreedyVariancePlanner(BasePlanner):
                 f"GreedyVariancePlanner assimilation must be an AssimilationConfig or None, "
                 f"got {type(assimilation).__name__}"
             )
-        self.assimilation = assimilation_config_for(self.survey.config) if assimilation is None else assimilation
+        default = assimilation_config_for(self.survey.config)
+        self.assimilation = default if assimilation is None else assimilation
         self._probe = MoveProbe(self.survey)
         self._analysis: SequentialAnalysis | None = None
         self._seen = np.zeros(0)
@@ -111,16 +127,12 @@ class GreedyVariancePlanner(BasePlanner):
         analysis = self._synced_analysis()
         moves, preferred = ranked_moves(self._probe, self.lookahead)
         frame = survey.frame + 1
-        work = {"analysis": analysis, "added": 0}
+        work = _Lookahead(analysis)
 
         def score(v: int, chosen: np.ndarray) -> np.ndarray:
             # The earlier vessels' chosen samples count as taken: add them to a copy, one vessel at a time.
-            if v > work["added"]:
-                if work["analysis"] is analysis:
-                    work["analysis"] = copy.deepcopy(analysis)
-                for u in range(int(work["added"]), v):
-                    work["analysis"].add(samples_at(survey, moves.end[u, chosen[u]][None], frame, u))
-                work["added"] = v
-            return work["analysis"].candidate_variance_drops(samples_at(survey, moves.end[v], frame, v))
+            for u in range(work.added, v):
+                work.add(samples_at(survey, moves.end[u, chosen[u]][None], frame, u))
+            return work.analysis.candidate_variance_drops(samples_at(survey, moves.end[v], frame, v))
 
         return pick_moves(moves, preferred, score, survey.config.safety_distance_cells)

@@ -19,9 +19,9 @@ from typing import Any
 import numpy as np
 
 from sb3_ocean.envs.config import HEADING_STEP_DEG
+from sb3_ocean.ocean.scenario import TRUTH_FRAMES
 from sb3_ocean.planners.base import BasePlanner
 from sb3_ocean.planners.moves import MoveProbe, pick_moves, ranked_moves
-from sb3_ocean.ocean.scenario import TRUTH_FRAMES
 
 
 class LawnmowerPlanner(BasePlanner):
@@ -41,7 +41,9 @@ class LawnmowerPlanner(BasePlanner):
             or not math.isfinite(spacing_cells)
             or spacing_cells <= 0
         ):
-            raise ValueError(f"LawnmowerPlanner spacing_cells must be None or a number > 0 cells, got {spacing_cells!r}")
+            raise ValueError(
+                f"LawnmowerPlanner spacing_cells must be None or a number > 0 cells, got {spacing_cells!r}"
+            )
         if isinstance(lookahead, bool) or not isinstance(lookahead, (int, np.integer)) or lookahead < 0:
             raise ValueError(f"LawnmowerPlanner lookahead must be an int >= 0 (steps), got {lookahead!r}")
         self.spacing_cells = spacing_cells
@@ -67,7 +69,7 @@ class LawnmowerPlanner(BasePlanner):
         self._direction = np.where(survey.pos[:, 0] < (nx - 1) / 2, 1.0, -1.0)
         for v in range(n):
             lo = rank[v] * height
-            count = max(1, int(math.floor(height / spacing + 1e-9)))
+            count = max(1, math.floor(height / spacing + 1e-9))
             lines = lo + (height - (count - 1) * spacing) / 2 + spacing * np.arange(count)
             self._lines.append(np.clip(lines, 0.0, ny - 1.0))
             self._line[v] = int(np.argmin(np.abs(lines - survey.pos[v, 1])))

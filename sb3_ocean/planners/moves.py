@@ -222,7 +222,9 @@ class MoveProbe:
         return moves.legal & onward
 
 
-def samples_at(survey: Survey, pos: np.ndarray, frame: np.ndarray | int, vessel: np.ndarray | int = 0) -> np.ndarray:
+def samples_at(
+    survey: Survey, pos: np.ndarray, frame: np.ndarray | int, vessel: np.ndarray | int = 0
+) -> np.ndarray:
     """SAMPLE_DTYPE rows for hypothetical samples (their ``value`` is the background there).
 
     The posterior variance does not depend on the measured values, so a planner's look-ahead samples

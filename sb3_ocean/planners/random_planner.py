@@ -25,7 +25,8 @@ class RandomPlanner(BasePlanner):
 
     def __init__(self, env: Any = None, seed: int | None = None) -> None:
         super().__init__(env)
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+        bad = isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0
+        if seed is not None and bad:
             raise ValueError(f"RandomPlanner seed must be None or an int >= 0, got {seed!r}")
         self.seed = seed
         self.rng = np.random.default_rng(seed)

@@ -1,0 +1,101 @@
+"""Learning tests (slow): recurrent agents solve what a one-frame DQN cannot.
+
+1. The cue-memory task of tests/envs_pomdp.py, as long as a survey episode (cue at step 0, answer at
+   step 20): DRQN and D3RQN reach >= 95% correct within 20k steps; SB3's DQN cannot beat 50% by
+   construction and stays <= 60%.
+2. CartPole with the velocities masked (rl_zoo3's CartPoleNoVel-v1): the recurrent agents' best
+   evaluation reaches >= 150 (SB3's DQN peaks near 47 there, notes/recurrent-q.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch as th
+from envs_pomdp import CueMemoryEnv  # tests/ is on sys.path under pytest's default import mode
+from stable_baselines3 import DQN
+from stable_baselines3.common.callbacks import EvalCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.evaluation import evaluate_policy
+
+from sb3_ocean.d3rqn import D3RQN
+from sb3_ocean.drqn import DRQN
+
+pytestmark = pytest.mark.slow
+
+#: Kept equal to benchmarks/learn_cartpole_novel.py's RECURRENT_KWARGS (the long runs use the same).
+CARTPOLE_KWARGS = dict(
+    learning_rate=1e-3,
+    buffer_size=50_000,
+    learning_starts=1000,
+    batch_size=64,
+    gamma=0.99,
+    train_freq=4,
+    target_update_interval=1000,
+    exploration_fraction=0.1,
+    exploration_final_eps=0.02,
+    window_length=8,
+    policy_kwargs=dict(lstm_hidden_size=64, net_arch=[64]),
+)
+
+MEMORY_KWARGS = dict(
+    learning_rate=1e-3,
+    buffer_size=20_000,
+    learning_starts=1000,
+    batch_size=64,
+    train_freq=4,
+    target_update_interval=500,
+    exploration_fraction=0.3,
+    exploration_final_eps=0.05,
+)
+
+
+def fraction_correct(model, seed: int, n_episodes: int = 200) -> float:
+    """Deterministic evaluation on held-out episodes: reward +1 right, -1 wrong."""
+    env = make_vec_env(CueMemoryEnv, n_envs=1, seed=10_000 + seed)
+    mean, _ = evaluate_policy(model, env, n_eval_episodes=n_episodes, deterministic=True)
+    return (mean + 1.0) / 2.0
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    threads = th.get_num_threads()
+    th.set_num_threads(1)
+    yield
+    th.set_num_threads(threads)
+
+
+@pytest.mark.timeout(240)
+@pytest.mark.parametrize("algo", [DRQN, D3RQN])
+def test_recurrent_agents_remember_the_cue(algo):
+    model = algo(
+        "MlpPolicy",
+        make_vec_env(CueMemoryEnv, n_envs=1, seed=0),
+        window_length=21,
+        policy_kwargs=dict(lstm_hidden_size=32),
+        seed=0,
+        **MEMORY_KWARGS,
+    )
+    model.learn(10_000)
+    assert fraction_correct(model, seed=0) >= 0.95
+
+
+@pytest.mark.timeout(120)
+def test_dqn_cannot_beat_chance_on_the_memory_task():
+    model = DQN("MlpPolicy", make_vec_env(CueMemoryEnv, n_envs=1, seed=0), seed=0, **MEMORY_KWARGS)
+    model.learn(10_000)
+    assert fraction_correct(model, seed=0) <= 0.60
+
+
+@pytest.mark.timeout(420)
+@pytest.mark.parametrize("algo", [DRQN, D3RQN])
+def test_recurrent_agents_beat_dqn_on_masked_cartpole(algo):
+    import rl_zoo3.import_envs  # noqa: F401  (registers CartPoleNoVel-v1)
+
+    env = make_vec_env("CartPoleNoVel-v1", n_envs=1, seed=0)
+    eval_env = make_vec_env("CartPoleNoVel-v1", n_envs=1, seed=10_000)
+    callback = EvalCallback(eval_env, n_eval_episodes=10, eval_freq=5000, verbose=0)
+    model = algo("MlpPolicy", env, seed=0, **CARTPOLE_KWARGS)
+    model.learn(40_000, callback=callback)
+    assert callback.best_mean_reward >= 150, f"best evaluation {callback.best_mean_reward}"
+    assert np.isfinite(model.logger.name_to_value["train/loss"])

@@ -886,3 +886,18 @@ def test_sheared_curvilinear_cells_are_all_found(tmp_path: Path) -> None:
     assert scenario.sea.all()
     start = np.datetime64("2021-01-02", "s")
     np.testing.assert_allclose(scenario.truth, expected(scenario, start), atol=1e-9)
+
+
+def test_variable_found_by_standard_name_or_given_by_name() -> None:
+    start = {"start": "2021-01-02", "background_start": "2021-01-01"}
+    ds = small(standard_name="sea_surface_foundation_temperature").rename({"sst": "SST_L4"})
+    by_standard_name = read_scenario(ds, ds, **start)
+    assert "'SST_L4'" in by_standard_name.provenance
+    two = small().assign(sst_anomaly=small()["sst"] - 20.0)
+    given = read_scenario(two, two, variable="sst_anomaly", **start)
+    np.testing.assert_allclose(given.truth, by_standard_name.truth - 20.0, atol=1e-12)
+
+
+def test_write_scenario_needs_a_scenario(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="scenario must be a Scenario"):
+        write_scenario(small(), tmp_path / "s.nc")  # type: ignore[arg-type]

@@ -350,3 +350,26 @@ def test_callback_bad_inputs():
         AssimilationEvalCallback(config=default_config(), n_eval_scenarios=0)
     with pytest.raises(ValueError, match="config="):
         AssimilationEvalCallback(make_fleet_vec_env(2, default_config(n_vessels=2, scenario_pool_size=1)))
+
+
+def test_planners_by_name_and_factory_are_deterministic(winter3):
+    from sb3_ocean.planners import RandomPlanner
+
+    a = evaluate_assimilation("random", winter3[:2])
+    b = evaluate_assimilation("random", winter3[:2])
+    assert a.rows == b.rows
+    assert evaluate_assimilation("random", winter3[:2], seed=3).rows != a.rows
+    fleet = evaluate_assimilation("lawnmower", winter3[:1], setting="dual_barrier_free")
+    assert fleet.rows[0].n_samples == 42
+    built: list[object] = []
+
+    def factory(env):
+        built.append(env)
+        return RandomPlanner(env, seed=0)
+
+    first = evaluate_assimilation(factory, winter3[:2])
+    # Built once to validate, then once per scenario, always for the evaluation's env.
+    assert len(built) == 3 and len({id(e) for e in built}) == 1
+    assert evaluate_assimilation(factory, winter3[:2]).rows == first.rows
+    with pytest.raises(ValueError, match="model_or_planner='no_such_planner'"):
+        evaluate_assimilation("no_such_planner", winter3[:1])

@@ -218,7 +218,7 @@ def bind_policy(model_or_planner: Any, env: Any, planner_kwargs: Mapping[str, An
     kwargs = dict(planner_kwargs or {})
     if isinstance(model_or_planner, str):
         try:
-            from sb3_ocean.planners import make_planner  # type: ignore[attr-defined]
+            from sb3_ocean.planners import make_planner
         except ImportError as err:
             raise ValueError(
                 f"model_or_planner={model_or_planner!r} names a planner, but sb3_ocean.planners "
@@ -413,6 +413,15 @@ class AssimilationEvaluator:
                 done = all(dones.values())
         return env.tracks, total, refused, collided
 
+    def _planner_for(self, planner: Any, planner_kwargs: Mapping[str, Any] | None, index: int) -> Any:
+        kwargs = dict(planner_kwargs or {})
+        if isinstance(planner, str) and "seed" not in kwargs:
+            try:
+                return bind_policy(planner, self.env, {**kwargs, "seed": episode_seed(self.seed, index)})
+            except TypeError:  # this planner takes no seed (it is deterministic)
+                pass
+        return bind_policy(planner, self.env, kwargs)
+
     def evaluate(
         self,
         model_or_planner: Any,
@@ -424,18 +433,24 @@ class AssimilationEvaluator:
         """Run, assimilate and score every scenario.
 
         :param model_or_planner: a model or planner with ``predict``, a planner name, or a factory
-            ``env -> planner`` (see :func:`bind_policy`); a planner is built once for this env
+            ``env -> planner`` (see :func:`bind_policy`); a named planner or a factory is built anew
+            for every scenario, so scenario i's survey does not depend on the ones before it; a named
+            planner that takes a ``seed`` gets :func:`episode_seed` ``(seed, i)`` unless
+            ``planner_kwargs`` gives one
         :param deterministic: passed to ``predict``
         :param planner_kwargs: keyword arguments for a planner name or factory
         :param keep_tracks: keep each scenario's samples in the result (for figures)
         :return: the :class:`AssimilationEvaluation`
         """
-        policy = bind_policy(model_or_planner, self.env, planner_kwargs)
+        per_episode = not hasattr(model_or_planner, "predict")
+        policy = bind_policy(model_or_planner, self.env, planner_kwargs)  # validates the names early
         rows: list[ScenarioScore] = []
         kept: list[np.ndarray] = []
         t_episodes = t_assim = 0.0
         for i, scenario in enumerate(self.scenarios):
             t0 = time.perf_counter()
+            if per_episode:
+                policy = self._planner_for(model_or_planner, planner_kwargs, i)
             tracks, ret, refused, collided = self.run_episode(policy, i, deterministic)
             t1 = time.perf_counter()
             result = assimilate(scenario, tracks, self.assimilation)

@@ -172,15 +172,19 @@ def test_genetic_fly_is_the_env_path() -> None:
     actions, pos, refused, _ = planner.fly(genome)
     env_refused = 0
     for t in range(20):
-        legal = current_moves(env.survey).legal
+        now = current_moves(env.survey)
         for v in range(5):
             gene, repaired = genome[0, t, v], actions[0, t, v]
-            # Repair changes only illegal genes, to the legal action with the nearest turn.
-            if legal[v, gene] or not legal[v].any():
+            # Repair changes only illegal or clashing genes, to the nearest legal (clear) action.
+            earlier = now.end[np.arange(v), actions[0, t, :v]]
+            gap = np.hypot(*(now.end[v][:, None, :] - earlier[None, :, :]).transpose(2, 0, 1))
+            clear = gap.min(axis=1) >= 2.0 if v else np.ones(N_ACTIONS, dtype=bool)
+            ok = now.legal[v] & clear if (now.legal[v] & clear).any() else now.legal[v]
+            if not now.legal[v].any() or ok[gene]:
                 assert repaired == gene
             else:
-                assert legal[v, repaired]
-                assert abs(repaired - gene) == np.abs(np.flatnonzero(legal[v]) - gene).min()
+                assert ok[repaired]
+                assert abs(repaired - gene) == np.abs(np.flatnonzero(ok) - gene).min()
         _, _, _, _, infos = env.step({a: int(actions[0, t, v]) for v, a in enumerate(env.agents)})
         env_refused += sum(infos[a]["refused"] for a in infos)
     tracks = env.tracks.reshape(21, 5)

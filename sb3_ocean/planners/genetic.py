@@ -7,7 +7,9 @@ first predict the GA plans every remaining step of every vessel, then the plan i
 - Decoding: the genome is flown with the survey core's own kinematics and legality
   (:class:`~sb3_ocean.planners.moves.MoveProbe`, the whole population at once). An illegal gene is
   repaired to the legal action with the smallest change of turn (ties to the smaller turn), so a
-  decoded path is feasible wherever a legal move exists; the replayed plan is the repaired one.
+  decoded path is feasible wherever a legal move exists; in a fleet, vessel by vessel, a move ending
+  closer than the safety distance to an earlier vessel's is repaired the same way to the nearest legal
+  move that keeps clear, where one exists. The replayed plan is the repaired one.
 - Fitness: ``-(tr(Pa) + tr(B) (refusals + collisions))``, tr(Pa) of the analysis of the samples already
   taken plus the path's samples (:func:`~sb3_ocean.assimilation.oi.analysis`, the evaluation's own
   numerics). tr(Pa) < tr(B), so any feasible path beats any path with a refusal or a collision.
@@ -120,12 +122,23 @@ class GeneticPlanner(BasePlanner):
         collided = np.zeros(n_sol, dtype=np.int64)
         turn_cost = np.abs(np.arange(N_ACTIONS)[None, :] - np.arange(N_ACTIONS)[:, None]) * 4.0
         turn_cost += np.abs(np.arange(N_ACTIONS) - N_ACTIONS // 2)[None, :]  # ties go to the smaller turn
+        clearance = survey.config.safety_distance_cells
+        clash_cost = 100.0 * float(turn_cost.max())
         for t in range(steps):
             moves = self._probe.moves(state)
             gene = genomes[:, t, :].reshape(-1)
             # Repair: the legal action nearest the gene; a state with no legal move keeps the gene.
-            cost = np.where(moves.legal, turn_cost[gene], np.inf)
-            repaired = np.where(moves.legal.any(axis=1), np.argmin(cost, axis=1), gene)
+            cost = np.where(moves.legal, turn_cost[gene], np.inf).reshape(n_sol, n, N_ACTIONS)
+            ends = moves.end.reshape(n_sol, n, N_ACTIONS, 2)
+            chosen = np.empty((n_sol, n), dtype=np.intp)
+            for v in range(n):
+                if v:
+                    # Keep clear of the vessels repaired before this one: a clash costs more than any turn.
+                    earlier = ends[np.arange(n_sol)[:, None], np.arange(v)[None, :], chosen[:, :v]]
+                    gap = np.sqrt(((ends[:, v, :, None, :] - earlier[:, None, :, :]) ** 2).sum(axis=-1))
+                    cost[:, v] += np.where(gap.min(axis=2) < clearance, clash_cost, 0.0)
+                chosen[:, v] = np.argmin(cost[:, v], axis=1)
+            repaired = np.where(moves.legal.any(axis=1), chosen.reshape(-1), gene)
             state, refusal = advance(state, moves, repaired)
             actions[:, t, :] = repaired.reshape(n_sol, n)
             pos[:, t] = state.pos.reshape(n_sol, n, 2)

@@ -513,7 +513,7 @@ def test_start_outside_the_box(scenarios):
 
 def test_start_in_a_barrier(scenarios):
     with pytest.raises(ValueError, match=r"start_cells\[0\].*barrier"):
-        USVSamplingEnv(scenarios=scenarios, barrier_map="paper", start_cells=((20.0, 30.0),))
+        USVSamplingEnv(scenarios=scenarios, barrier_map="paper", start_cells=((22.0, 22.0),))
 
 
 def test_unknown_barrier_map_and_setting():
@@ -532,7 +532,7 @@ def test_setting_with_unknown_key(tmp_path):
 
 def test_setting_with_start_in_barrier(tmp_path):
     path = tmp_path / "bad.yaml"
-    path.write_text("n_vessels: 1\nbarrier_map: paper\nstart_cells: [[20, 30]]\n", encoding="utf-8")
+    path.write_text("n_vessels: 1\nbarrier_map: paper\nstart_cells: [[22, 22]]\n", encoding="utf-8")
     with pytest.raises(ValueError, match=r"bad.yaml: SurveyConfig.start_cells\[0\]"):
         load_setting(str(path))
 

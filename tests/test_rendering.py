@@ -62,8 +62,10 @@ def test_plot_survey_draws_field_barriers_and_one_track_per_vessel(scenario):
     fig, ax = plt.subplots()
     out = plot_survey(scenario, env.tracks, ax, barrier=env.survey.data.blocked)
     assert out is ax
-    assert len(ax.images) == 1
+    # The field, then the grey barrier overlay (opaque exactly on blocked cells).
+    assert len(ax.images) == 2
     np.testing.assert_array_equal(ax.images[0].get_array(), scenario.truth[20])
+    np.testing.assert_array_equal(ax.images[1].get_array()[..., 3] == 1.0, env.survey.data.blocked)
     # Three lines per vessel: the track, its sample dots, its end marker.
     assert len(ax.lines) == 6
     np.testing.assert_allclose(ax.lines[0].get_xdata(), env.tracks["lon"][env.tracks["vessel"] == 0])

@@ -68,9 +68,16 @@ def plot_survey(
     extent = (grid.lon[0] - half_x, grid.lon[-1] + half_x, grid.lat[0] - half_y, grid.lat[-1] + half_y)
     image = ax.imshow(values, origin="lower", extent=extent, cmap=cmocean.cm.thermal, interpolation="nearest")
     if barrier.any():
-        ax.contourf(
-            grid.lon, grid.lat, barrier.astype(float), levels=[0.5, 1.5], colors=["0.6"], hatches=["///"]
-        )
+        # Grey cells at their exact extent, hatched by a contour of the mask upsampled 4x (so the hatch
+        # edge sits within 1/8 cell of the cell edges rather than on the cell centres).
+        overlay = np.zeros((*barrier.shape, 4))
+        overlay[barrier] = (0.6, 0.6, 0.6, 1.0)
+        ax.imshow(overlay, origin="lower", extent=extent, interpolation="nearest")
+        sub = 4
+        fine = np.kron(barrier, np.ones((sub, sub))).astype(float)
+        fine_lon = extent[0] + (np.arange(fine.shape[1]) + 0.5) * grid.dlon / sub
+        fine_lat = extent[2] + (np.arange(fine.shape[0]) + 0.5) * grid.dlat / sub
+        ax.contourf(fine_lon, fine_lat, fine, levels=[0.5, 1.5], colors="none", hatches=["///"])
     colors = plt.get_cmap("tab10")
     for v in np.unique(tracks["vessel"]):
         rows = np.sort(tracks[tracks["vessel"] == v], order="frame")

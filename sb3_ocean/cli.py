@@ -96,10 +96,14 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for command in SUBCOMMANDS.values():
         run_doc = (command.run.__doc__ or command.help).strip()
-        child = sub.add_parser(command.name, help=command.help, description=run_doc, formatter_class=_Formatter)
+        child = sub.add_parser(
+            command.name, help=command.help, description=run_doc, formatter_class=_Formatter
+        )
         command.add_arguments(child)
         child.add_argument(
-            "--traceback", action="store_true", help="show the full Python traceback on errors (for bug reports)"
+            "--traceback",
+            action="store_true",
+            help="show the full Python traceback on errors (for bug reports)",
         )
     return parser
 
@@ -167,10 +171,16 @@ def _add_algo_env(parser: argparse.ArgumentParser, seed: int = -1) -> None:
     )
     parser.add_argument("--device", default="auto", help="PyTorch device: cpu, cuda, cuda:1 or auto")
     parser.add_argument(
-        "--num-threads", type=int, default=-1, help="PyTorch CPU threads (-1: PyTorch's default; 1 is fastest on CPU)"
+        "--num-threads",
+        type=int,
+        default=-1,
+        help="PyTorch CPU threads (-1: PyTorch's default; 1 is fastest on CPU)",
     )
     parser.add_argument(
-        "--seed", type=int, default=seed, help="random seed (-1: draw one and print it)" if seed < 0 else "random seed"
+        "--seed",
+        type=int,
+        default=seed,
+        help="random seed (-1: draw one and print it)" if seed < 0 else "random seed",
     )
     parser.add_argument("--verbose", type=int, default=1, choices=[0, 1, 2], help="0 quiet, 1 info, 2 debug")
 
@@ -199,21 +209,32 @@ def _add_config(parser: argparse.ArgumentParser) -> None:
         help="environment steps to train, summed over env slots (a 21-step episode of a 2-vessel fleet "
         "counts 42); -1: the config's n_timesteps (Table 1: 10,000 episodes)",
     )
-    parser.add_argument("-f", "--log-folder", default="logs", help="folder for models, checkpoints and monitor files")
     parser.add_argument(
-        "--vec-env", default="dummy", choices=["dummy", "subproc"], help="VecEnv class for n_envs > 1 (not fleets)"
+        "-f", "--log-folder", default="logs", help="folder for models, checkpoints and monitor files"
+    )
+    parser.add_argument(
+        "--vec-env",
+        default="dummy",
+        choices=["dummy", "subproc"],
+        help="VecEnv class for n_envs > 1 (not fleets)",
     )
     parser.add_argument(
         "--eval-episodes", type=int, default=5, help="episodes per evaluation (per env slot for fleets)"
     )
-    parser.add_argument("--n-eval-envs", type=int, default=1, help="environments (or fleets) used for evaluation")
+    parser.add_argument(
+        "--n-eval-envs", type=int, default=1, help="environments (or fleets) used for evaluation"
+    )
 
 
 def _add_train(parser: argparse.ArgumentParser) -> None:
     _add_algo_env(parser)
     _add_config(parser)
     parser.add_argument(
-        "--eval-env-kwargs", nargs="+", type=_key_value, metavar="KEY:VALUE", help="env arguments for evaluation only"
+        "--eval-env-kwargs",
+        nargs="+",
+        type=_key_value,
+        metavar="KEY:VALUE",
+        help="env arguments for evaluation only",
     )
     parser.add_argument(
         "-tb", "--tensorboard-log", default="", help="TensorBoard folder; runs land in <dir>/<env>/<ALGO>_<k>"
@@ -256,12 +277,19 @@ def _add_train(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-P", "--progress", action="store_true", help="show a progress bar (tqdm and rich)")
     parser.add_argument("-uuid", "--uuid", action="store_true", help="add a unique id to the run folder name")
     parser.add_argument(
-        "--no-hparams", action="store_true", help="do not record the hyperparameters in TensorBoard's HPARAMS tab"
+        "--no-hparams",
+        action="store_true",
+        help="do not record the hyperparameters in TensorBoard's HPARAMS tab",
     )
-    parser.add_argument("--storage", default=None, help="with --study-name and --trial-id: Optuna storage to read")
+    parser.add_argument(
+        "--storage", default=None, help="with --study-name and --trial-id: Optuna storage to read"
+    )
     parser.add_argument("--study-name", default=None, help="with --storage and --trial-id: study to read")
     parser.add_argument(
-        "--trial-id", type=int, default=None, help="train with the hyperparameters of this trial of --study-name"
+        "--trial-id",
+        type=int,
+        default=None,
+        help="train with the hyperparameters of this trial of --study-name",
     )
 
 
@@ -269,17 +297,25 @@ def _add_optimize(parser: argparse.ArgumentParser) -> None:
     _add_algo_env(parser)
     _add_config(parser)
     parser.add_argument(
-        "--n-trials", type=int, default=20, help="trials this process runs (each trains for --n-timesteps steps)"
+        "--n-trials",
+        type=int,
+        default=20,
+        help="trials this process runs (each trains for --n-timesteps steps)",
     )
     parser.add_argument(
         "--max-total-trials",
         type=int,
         default=None,
-        help="stop when the shared study holds this many trials (all processes together); overrides --n-trials",
+        help="stop when the shared study holds this many trials (all processes together); "
+        "overrides --n-trials",
     )
-    parser.add_argument("--n-jobs", type=int, default=1, help="trials run in parallel threads in this process")
+    parser.add_argument(
+        "--n-jobs", type=int, default=1, help="trials run in parallel threads in this process"
+    )
     parser.add_argument("--sampler", default="tpe", choices=["tpe", "random"], help="Optuna sampler")
-    parser.add_argument("--pruner", default="median", choices=["median", "halving", "none"], help="Optuna pruner")
+    parser.add_argument(
+        "--pruner", default="median", choices=["median", "halving", "none"], help="Optuna pruner"
+    )
     parser.add_argument(
         "--n-startup-trials", type=int, default=10, help="random trials before the sampler and pruner start"
     )
@@ -296,27 +332,39 @@ def _add_optimize(parser: argparse.ArgumentParser) -> None:
         "file system) or an RDB URL such as sqlite:///study.db or postgresql://host/db; default: in memory",
     )
     parser.add_argument(
-        "--study-name", default=None, help="study name; required with --storage so that workers join the same study"
+        "--study-name",
+        default=None,
+        help="study name; required with --storage so that workers join the same study",
     )
     parser.add_argument(
         "--optimization-log-path", default=None, help="folder for each trial's evaluations and best model"
     )
-    parser.add_argument("--optim-plots", action="store_true", help="open Optuna's plots when done (needs plotly)")
+    parser.add_argument(
+        "--optim-plots", action="store_true", help="open Optuna's plots when done (needs plotly)"
+    )
 
 
 def _add_enjoy(parser: argparse.ArgumentParser) -> None:
     _add_algo_env(parser, seed=0)
     parser.add_argument("-f", "--folder", default="logs", help="log folder the model was trained into")
-    parser.add_argument("--exp-id", type=int, default=0, help="run number <env>_<k> (0: the newest; -1: no run folder)")
+    parser.add_argument(
+        "--exp-id", type=int, default=0, help="run number <env>_<k> (0: the newest; -1: no run folder)"
+    )
     parser.add_argument("-n", "--n-timesteps", type=int, default=1000, help="environment steps to play")
     parser.add_argument("--n-envs", type=int, default=1, help="environments (or fleets) played at once")
     parser.add_argument("--no-render", action="store_true", help="do not render (headless machines, tests)")
     parser.add_argument(
-        "--stochastic", action="store_true", help="sample actions (epsilon-greedy) instead of the greedy policy"
+        "--stochastic",
+        action="store_true",
+        help="sample actions (epsilon-greedy) instead of the greedy policy",
     )
     parser.add_argument("--load-best", action="store_true", help="play best_model.zip of the evaluations")
     parser.add_argument(
-        "--load-checkpoint", type=int, default=None, metavar="STEPS", help="play the checkpoint taken at STEPS"
+        "--load-checkpoint",
+        type=int,
+        default=None,
+        metavar="STEPS",
+        help="play the checkpoint taken at STEPS",
     )
     parser.add_argument("--load-last-checkpoint", action="store_true", help="play the newest checkpoint")
     parser.add_argument(
@@ -368,7 +416,9 @@ def _check_config(conf_file: str | None, algo: str, env_id: str) -> str | None:
         try:
             module = importlib.import_module(conf_file)
         except ImportError as error:
-            raise UsageError(f"--conf-file {conf_file!r} is neither a .yml/.yaml/.py file nor a module") from error
+            raise UsageError(
+                f"--conf-file {conf_file!r} is neither a .yml/.yaml/.py file nor a module"
+            ) from error
         if not isinstance(getattr(module, "hyperparams", None), dict):
             raise UsageError(f"--conf-file module {conf_file!r} has no 'hyperparams' dict")
         return conf_file
@@ -451,7 +501,9 @@ def _check_storage(storage: str | None, study_name: str | None) -> None:
 # ---------------------------------------------------------------------------------------------------
 
 
-@subcommand("train", help="train an agent through rl_zoo3 (checkpoints, resume, TensorBoard)", arguments=_add_train)
+@subcommand(
+    "train", help="train an agent through rl_zoo3 (checkpoints, resume, TensorBoard)", arguments=_add_train
+)
 def train(args: argparse.Namespace) -> int:
     """Train an agent with rl_zoo3, hyperparameters from zoo_configs/<algo>.yml (the paper's Table 1).
 
@@ -472,7 +524,9 @@ def train(args: argparse.Namespace) -> int:
         raise UsageError(f"--save-freq must be a positive number of steps or -1, got {args.save_freq}")
     if args.resume is not None and args.resume != "latest" and not Path(args.resume).is_dir():
         raise UsageError(f"--resume: run folder {args.resume} does not exist")
-    options = zoo.OceanOptions(resume=args.resume, keep_checkpoints=args.keep_checkpoints, hparams=not args.no_hparams)
+    options = zoo.OceanOptions(
+        resume=args.resume, keep_checkpoints=args.keep_checkpoints, hparams=not args.no_hparams
+    )
     argv = [*shared, *_forward(args, _CONFIG_FLAGS)]
     argv += _forward(
         args,
@@ -496,7 +550,11 @@ def train(args: argparse.Namespace) -> int:
     return 0
 
 
-@subcommand("optimize", help="tune hyperparameters with Optuna through rl_zoo3 (shareable study)", arguments=_add_optimize)
+@subcommand(
+    "optimize",
+    help="tune hyperparameters with Optuna through rl_zoo3 (shareable study)",
+    arguments=_add_optimize,
+)
 def optimize(args: argparse.Namespace) -> int:
     """Search hyperparameters with Optuna (rl_zoo3's -optimize), starting from zoo_configs/<algo>.yml.
 
@@ -537,7 +595,7 @@ def optimize(args: argparse.Namespace) -> int:
 def enjoy(args: argparse.Namespace) -> int:
     """Load a model trained by `sb3-ocean train` and play it, printing each episode's return.
 
-      sb3-ocean enjoy --algo d3rqn --env sb3_ocean/USVSampling-v0 -f logs --no-render -n 210
+    sb3-ocean enjoy --algo d3rqn --env sb3_ocean/USVSampling-v0 -f logs --no-render -n 210
     """
     from huggingface_sb3 import EnvironmentName
     from rl_zoo3.utils import get_model_path

@@ -32,9 +32,10 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import gymnasium as gym
+import numpy as np
 import optuna
 from rl_zoo3.exp_manager import ExperimentManager
 from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER, convert_offpolicy_params
@@ -42,7 +43,7 @@ from rl_zoo3.utils import ALGOS
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
 
 from sb3_ocean.common.callbacks import (
     Checkpoint,
@@ -135,7 +136,9 @@ def convert_drqn_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
     :param sampled_params: the values :func:`sample_drqn_params` suggested (trial.params)
     :return: algorithm keyword arguments
     """
-    recurrent = {key: sampled_params[key] for key in ("window_length", "lstm_hidden_size") if key in sampled_params}
+    recurrent: dict[str, Any] = {
+        key: sampled_params[key] for key in ("window_length", "lstm_hidden_size") if key in sampled_params
+    }
     rest = {key: value for key, value in sampled_params.items() if key not in recurrent}
     return _add_recurrent_params(convert_d3qn_params(rest), recurrent)
 
@@ -174,7 +177,8 @@ def register_algorithms() -> dict[str, type[BaseAlgorithm]]:
         ALGOS[name] = algorithm
         sampler, converter = _SAMPLERS[name]
         HYPERPARAMS_SAMPLER[name] = sampler
-        HYPERPARAMS_CONVERTER[name] = converter
+        # rl_zoo3 annotates its dict with the type of its first converter; any dict -> dict fits.
+        HYPERPARAMS_CONVERTER[name] = converter  # type: ignore[assignment]
         registered[name] = algorithm
     return registered
 
@@ -266,12 +270,15 @@ def check_hyperparameter_names(algo: str, hyperparams: dict[str, Any], source: s
     allowed = (algorithm_arguments(ALGOS[algo]) - _PASSED_BY_ZOO) | ZOO_KEYS
     for key in hyperparams:
         if key in _PASSED_BY_ZOO:
-            raise ValueError(f"{source}: {key!r} is set by sb3-ocean itself (a command-line option), not by the config")
+            raise ValueError(
+                f"{source}: {key!r} is set by sb3-ocean itself (a command-line option), not by the config"
+            )
         if key not in allowed:
             close = difflib.get_close_matches(key, sorted(allowed), n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise ValueError(
-                f"{source}: unknown hyperparameter {key!r} for {algo}{hint}; allowed: {', '.join(sorted(allowed))}"
+                f"{source}: unknown hyperparameter {key!r} for {algo}{hint}; "
+                f"allowed: {', '.join(sorted(allowed))}"
             )
     if "n_timesteps" not in hyperparams:
         raise ValueError(f"{source}: 'n_timesteps' is required (environment steps, summed over env slots)")
@@ -297,7 +304,10 @@ class FleetSetting:
 
     def __post_init__(self) -> None:
         if self.n_vessels < 2:
-            raise ValueError(f"n_vessels must be >= 2 for a fleet setting (one vessel is the plain env), got {self.n_vessels}")
+            raise ValueError(
+                f"n_vessels must be >= 2 for a fleet setting (one vessel is the plain env), "
+                f"got {self.n_vessels}"
+            )
         if not self.env_id.startswith("sb3_ocean/"):
             raise ValueError(f"env_id must be in the sb3_ocean namespace, got {self.env_id!r}")
         if not self.setting:
@@ -398,7 +408,10 @@ def find_resumable_run(log_folder: str | Path, algo: str, env_name: str) -> Path
         if suffix.isdigit() and Checkpoint.latest(path) is not None:
             runs.append((int(suffix), path))
     if not runs:
-        raise ValueError(f"--resume: no run of {algo} on {env_name} with a checkpoint under {base} (train with --save-freq)")
+        raise ValueError(
+            f"--resume: no run of {algo} on {env_name} with a checkpoint under {base} "
+            "(train with --save-freq)"
+        )
     return max(runs)[1]
 
 
@@ -501,7 +514,9 @@ class OceanExperimentManager(ExperimentManager):
         env_kwargs = self.eval_env_kwargs if eval_env else self.env_kwargs
         env = make_fleet_env(self.fleet.env_id, n_envs=n_envs, seed=self.seed, **env_kwargs)
         log_dir = None if eval_env or no_log else self.save_path
-        env = VecMonitor(env, filename=None if log_dir is None else os.path.join(log_dir, "fleet"))
+        # VecMonitor always truncates its file: a resumed run writes a new one beside the first.
+        name = "fleet" if self.checkpoint is None else f"fleet_from_{self.checkpoint.num_timesteps}"
+        env = VecMonitor(env, filename=None if log_dir is None else os.path.join(log_dir, name))
         if self.vec_env_wrapper is not None:
             env = self.vec_env_wrapper(env)
         env = self._maybe_normalize(env, eval_env)
@@ -562,7 +577,11 @@ class OceanExperimentManager(ExperimentManager):
         log = Path(self.params_path) / RESUME_LOG
         previous = log.read_bytes() if log.is_file() else b""
         line = (json.dumps(record, sort_keys=True) + "\n").encode("utf-8")
-        atomic_write(log, lambda handle: handle.write(previous + line))
+
+        def append(handle: IO[bytes]) -> None:
+            handle.write(previous + line)
+
+        atomic_write(log, append)
         print(
             f"Resuming {checkpoint.algorithm} from {checkpoint.model_path} at {record['num_timesteps']} of "
             f"{record['total_timesteps']} steps (exploration rate {record['exploration_rate']}, "
@@ -690,6 +709,11 @@ def _inference_only(algorithm: type[BaseAlgorithm]) -> type[BaseAlgorithm]:
     return InferenceOnly
 
 
+def _option(argv: Sequence[str], flag: str) -> str | None:
+    # The value after `flag` in an argument list built by sb3_ocean.cli (flag and value are separate).
+    return argv[argv.index(flag) + 1] if flag in argv else None
+
+
 def run_enjoy(zoo_argv: Sequence[str]) -> None:
     """Run ``rl_zoo3.enjoy.enjoy()`` on ``zoo_argv`` with our algorithms (and fleets) available.
 
@@ -698,6 +722,15 @@ def run_enjoy(zoo_argv: Sequence[str]) -> None:
     import rl_zoo3.enjoy
 
     prepare_zoo()
+    zoo_argv = list(zoo_argv)
+    fleet = FLEET_SETTINGS.get(_option(zoo_argv, "--env") or "")
+    if fleet is not None:
+        # rl_zoo3's loop reads `done` as one bool when it plays one slot: ask it for a slot per vessel.
+        n_fleets = int(_option(zoo_argv, "--n-envs") or 1)
+        if "--n-envs" in zoo_argv:
+            index = zoo_argv.index("--n-envs")
+            del zoo_argv[index : index + 2]
+        zoo_argv += ["--n-envs", str(n_fleets * fleet.n_vessels)]
     inference = {
         name: _inference_only(ALGOS[name])
         for name in OCEAN_ALGORITHMS
@@ -712,6 +745,31 @@ def run_enjoy(zoo_argv: Sequence[str]) -> None:
         ALGOS.update(originals)
 
 
+class _FleetEpisodeReport(VecEnvWrapper):
+    """Print each vessel's episode return while enjoying a fleet.
+
+    rl_zoo3's enjoy prints episodes only when it plays one env slot; a fleet has one per vessel.
+    """
+
+    def __init__(self, venv: VecEnv, n_vessels: int) -> None:
+        super().__init__(venv)
+        self.n_vessels = n_vessels
+        self._returns = np.zeros(venv.num_envs)
+
+    def reset(self) -> Any:
+        self._returns[:] = 0.0
+        return self.venv.reset()
+
+    def step_wait(self) -> Any:
+        obs, rewards, dones, infos = self.venv.step_wait()
+        self._returns += rewards
+        for slot in np.flatnonzero(dones):
+            fleet, vessel = divmod(int(slot), self.n_vessels)
+            print(f"Fleet {fleet} vessel {vessel}: episode reward {self._returns[slot]:.2f}")
+            self._returns[slot] = 0.0
+        return obs, rewards, dones, infos
+
+
 @contextlib.contextmanager
 def _fleet_test_env() -> Iterator[None]:
     import rl_zoo3.enjoy
@@ -719,10 +777,17 @@ def _fleet_test_env() -> Iterator[None]:
     create_test_env = rl_zoo3.enjoy.create_test_env
 
     @functools.wraps(create_test_env)
-    def create(env_id: str, n_envs: int = 1, seed: int = 0, env_kwargs: dict[str, Any] | None = None, **kwargs: Any) -> VecEnv:
+    def create(
+        env_id: str, n_envs: int = 1, seed: int = 0, env_kwargs: dict[str, Any] | None = None, **kwargs: Any
+    ) -> VecEnv:
         if env_id not in FLEET_SETTINGS:
             return create_test_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs, **kwargs)
-        return make_fleet_env(env_id, n_envs=n_envs, seed=seed, **(env_kwargs or {}))
+        # run_enjoy asked rl_zoo3 for one slot per vessel; build that many fleets' worth. The
+        # render_mode rl_zoo3 adds for a single env does not apply to a fleet.
+        n_vessels = FLEET_SETTINGS[env_id].n_vessels
+        fleet_kwargs = {key: value for key, value in (env_kwargs or {}).items() if key != "render_mode"}
+        env = make_fleet_env(env_id, n_envs=max(n_envs // n_vessels, 1), seed=seed, **fleet_kwargs)
+        return _FleetEpisodeReport(env, n_vessels)
 
     with _patched(rl_zoo3.enjoy, "create_test_env", create):
         yield

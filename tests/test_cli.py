@@ -74,26 +74,46 @@ def _one_line_error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
 @pytest.mark.parametrize(
     ("argv", "expected"),
     [
-        (["train", "--algo", "d3rnq", "--env", "CartPole-v1"], "unknown algorithm 'd3rnq' (did you mean 'd3rqn'?)"),
-        (["train", "--algo", "dqn", "--env", "CartPol-v1"], "unknown env id 'CartPol-v1'; did you mean 'CartPole-v1'?"),
+        (
+            ["train", "--algo", "d3rnq", "--env", "CartPole-v1"],
+            "unknown algorithm 'd3rnq' (did you mean 'd3rqn'?)",
+        ),
+        (
+            ["train", "--algo", "dqn", "--env", "CartPol-v1"],
+            "unknown env id 'CartPol-v1'; did you mean 'CartPole-v1'?",
+        ),
         (["enjoy", "--algo", "dqn", "--env", "Nope-v0"], "unknown env id 'Nope-v0'"),
-        (["train", "--algo", "dqn", "--env", "CartPole-v1", "-conf", "missing.yml"], "--conf-file missing.yml does not exist"),
+        (
+            ["train", "--algo", "dqn", "--env", "CartPole-v1", "-conf", "missing.yml"],
+            "--conf-file missing.yml does not exist",
+        ),
         (["train", "--algo", "dqn", "--env", "Pendulum-v1"], "has no entry for 'Pendulum-v1'"),
-        (["train", "--algo", "dqn", "--env", "CartPole-v1", "-params", "learning_rat:1e-3"],
-         "unknown hyperparameter 'learning_rat' for dqn (did you mean 'learning_rate'?)"),
+        (
+            ["train", "--algo", "dqn", "--env", "CartPole-v1", "-params", "learning_rat:1e-3"],
+            "unknown hyperparameter 'learning_rat' for dqn (did you mean 'learning_rate'?)",
+        ),
         (["train", "--algo", "dqn", "--env", "CartPole-v1", "-params", "lr=3"], "expected key:value"),
         (["train", "--algo", "dqn", "--env", "CartPole-v1", "--save-freq", "0"], "--save-freq must be"),
         (["train", "--algo", "dqn", "--env", "CartPole-v1", "--resume", "no/such/run"], "does not exist"),
-        (["optimize", "--algo", "dqn", "--env", "CartPole-v1", "--storage", "s.log"], "--storage needs --study-name"),
-        (["optimize", "--algo", "dqn", "--env", "CartPole-v1", "--storage", "s.db", "--study-name", "x"],
-         "--storage must be a journal file ending in .log or an RDB URL"),
+        (
+            ["optimize", "--algo", "dqn", "--env", "CartPole-v1", "--storage", "s.log"],
+            "--storage needs --study-name",
+        ),
+        (
+            ["optimize", "--algo", "dqn", "--env", "CartPole-v1", "--storage", "s.db", "--study-name", "x"],
+            "--storage must be a journal file ending in .log or an RDB URL",
+        ),
         (["enjoy", "--algo", "dqn", "--env", "CartPole-v1", "-f", "nowhere"], "no trained model to play"),
         (["train", "--n-timesteps", "many"], "invalid int value: 'many'"),
         (["fly"], "invalid choice: 'fly'"),
     ],
 )
 def test_usage_errors_are_one_line_with_status_2(
-    argv: list[str], expected: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+    argv: list[str],
+    expected: str,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
 ) -> None:
     monkeypatch.chdir(tmp_path)
     line = _one_line_error(argv, capsys)
@@ -101,13 +121,19 @@ def test_usage_errors_are_one_line_with_status_2(
     assert line.startswith("sb3-ocean")
 
 
-def test_bad_yaml_and_unknown_yaml_key(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+def test_bad_yaml_and_unknown_yaml_key(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     monkeypatch.chdir(tmp_path)
     (tmp_path / "bad.yml").write_text("CartPole-v1: [unclosed\n", encoding="utf-8")
     line = _one_line_error(["train", "--algo", "dqn", "--env", "CartPole-v1", "-conf", "bad.yml"], capsys)
     assert "is not valid YAML" in line
-    (tmp_path / "typo.yml").write_text("CartPole-v1:\n  n_timesteps: 10\n  polcy: MlpPolicy\n", encoding="utf-8")
-    line = _one_line_error(["train", "--algo", "dqn", "--env", "CartPole-v1", "-conf", "typo.yml", "-f", "l"], capsys)
+    (tmp_path / "typo.yml").write_text(
+        "CartPole-v1:\n  n_timesteps: 10\n  polcy: MlpPolicy\n", encoding="utf-8"
+    )
+    line = _one_line_error(
+        ["train", "--algo", "dqn", "--env", "CartPole-v1", "-conf", "typo.yml", "-f", "l"], capsys
+    )
     assert "typo.yml [CartPole-v1]: unknown hyperparameter 'polcy' for dqn (did you mean 'policy'?)" in line
 
 
@@ -125,9 +151,10 @@ def test_console_script_reports_errors_without_traceback(tmp_path: Path) -> None
         timeout=60,
     )
     assert result.returncode == 2
-    assert result.stderr.strip().splitlines() == [
-        result.stderr.strip()
-    ] and "unknown algorithm 'nope'" in result.stderr
+    assert (
+        result.stderr.strip().splitlines() == [result.stderr.strip()]
+        and "unknown algorithm 'nope'" in result.stderr
+    )
 
 
 def test_two_processes_share_one_journal_study(tmp_path: Path) -> None:
@@ -138,8 +165,13 @@ def test_two_processes_share_one_journal_study(tmp_path: Path) -> None:
             "-params", "learning_starts:50", "buffer_size:500"]  # fmt: skip
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     workers = [
-        subprocess.Popen([*argv, "--seed", str(seed), "-f", f"logs{seed}"], cwd=tmp_path, env=env,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+        subprocess.Popen(
+            [*argv, "--seed", str(seed), "-f", f"logs{seed}"],
+            cwd=tmp_path,
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+        )
         for seed in (1, 2)
     ]
     for worker in workers:
@@ -154,7 +186,9 @@ def test_two_processes_share_one_journal_study(tmp_path: Path) -> None:
     assert len({t.number for t in trials}) == 4
     # Each worker wrote its own report into its own log folder.
     for seed in (1, 2):
-        assert list((tmp_path / f"logs{seed}" / "dqn").glob("report_CartPole-v1_2-trials-200-random-none_*.csv"))
+        assert list(
+            (tmp_path / f"logs{seed}" / "dqn").glob("report_CartPole-v1_2-trials-200-random-none_*.csv")
+        )
 
 
 def test_trials_keep_the_configured_optimizer(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -186,7 +186,9 @@ def test_marker_errors_name_the_problem(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"names m\.zip, which is missing"):
         Checkpoint.latest(tmp_path)
     with pytest.raises(ValueError, match="bare file name"):
-        Checkpoint(folder=tmp_path, algorithm="DQN", num_timesteps=1, total_timesteps=1, model_file="../m.zip")
+        Checkpoint(
+            folder=tmp_path, algorithm="DQN", num_timesteps=1, total_timesteps=1, model_file="../m.zip"
+        )
     with pytest.raises(ValueError, match="save_freq"):
         ResumableCheckpointCallback(tmp_path, save_freq=0)
     with pytest.raises(ValueError, match="keep_last"):
@@ -233,7 +235,9 @@ def test_sigkilled_training_resumes_where_the_checkpoint_left_it(tmp_path: Path)
             if checkpoint is not None and checkpoint.num_timesteps >= 750:
                 break
             time.sleep(0.02)
-        assert process.poll() is None, "training ended before it could be killed: " + process.stderr.read().decode()[-2000:]
+        assert process.poll() is None, (
+            "training ended before it could be killed: " + process.stderr.read().decode()[-2000:]
+        )
         process.send_signal(signal.SIGKILL)
     finally:
         process.kill()
@@ -256,7 +260,9 @@ def test_sigkilled_training_resumes_where_the_checkpoint_left_it(tmp_path: Path)
         timeout=120,
     )
     assert resume.returncode == 0, resume.stderr[-3000:]
-    (record,) = [json.loads(line) for line in (run / "CartPole-v1" / "resumed.jsonl").read_text().splitlines()]
+    (record,) = [
+        json.loads(line) for line in (run / "CartPole-v1" / "resumed.jsonl").read_text().splitlines()
+    ]
     # What the resumed process loaded: the checkpoint's step count, epsilon, schedule and buffer.
     assert record["num_timesteps"] == checkpoint.num_timesteps
     assert record["total_timesteps"] == total

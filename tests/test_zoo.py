@@ -32,7 +32,10 @@ SURVEY_IDS = (
     "sb3_ocean/USVFleet5-v0",
     "sb3_ocean/USVFleet5Barrier-v0",
 )
-VESSELS = {env_id: zoo.FLEET_SETTINGS[env_id].n_vessels if env_id in zoo.FLEET_SETTINGS else 1 for env_id in SURVEY_IDS}
+VESSELS = {
+    env_id: zoo.FLEET_SETTINGS[env_id].n_vessels if env_id in zoo.FLEET_SETTINGS else 1
+    for env_id in SURVEY_IDS
+}
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -89,7 +92,7 @@ def test_config_entry_reads_through_rl_zoo3(algo: str, env_id: str) -> None:
         # alpha = 0.005 per episode: 0.9 / 0.005 = 180 episodes of the 10,000.
         assert processed["exploration_fraction"] == pytest.approx(180 / 10_000)
         assert processed["tau"] == 0.003
-        assert processed["target_update_interval"] == 1
+        assert processed["target_update_interval"] == VESSELS[env_id]  # one soft update per env step
         assert processed["policy_kwargs"]["optimizer_class"] is RMSpropTFLike
         assert processed["policy_kwargs"]["optimizer_kwargs"] == {"alpha": 0.95, "eps": 0.01}
         if algo in ("drqn", "d3rqn"):
@@ -167,7 +170,9 @@ def test_recurrent_sampler_adds_window_and_lstm_size(algo: str) -> None:
 
 
 def test_unknown_hyperparameter_names_are_rejected() -> None:
-    with pytest.raises(ValueError, match=r"unknown hyperparameter 'learning_rat' for d3qn \(did you mean 'learning_rate'\?\)"):
+    with pytest.raises(
+        ValueError, match=r"unknown hyperparameter 'learning_rat' for d3qn \(did you mean 'learning_rate'\?\)"
+    ):
         zoo.check_hyperparameter_names("d3qn", {"n_timesteps": 1, "learning_rat": 1e-3}, "x.yml [E]")
     with pytest.raises(ValueError, match="'seed' is set by sb3-ocean itself"):
         zoo.check_hyperparameter_names("d3qn", {"n_timesteps": 1, "seed": 3}, "x.yml [E]")
@@ -188,7 +193,9 @@ def test_fleet_ids_are_registered_and_refuse_gym_make() -> None:
         zoo.FleetSetting("sb3_ocean/X-v0", 1, "single_barrier_free")
 
 
-@pytest.mark.parametrize(("env_id", "n_envs"), [("sb3_ocean/USVFleet2-v0", 1), ("sb3_ocean/USVFleet5Barrier-v0", 2)])
+@pytest.mark.parametrize(
+    ("env_id", "n_envs"), [("sb3_ocean/USVFleet2-v0", 1), ("sb3_ocean/USVFleet5Barrier-v0", 2)]
+)
 def test_fleet_env_has_one_slot_per_vessel(env_id: str, n_envs: int) -> None:
     env = zoo.make_fleet_env(env_id, n_envs=n_envs, seed=0)
     try:
@@ -198,25 +205,43 @@ def test_fleet_env_has_one_slot_per_vessel(env_id: str, n_envs: int) -> None:
         env.close()
 
 
-def test_fleet_setting_trains_through_rl_zoo3(tmp_path: Path) -> None:
+def test_fleet_setting_trains_and_plays_through_rl_zoo3(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    logs = str(tmp_path / "logs")
     zoo.run_train(
         [
             "--algo", "dqn", "--env", "sb3_ocean/USVFleet2-v0", "-n", "120", "--seed", "0", "--verbose", "0",
-            "-f", str(tmp_path / "logs"), "--eval-freq", "-1", "--num-threads", "1",
+            "-f", logs, "-tb", str(tmp_path / "tb"), "--eval-freq", "-1", "--num-threads", "1",
             "-conf", str(ZOO_CONFIGS / "dqn.yml"), "-params", "learning_starts:40", "buffer_size:500",
         ]
     )  # fmt: skip
-    model = DQN.load(tmp_path / "logs" / "dqn" / "sb3_ocean-USVFleet2-v0_1" / "sb3_ocean-USVFleet2-v0.zip")
+    run = tmp_path / "logs" / "dqn" / "sb3_ocean-USVFleet2-v0_1"
+    model = DQN.load(run / "sb3_ocean-USVFleet2-v0.zip")
     assert model.n_envs == 2
     assert model.num_timesteps == 120  # 60 env steps x 2 vessel slots
-    assert (tmp_path / "logs" / "dqn" / "sb3_ocean-USVFleet2-v0_1" / "fleet.monitor.csv").is_file()
+    assert (run / "fleet.monitor.csv").is_file()
+    (event_file,) = (tmp_path / "tb" / "sb3_ocean-USVFleet2-v0" / "DQN_1").glob("events.out.tfevents.*")
+    hparams = _hparams(event_file)
+    assert hparams["n_vessels"] == 2 and hparams["env"] == "sb3_ocean/USVFleet2-v0"
+    capsys.readouterr()
+
+    zoo.run_enjoy(
+        ["--algo", "dqn", "--env", "sb3_ocean/USVFleet2-v0", "-f", logs, "--no-render", "-n", "20", "--seed", "0",
+         "--num-threads", "1"]
+    )  # fmt: skip
+    lines = [line for line in capsys.readouterr().out.splitlines() if "episode reward" in line]
+    # one 20-step episode per vessel slot
+    assert [line.split(":")[0] for line in lines] == ["Fleet 0 vessel 0", "Fleet 0 vessel 1"]
 
 
 def _cli(*args: str, cwd: Path, timeout: float = 60) -> subprocess.CompletedProcess[str]:
     script = Path(sys.executable).parent / "sb3-ocean"
     command = [str(script)] if script.exists() else [sys.executable, "-m", "sb3_ocean.cli"]
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    return subprocess.run([*command, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(
+        [*command, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout
+    )
 
 
 def _hparams(event_file: Path) -> dict[str, Any]:
@@ -249,7 +274,11 @@ def test_tiny_train_writes_model_and_tensorboard_then_enjoy_plays_it(algo: str, 
     assert hparams["algorithm"] == CLASS_NAMES[algo]
     assert hparams["env"] == "CartPole-v1"
     assert hparams["learning_rate"] == pytest.approx(2.3e-3)  # the CartPole-v1 entries' value
-    assert hparams["batch_size"] == 64 and hparams["buffer_size"] == 1000 and hparams["gamma"] == pytest.approx(0.99)
+    assert (
+        hparams["batch_size"] == 64
+        and hparams["buffer_size"] == 1000
+        and hparams["gamma"] == pytest.approx(0.99)
+    )
     assert {"rollout/ep_rew_mean", "rollout/exploration_rate", "train/loss"} <= set(hparams["_scalars"])
 
     enjoy = _cli(

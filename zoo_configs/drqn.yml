@@ -68,15 +68,21 @@ sb3_ocean/USVSamplingBarrier-v0:
   <<: *paper
 sb3_ocean/USVFleet2-v0:
   <<: *paper
+  # SB3 counts the interval in transitions: 2 per fleet step, so this is one soft update per env step
+  target_update_interval: 2
   n_timesteps: 400000           # 10,000 episodes x 20 steps x 2 vessels
 sb3_ocean/USVFleet2Barrier-v0:
   <<: *paper
+  target_update_interval: 2
   n_timesteps: 400000
 sb3_ocean/USVFleet5-v0:
   <<: *paper
+  # SB3 counts the interval in transitions: 5 per fleet step, so this is one soft update per env step
+  target_update_interval: 5
   n_timesteps: 1000000          # 10,000 episodes x 20 steps x 5 vessels
 sb3_ocean/USVFleet5Barrier-v0:
   <<: *paper
+  target_update_interval: 5
   n_timesteps: 1000000
 
 # Test envs. CartPole-v1 (fully observable): rl_zoo3's tuned DQN entry with a short window, to check

@@ -79,7 +79,9 @@ class Checkpoint:
         for name in ("model_file", "replay_buffer_file", "vecnormalize_file"):
             value = getattr(self, name)
             if value is not None and (Path(value).name != value or not value):
-                raise ValueError(f"{name} must be a bare file name inside the checkpoint folder, got {value!r}")
+                raise ValueError(
+                    f"{name} must be a bare file name inside the checkpoint folder, got {value!r}"
+                )
 
     @property
     def model_path(self) -> Path:
@@ -195,8 +197,9 @@ def load_checkpoint(
 class ResumableCheckpointCallback(BaseCallback):
     """Save crash-safe checkpoints every ``save_freq`` environment steps and at the end of training.
 
-    Each checkpoint is ``<prefix>_<steps>_steps.zip`` (the model), ``<prefix>_replay_buffer_<steps>_steps.pkl``
-    and ``<prefix>_vecnormalize_<steps>_steps.pkl`` when they apply, every file written atomically
+    Each checkpoint is ``<prefix>_<steps>_steps.zip`` (the model; the names rl_zoo3's enjoy
+    ``--load-checkpoint`` looks for), ``<prefix>_replay_buffer_<steps>_steps.pkl`` and
+    ``<prefix>_vecnormalize_<steps>_steps.pkl`` when they apply, every file written atomically
     (:mod:`sb3_ocean.common.utils`), then :data:`LATEST_MARKER` naming them, written last. A kill at
     any moment therefore leaves the previous checkpoint intact and named by the marker.
 
@@ -232,7 +235,9 @@ class ResumableCheckpointCallback(BaseCallback):
         if save_freq <= 0:
             raise ValueError(f"save_freq must be a positive number of environment steps, got {save_freq}")
         if keep_last < 1:
-            raise ValueError(f"keep_last must be >= 1 (the newest checkpoint is always kept), got {keep_last}")
+            raise ValueError(
+                f"keep_last must be >= 1 (the newest checkpoint is always kept), got {keep_last}"
+            )
         if not re.fullmatch(r"[A-Za-z0-9_-]+", name_prefix):
             raise ValueError(f"name_prefix may hold letters, digits, '_' and '-' only, got {name_prefix!r}")
         self.save_path = Path(save_path)
@@ -281,7 +286,11 @@ class ResumableCheckpointCallback(BaseCallback):
 
         buffer_file = None
         transitions = None
-        if self.save_replay_buffer and isinstance(model, OffPolicyAlgorithm) and model.replay_buffer is not None:
+        if (
+            self.save_replay_buffer
+            and isinstance(model, OffPolicyAlgorithm)
+            and model.replay_buffer is not None
+        ):
             buffer_file = self._file("replay_buffer", steps, "pkl")
             atomic_save_replay_buffer(model, self.save_path / buffer_file)
             transitions = model.replay_buffer.size() * model.replay_buffer.n_envs
@@ -316,7 +325,9 @@ class ResumableCheckpointCallback(BaseCallback):
         return checkpoint
 
     def _prune(self) -> None:
-        pattern = re.compile(rf"{re.escape(self.name_prefix)}(?:_replay_buffer|_vecnormalize)?_(\d+)_steps\.(?:zip|pkl)")
+        pattern = re.compile(
+            rf"{re.escape(self.name_prefix)}(?:_replay_buffer|_vecnormalize)?_(\d+)_steps\.(?:zip|pkl)"
+        )
         by_step: dict[int, list[Path]] = {}
         for path in self.save_path.iterdir():
             match = pattern.fullmatch(path.name)
@@ -437,12 +448,15 @@ class HParamCallback(BaseCallback):
     ) -> None:
         super().__init__(verbose)
         if len(metrics) == 0:
-            raise ValueError("metrics must name at least one scalar tag (TensorBoard needs one to show hparams)")
+            raise ValueError(
+                "metrics must name at least one scalar tag (TensorBoard needs one to show hparams)"
+            )
         extra = dict(extra_hparams or {})
         for key, value in extra.items():
             if not isinstance(value, (bool, str, int, float)) and value is not None:
                 raise ValueError(
-                    f"extra_hparams[{key!r}] must be a bool, str, int, float or None, got {type(value).__name__}"
+                    f"extra_hparams[{key!r}] must be a bool, str, int, float or None, "
+                    f"got {type(value).__name__}"
                 )
         self.extra_hparams = extra
         self.metrics = tuple(metrics)

@@ -647,3 +647,31 @@ def test_user_scenarios_on_different_grids():
     )
     with pytest.raises(ValueError, match=r"scenarios\[1\] is on a different grid"):
         USVSamplingEnv(scenarios=[make_scenario(0), other])
+
+
+def test_eta_ahead_and_legal_predict_each_actions_reward(scenarios, tmp_path):
+    # For every action, a copy of the env stepped with it earns eq. (10) of the observed eta ahead
+    # (times the scale), minus 50 where the observation says the move is illegal.
+    import copy
+
+    env = USVSamplingEnv(
+        scenarios=scenarios,
+        start_cells=((12.0, 10.0),),
+        start_headings_deg=(180.0,),
+        barrier_map=wall_map(tmp_path, 13.6, 14.4),
+    )
+    obs, _ = env.reset(seed=0)
+    refused_seen = legal_seen = 0
+    for step in range(6):
+        eta = obs[LAYOUT["eta_ahead"]] * ETA_SCALE
+        legal = obs[LAYOUT["legal"]]
+        for a in range(7):
+            trial = copy.deepcopy(env)
+            _, r, _, _, info = trial.step(a)
+            if abs(eta[a]) < ETA_SCALE:  # not clipped
+                assert r == pytest.approx(eq10_as_printed(eta[a]) - 50.0 * (1 - legal[a]), abs=1e-4)
+            assert info["refused"] == (legal[a] == 0)
+            refused_seen += int(info["refused"])
+            legal_seen += int(not info["refused"])
+        obs, _, _, _, _ = env.step([3, 6, 6, 3, 0, 3][step])
+    assert refused_seen > 0 and legal_seen > 0

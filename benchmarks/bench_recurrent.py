@@ -11,6 +11,7 @@ Run (one torch thread; prints figures)::
 (b) Acting: ``model.predict`` on one env with a full window of 21 (ms per step); whole training on
     CartPole-v1 with window 21, batch 64, one update per 4 steps (env steps/s; aims DRQN >= 400,
     D3RQN >= 150), beside SB3's DQN with its defaults.
+(c) Sampling: one ``sample(64)`` from 2,000 and from 500,000 stored steps (O(batch * L), not O(buffer)).
 """
 
 from __future__ import annotations
@@ -20,10 +21,12 @@ import time
 
 import numpy as np
 import torch as th
+from gymnasium import spaces
 from stable_baselines3 import DQN
 from torch import nn
 from torch.nn import functional as F
 
+from sb3_ocean.common.recurrent.buffers import SequenceReplayBuffer
 from sb3_ocean.d3rqn import D3RQN
 from sb3_ocean.drqn import DRQN
 
@@ -119,6 +122,21 @@ def time_acting(algo: type, n_steps: int = 500) -> float:
     return (time.perf_counter() - start) / n_steps
 
 
+def time_sampling(n_stored: int, n_samples: int = 200) -> float:
+    """Seconds per ``sample(64)`` from a buffer holding ``n_stored`` steps of 21-step episodes."""
+    space = spaces.Box(-1, 1, shape=(20,), dtype=np.float32)
+    buffer = SequenceReplayBuffer(n_stored, space, spaces.Discrete(7), device="cpu", window_length=WINDOW)
+    rng = np.random.default_rng(0)
+    buffer.observations[:] = rng.normal(size=buffer.observations.shape).astype(np.float32)
+    buffer.next_observations[:] = buffer.observations
+    buffer.episode_steps[:, 0] = np.arange(n_stored) % 21
+    buffer.full = True
+    start = time.perf_counter()
+    for _ in range(n_samples):
+        buffer.sample(BATCH)
+    return (time.perf_counter() - start) / n_samples
+
+
 def training_rate(model, n_steps: int) -> float:
     """Env steps per second of ``learn(n_steps)`` after the warm-up."""
     start = time.perf_counter()
@@ -153,6 +171,10 @@ def main() -> None:
         print(f"  {algo.__name__:6s} training: {rate:7.0f} env steps/s (aim >= {aims[algo.__name__]})")
     rate = training_rate(DQN("MlpPolicy", "CartPole-v1", seed=0), args.steps)
     print(f"  DQN    training (SB3 defaults): {rate:7.0f} env steps/s")
+
+    print("\n(c) sampling 64 windows of 21 x 20 floats (ms): the cost must not grow with the buffer")
+    for n_stored in (2_000, 500_000):
+        print(f"  {n_stored:9d} stored steps: {time_sampling(n_stored) * 1e3:6.3f}")
 
 
 if __name__ == "__main__":

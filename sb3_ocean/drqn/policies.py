@@ -118,10 +118,14 @@ class WindowLSTM(nn.Module):
         reverse = th.where(slots < lengths[:, None], last[:, None] - slots, slots)
         column = rows[:, None]
         layer_input = steps
-        for forward_lstm, backward_lstm in zip(self.forward_layers, self.backward_layers, strict=True):
+        for layer, (forward_lstm, backward_lstm) in enumerate(
+            zip(self.forward_layers, self.backward_layers, strict=True)
+        ):
             out_forward, _ = forward_lstm(layer_input)
             out_backward_reversed, _ = backward_lstm(layer_input[column, reverse])
-            layer_input = th.cat([out_forward, out_backward_reversed[column, reverse]], dim=2)
+            if layer < self.num_layers - 1:
+                # The next layer reads both directions at each time step, in time order.
+                layer_input = th.cat([out_forward, out_backward_reversed[column, reverse]], dim=2)
         return th.cat([out_forward[rows, last], out_backward_reversed[rows, last]], dim=1)
 
 

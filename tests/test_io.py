@@ -901,3 +901,43 @@ def test_variable_found_by_standard_name_or_given_by_name() -> None:
 def test_write_scenario_needs_a_scenario(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="scenario must be a Scenario"):
         write_scenario(small(), tmp_path / "s.nc")  # type: ignore[arg-type]
+
+
+def test_real_nemo_files_from_iris_sample_data() -> None:
+    """Real NEMO output (eORCA1, XIOS layout: dates in time_centered, 360-day calendar) east of Luzon.
+
+    Needs the optional ``iris-sample-data`` package (three monthly means of 2015).
+    """
+    sample = pytest.importorskip("iris_sample_data")
+    files = sorted((Path(sample.__file__).parent / "sample_data" / "NEMO").glob("*grid-T.nc"))
+    assert len(files) == 3
+    parts = [xr.open_dataset(f) for f in files]
+    try:
+        ds = xr.concat(parts, dim="time_counter", data_vars="minimal", coords="different", compat="equals")
+        scenario = read_scenario(
+            ds,
+            ds,
+            box=(118.0, 140.0, 5.0, 25.0),
+            resolution=1.0,
+            start="2015-02-01",
+            background_start="2015-01-17",
+            truth_step_h=24.0,
+            background_step_h=48.0,
+        )
+    finally:
+        for part in parts:
+            part.close()
+    assert scenario.shape == (20, 22) and scenario.season == "winter"
+    grid = scenario.grid
+
+    def cell(lon: float, lat: float) -> tuple[int, int]:
+        return int(np.argmin(np.abs(grid.lat - lat))), int(np.argmin(np.abs(grid.lon - lon)))
+
+    assert not scenario.sea[cell(121.5, 16.5)]  # northern Luzon
+    assert not scenario.sea[cell(120.5, 23.5)]  # Taiwan
+    assert scenario.sea[cell(130.5, 15.5)]  # Philippine Sea
+    sst = scenario.truth[:, scenario.sea]
+    assert 20.0 < sst.min() and sst.max() < 31.0
+    # Winter: warm pool in the south, colder water towards Taiwan.
+    south, north = np.nanmean(scenario.truth[:, :5]), np.nanmean(scenario.truth[:, -5:])
+    assert south - north > 2.0

@@ -489,19 +489,31 @@ def _find_variable(ds: xr.Dataset, name: str | None, label: str) -> str:
     )
 
 
+def _is_decoded_time(var: xr.Variable | xr.DataArray) -> bool:
+    values = var.values if var.dtype == object else None
+    return np.issubdtype(var.dtype, np.datetime64) or (
+        values is not None and values.size > 0 and hasattr(values.flat[0], "isoformat")
+    )
+
+
 def _time_axis(ds: xr.Dataset, name: str, label: str) -> tuple[np.ndarray, str]:
     da = ds[name]
     for dim in da.dims:
-        coord = ds[dim] if dim in ds.variables else None
-        is_time = coord is not None and (
-            np.issubdtype(coord.dtype, np.datetime64)
-            or coord.attrs.get("axis") == "T"
-            or coord.attrs.get("standard_name") == "time"
+        own = ds[dim] if dim in ds.variables else None
+        # NEMO's XIOS output indexes time_counter but puts the dates in time_centered: any decoded
+        # time along the dimension will do, the dimension's own coordinate first.
+        decoded = [str(k) for k, v in ds.variables.items() if v.dims == (dim,) and _is_decoded_time(v)]
+        named = str(dim).lower() in _TIME_NAMES or (
+            own is not None and (own.attrs.get("axis") == "T" or own.attrs.get("standard_name") == "time")
         )
-        if str(dim).lower() in _TIME_NAMES or is_time:
-            if coord is None:
+        if not (named or decoded):
+            continue
+        if not decoded:
+            if own is None:
                 raise ValueError(f"{label}: time dimension {dim!r} of {name!r} has no coordinate variable")
-            return _decode_times(coord.values, f"{label}: time coordinate {dim!r}"), str(dim)
+            return _decode_times(own.values, f"{label}: time coordinate {dim!r}"), str(dim)
+        chosen = str(dim) if str(dim) in decoded else decoded[0]
+        return _decode_times(ds[chosen].values, f"{label}: time coordinate {chosen!r}"), str(dim)
     raise ValueError(
         f"{label}: variable {name!r} has no time dimension (dims {list(map(str, da.dims))}); allowed: a "
         f"dimension with a CF time coordinate, such as {list(_TIME_NAMES)}"

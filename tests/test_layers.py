@@ -90,11 +90,16 @@ def test_layer_rule(path):
     assert violations(relative, path.read_text(encoding="utf-8")) == []
 
 
-def test_importing_envs_loads_no_torch_or_sb3():
+def test_importing_the_lower_layers_loads_no_torch_or_sb3():
+    # The package __init__ imports the algorithms (torch, SB3) on purpose; to see what the layers
+    # themselves pull in, stand an empty parent package in for it and import the layers beneath it.
     code = (
-        "import sys, sb3_ocean.envs, sb3_ocean.ocean.preprocessing, sb3_ocean.ocean.generator;"
-        "bad = sorted(m for m in ('torch', 'stable_baselines3', 'sb3_contrib', 'xarray') if m in sys.modules);"
-        "print(','.join(bad))"
+        "import sys, types;"
+        "pkg = types.ModuleType('sb3_ocean'); sys.modules['sb3_ocean'] = pkg;"
+        f"pkg.__path__ = [{str(PACKAGE)!r}];"
+        "import sb3_ocean.envs, sb3_ocean.ocean.preprocessing, sb3_ocean.ocean.generator;"
+        "heavy = ('torch', 'stable_baselines3', 'sb3_contrib', 'xarray');"
+        "print(','.join(sorted(m for m in heavy if m in sys.modules)))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""

@@ -233,13 +233,15 @@ def hycom(path: Path, offset: float = 0.0) -> Path:
 
 
 def nemo(path: Path, offset: float = 0.0) -> Path:
-    """NEMO: tos(time_counter, y, x) on a distorted curvilinear nav_lon/nav_lat grid, float32."""
+    """NEMO (XIOS output): tos(time_counter, y, x) on a distorted curvilinear nav_lon/nav_lat grid, float32;
+    the dates are in ``time_centered`` along time_counter, in a 360-day calendar."""
     jj, ii = np.meshgrid(np.arange(72), np.arange(70), indexing="ij")
     nav_lon = 122.0 + 0.12 * ii + 0.01 * jj + 0.05 * np.sin(jj / 7.0)
     nav_lat = 13.0 + 0.13 * jj - 0.01 * ii + 0.04 * np.cos(ii / 9.0)
     times = daily(8) + np.timedelta64(12, "h")
     values = field3(times, nav_lon, nav_lat, offset)
-    seconds = (times - np.datetime64("1900-01-01T00:00:00", "s")) / np.timedelta64(1, "s")
+    # 2021-01-01T12 + k days in the 360-day calendar (121 years of 360 days since 1900-01-01).
+    seconds = ((2021 - 1900) * 360 + np.arange(8) + 0.5) * 86400.0
     ds = xr.Dataset(
         {
             "tos": (("time_counter", "y", "x"), values.astype(np.float32), {"units": "degC"}),
@@ -247,10 +249,14 @@ def nemo(path: Path, offset: float = 0.0) -> Path:
             "nav_lat": (("y", "x"), nav_lat.astype(np.float32)),
         },
         coords={
-            "time_counter": (
+            "time_centered": (
                 "time_counter",
                 seconds,
-                {"units": "seconds since 1900-01-01 00:00:00", "calendar": "gregorian"},
+                {
+                    "units": "seconds since 1900-01-01 00:00:00",
+                    "calendar": "360_day",
+                    "standard_name": "time",
+                },
             )
         },
     )

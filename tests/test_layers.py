@@ -90,16 +90,24 @@ def test_layer_rule(path):
     assert violations(relative, path.read_text(encoding="utf-8")) == []
 
 
-def test_importing_the_lower_layers_loads_no_torch_or_sb3():
-    # The package __init__ imports the algorithms (torch, SB3) on purpose; to see what the layers
-    # themselves pull in, stand an empty parent package in for it and import the layers beneath it.
+def layer_modules(layer: str) -> list[str]:
+    return [
+        "sb3_ocean." + ".".join(p.relative_to(PACKAGE).with_suffix("").parts).removesuffix(".__init__")
+        for p in sorted((PACKAGE / layer).rglob("*.py"))
+    ]
+
+
+@pytest.mark.parametrize("layer", sorted(RULES))
+def test_importing_a_layer_loads_none_of_its_forbidden_libraries(layer):
+    # The package __init__ imports the algorithms (torch, SB3) on purpose; to see what a layer itself
+    # pulls in, transitively, stand an empty parent package in for it and import every module of the layer.
+    forbidden = sorted(RULES[layer])
     code = (
-        "import sys, types;"
+        "import importlib, sys, types;"
         "pkg = types.ModuleType('sb3_ocean'); sys.modules['sb3_ocean'] = pkg;"
         f"pkg.__path__ = [{str(PACKAGE)!r}];"
-        "import sb3_ocean.envs, sb3_ocean.ocean.preprocessing, sb3_ocean.ocean.generator;"
-        "heavy = ('torch', 'stable_baselines3', 'sb3_contrib', 'xarray');"
-        "print(','.join(sorted(m for m in heavy if m in sys.modules)))"
+        f"[importlib.import_module(m) for m in {layer_modules(layer)!r}];"
+        f"print(','.join(m for m in {forbidden!r} if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""

@@ -41,7 +41,7 @@ def test_paper_fleet_settings_run(scenarios, setting):
     n = env.config.n_vessels
     assert len(obs) == n and all(o.shape == (48 + 2 * (n - 1),) for o in obs.values())
     for _ in range(20):
-        obs, rewards, terms, truncs, infos = env.step({a: 3 for a in env.agents})
+        obs, _, terms, truncs, infos = env.step({a: 3 for a in env.agents})
     assert all(terms.values()) and not any(truncs.values()) and env.agents == []
     tracks = infos["usv_0"]["tracks"]
     assert tracks.dtype == SAMPLE_DTYPE and tracks.shape == (21 * n,)

@@ -182,3 +182,9 @@ def test_step_cost_five_vessels() -> None:
     print(f"assimilation reward, 5 vessels, 50x50x21: {1e3 * np.median(costs):.2f} ms/env step (median)")
     assert reward.analysis.n_obs == survey.tracks.size == 105
     assert np.median(costs) < 0.25
+
+
+def test_fleet_parallel_api() -> None:
+    from pettingzoo.test import parallel_api_test
+
+    parallel_api_test(USVFleetEnv(n_vessels=2, scenario_pool_size=1, reward="assimilation"), num_cycles=25)

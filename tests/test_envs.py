@@ -675,3 +675,17 @@ def test_eta_ahead_and_legal_predict_each_actions_reward(scenarios, tmp_path):
             legal_seen += int(not info["refused"])
         obs, _, _, _, _ = env.step([3, 6, 6, 3, 0, 3][step])
     assert refused_seen > 0 and legal_seen > 0
+
+
+def test_assimilation_reward_is_found_without_importing_its_module():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from sb3_ocean.envs import SurveyConfig;"
+        "assert 'sb3_ocean.envs.assimilation_reward' not in sys.modules;"
+        "SurveyConfig(reward='assimilation');"
+        "print('sb3_ocean.envs.assimilation_reward' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "True"

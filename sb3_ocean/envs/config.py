@@ -6,7 +6,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
-from sb3_ocean.envs.rewards import registered_rewards
+from sb3_ocean.envs.rewards import registered_rewards, reward_available
 from sb3_ocean.ocean.generator import GeneratorConfig
 from sb3_ocean.ocean.grid import Grid
 from sb3_ocean.ocean.scenario import SEASONS
@@ -151,7 +151,7 @@ class SurveyConfig:
         if isinstance(self.penalty, bool) or not isinstance(self.penalty, (int, float)) or self.penalty > 0:
             raise ValueError(f"SurveyConfig.penalty must be a number <= 0, got {self.penalty!r}")
         _positive("safety_distance_cells", self.safety_distance_cells, allow_zero=True)
-        if self.reward not in registered_rewards():
+        if not isinstance(self.reward, str) or not reward_available(self.reward):
             raise ValueError(
                 f"SurveyConfig.reward must be one of {list(registered_rewards())}, got {self.reward!r}"
             )

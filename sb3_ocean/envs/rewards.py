@@ -10,6 +10,7 @@ the vessel code.
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol
@@ -77,6 +78,12 @@ class RewardFunction(Protocol):
 
 RewardFactory = Callable[["SurveyConfig"], RewardFunction]
 _REWARDS: dict[str, RewardFactory] = {}
+#: Rewards registered by modules of this package that are imported only when first asked for, so that
+#: ``gym.make(..., reward="assimilation")`` works without importing the assimilation layer up front.
+_LAZY_REWARDS: dict[str, str] = {
+    "assimilation": "sb3_ocean.envs.assimilation_reward",
+    "assimilation_rmse": "sb3_ocean.envs.assimilation_reward",
+}
 
 
 def register_reward(name: str, factory: RewardFactory, *, overwrite: bool = False) -> None:
@@ -95,8 +102,18 @@ def register_reward(name: str, factory: RewardFactory, *, overwrite: bool = Fals
 
 
 def registered_rewards() -> tuple[str, ...]:
-    """Names accepted by ``SurveyConfig.reward``."""
-    return tuple(sorted(_REWARDS))
+    """Names accepted by ``SurveyConfig.reward`` (including those registered on first use)."""
+    return tuple(sorted(set(_REWARDS) | set(_LAZY_REWARDS)))
+
+
+def reward_available(name: str) -> bool:
+    """Whether ``name`` is registered, importing the module that registers it where one is known.
+
+    :param name: a ``reward`` config value
+    """
+    if name not in _REWARDS and name in _LAZY_REWARDS:
+        importlib.import_module(_LAZY_REWARDS[name])
+    return name in _REWARDS
 
 
 def make_reward(config: SurveyConfig) -> RewardFunction:
@@ -105,6 +122,8 @@ def make_reward(config: SurveyConfig) -> RewardFunction:
     :param config: the survey configuration
     """
     try:
+        if not reward_available(config.reward):
+            raise KeyError(config.reward)
         factory = _REWARDS[config.reward]
     except KeyError:
         raise ValueError(

@@ -411,14 +411,24 @@ def test_time_interpolation_is_linear_between_source_frames(tmp_path: Path) -> N
 
 def test_lagged_twin_from_one_product(tmp_path: Path) -> None:
     path = oisst(tmp_path / "t.nc")
-    scenario = read_scenario(
-        path, path, box=PAPER_BOX, resolution=0.1, start="2021-01-03T12", background_start="2021-01-01T12"
-    )
+    options = {
+        "box": PAPER_BOX,
+        "resolution": 0.1,
+        "start": "2021-01-03T12",
+        "background_start": "2021-01-01T12",
+    }
+    scenario = read_scenario(path, path, **options)
     start = np.datetime64("2021-01-03T12", "s")
     sea = scenario.sea
     np.testing.assert_allclose(
         scenario.background[:, sea], expected(scenario, start, lag_h=48.0, background=True)[:, sea], atol=1e-9
     )
+    # Without a background the truth itself is lagged; convert() writes the same scenario.
+    written = convert([path], tmp_path / "s.nc", **options)
+    assert np.array_equal(written.background, scenario.background, equal_nan=True)
+    assert_same_scenario(written, read_scenario(tmp_path / "s.nc"))
+    with xr.open_dataset(tmp_path / "s.nc") as ds:
+        assert ds.attrs["window_start"] == "2021-01-03T12:00:00"
 
 
 # ---------------------------------------------------------------------------------------------- round trip

@@ -277,11 +277,13 @@ def read_scenario(
 
     - a forecast file (``background=``), read like the truth and regridded onto the truth's grid;
     - nothing, when ``truth`` is a file written by :func:`write_scenario` (it holds both);
-    - the truth product itself with ``background_start`` earlier than ``start``: a time-lagged twin,
-      background(t) = truth(t - lag), a common way to build an OSSE from one product.
+    - the truth product itself with ``background_start`` earlier than ``start`` (pass it again as
+      ``background``, or leave ``background`` None): a time-lagged twin, background(t) =
+      truth(t - lag), a common way to build an OSSE from one product.
 
     :param truth: path of a netCDF file or an open :class:`xarray.Dataset` with the nature run / analysis
-    :param background: path or Dataset with the forecast, or None (see above)
+    :param background: path or Dataset with the forecast, or None (a scenario file's own background,
+        or the truth itself lagged when ``background_start`` is given; see above)
     :param variable: the truth's SST variable; None tries :data:`SST_ALIASES`, then
         :data:`SST_STANDARD_NAMES`
     :param background_variable: the background's SST variable; None tries ``variable``, then the aliases
@@ -319,11 +321,11 @@ def read_scenario(
     )
     with _opened(truth, "truth") as (truth_ds, truth_label):
         if background is None:
-            if not _is_scenario_file(truth_ds):
+            if not _is_scenario_file(truth_ds) and options.background_start is None:
                 raise ValueError(
-                    f"background is required for {truth_label}: pass the forecast as background=, or the "
-                    "same product with background_start earlier than start (a time-lagged twin); only "
-                    "files written by write_scenario hold their own background"
+                    f"background is required for {truth_label}: pass the forecast as background=, or set "
+                    "background_start earlier than start to use the truth product itself, lagged (a "
+                    "time-lagged twin); only files written by write_scenario hold their own background"
                 )
             return _read(options, barrier, truth_ds, truth_label, truth_ds, truth_label, same_source=True)
         with _opened(background, "background") as (bg_ds, bg_label):

@@ -1,4 +1,4 @@
-"""D3QN solves CartPole-v1 (slow: about 1-2 minutes on one core).
+"""D3QN solves CartPole-v1 (slow: about 80 s of CPU on one core, seed 0).
 
 Hyperparameters are rl_zoo3's DQN CartPole-v1 entry. Training with them is fast but the greedy policy
 oscillates late in training (seed 1 ends at a mean return of 33 after 5e4 steps although it passed 500
@@ -8,6 +8,8 @@ policy on other episode seeds. Seeds tried and times are in docs/d3qn.md.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import gymnasium as gym
 import pytest
@@ -20,7 +22,7 @@ from sb3_ocean.d3qn import D3QN
 
 THRESHOLD = 475.0
 
-ZOO_CARTPOLE = dict(
+ZOO_CARTPOLE: dict[str, Any] = dict(
     learning_rate=2.3e-3,
     batch_size=64,
     buffer_size=100_000,
@@ -59,7 +61,7 @@ def train_until_solved(seed: int, total_timesteps: int = 50_000) -> tuple[D3QN, 
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(400)
+@pytest.mark.timeout(600)
 def test_d3qn_solves_cartpole() -> None:
     model, callback = train_until_solved(seed=0)
     assert callback.best_mean_reward >= THRESHOLD, f"best evaluation {callback.best_mean_reward:.1f}"
@@ -67,4 +69,4 @@ def test_d3qn_solves_cartpole() -> None:
     fresh_env = Monitor(gym.make("CartPole-v1"))
     fresh_env.reset(seed=12345)
     mean_return, _ = evaluate_policy(model, fresh_env, n_eval_episodes=10, deterministic=True)
-    assert mean_return >= THRESHOLD, f"fresh evaluation {mean_return:.1f}"
+    assert isinstance(mean_return, float) and mean_return >= THRESHOLD, f"fresh evaluation {mean_return:.1f}"

@@ -6,8 +6,9 @@ its own). Within the strip the legs lie ``spacing_cells`` apart; a vessel follow
 pursuit (aiming ``2 speed`` cells ahead on the leg line) and, when the box edge or a blocked cell lies
 within ``2 speed`` cells ahead on the leg, turns onto the next leg in the other direction, bouncing
 between the strip's first and last legs. Every turn is one of the 7 actions (at most 45 degrees a step),
-so a U-turn takes four steps and needs about 13 cells at the default speed of 5 cells per step: legs
-closer than that are still followed, with the turn overshooting and coming back. Only moves that
+so a U-turn takes four steps and needs about 13 cells at the default speed of 5 cells per step: the
+default spacing is never below that (a given smaller spacing is still followed, the turn overshooting
+and coming back). Only moves that
 keep a legal move for ``lookahead`` steps are taken (as the greedy planners do).
 """
 
@@ -29,7 +30,9 @@ class LawnmowerPlanner(BasePlanner):
 
     :param env: the env it acts in
     :param spacing_cells: distance between legs, cells; None: the strip's height divided by the number
-        of legs one episode's path covers (path length 20 x speed over the box width, at least 1)
+        of legs one episode's path covers (path length 20 x speed over the box width, at least 1), but
+        at least the turning diameter (13 cells at 5 cells a step); a strip lower than the spacing
+        gets one leg along its middle
     :param lookahead: steps for which a legal move must remain after the chosen one, >= 0
     """
 
@@ -62,7 +65,10 @@ class LawnmowerPlanner(BasePlanner):
         n = survey.n
         height = (ny - 1) / n
         legs = max(1, round((TRUTH_FRAMES - 1) * survey.config.speed_cells / (nx - 1)))
-        spacing = self.spacing_cells if self.spacing_cells is not None else height / legs
+        # A U-turn of four 45-degree steps spans the turning circle's diameter, speed / sin(22.5 deg):
+        # legs closer than that cannot be flown, so the default spacing is never below it.
+        diameter = survey.config.speed_cells / math.sin(math.radians(22.5))
+        spacing = self.spacing_cells if self.spacing_cells is not None else max(height / legs, diameter)
         rank = np.argsort(np.argsort(survey.pos[:, 1], kind="stable"), kind="stable")
         self._lines, self._line = [], np.zeros(n, dtype=np.intp)
         self._line_step = np.ones(n, dtype=np.intp)

@@ -373,3 +373,30 @@ def test_planners_by_name_and_factory_are_deterministic(winter3):
     assert evaluate_assimilation(factory, winter3[:2]).rows == first.rows
     with pytest.raises(ValueError, match="model_or_planner='no_such_planner'"):
         evaluate_assimilation("no_such_planner", winter3[:1])
+
+
+def test_scenario_disk_cache_is_bit_exact(tmp_path, winter3):
+    from sb3_ocean.experiments.evaluation import _eval_scenario
+
+    first = eval_scenarios("winter", 2, cache_dir=tmp_path)
+    files = sorted(tmp_path.glob("winter_*.npz"))
+    assert len(files) == 2 and not list(tmp_path.glob(".*"))
+    _eval_scenario.cache_clear()
+    again = eval_scenarios("winter", 2, cache_dir=tmp_path)  # read back from disk
+    for a, b, c in zip(first, again, winter3, strict=False):
+        assert a is not b
+        for name in ("truth", "background", "sea", "barrier", "truth_times_h", "background_times_h"):
+            assert np.array_equal(getattr(b, name), getattr(c, name), equal_nan=True)
+        assert (b.season, b.seed, b.provenance) == (c.season, c.seed, c.provenance)
+        assert np.array_equal(b.grid.lon, c.grid.lon) and np.array_equal(b.grid.lat, c.grid.lat)
+    # A damaged file is generated again and rewritten.
+    damaged = tmp_path / files[0].name.replace(f"_{winter3[1].seed}_", f"_{winter3[0].seed}_")
+    assert damaged in files
+    for content in (b"not a zip", damaged.read_bytes()[:5000]):  # garbage, then a truncated archive
+        damaged.write_bytes(content)
+        _eval_scenario.cache_clear()
+        repaired = eval_scenarios("winter", 1, cache_dir=tmp_path)[0]
+        assert np.array_equal(repaired.truth, winter3[0].truth, equal_nan=True)
+        assert damaged.stat().st_size > 100_000
+    cached = evaluate_assimilation(GreedyEtaPolicy(), season="winter", n_scenarios=2, cache_dir=tmp_path)
+    assert cached.rows == evaluate_assimilation(GreedyEtaPolicy(), winter3[:2]).rows

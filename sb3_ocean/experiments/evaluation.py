@@ -17,11 +17,16 @@ This module imports neither torch nor SB3: it only calls ``predict``.
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
+import tempfile
 import time
+import zipfile
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from functools import lru_cache
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -259,31 +264,82 @@ def _check_count(name: str, value: Any) -> int:
 
 
 @lru_cache(maxsize=SCENARIO_CACHE_SIZE)
-def _eval_scenario(season: str, index: int, generator: Any) -> Scenario:
-    from sb3_ocean.ocean.generator import generate_scenario, scenario_seed
+def _eval_scenario(season: str, index: int, generator: Any, cache_dir: str | None = None) -> Scenario:
+    from sb3_ocean.ocean.generator import GENERATOR_NAME, generate_scenario, scenario_seed
 
-    return generate_scenario(season, scenario_seed("eval", season, index), generator)
+    seed = scenario_seed("eval", season, index)
+    if cache_dir is None:
+        return generate_scenario(season, seed, generator)
+    # The generator's name/version and its whole config are in the file name: a changed generator
+    # never reads a stale file.
+    tag = hashlib.sha1(f"{GENERATOR_NAME}|{generator!r}".encode()).hexdigest()[:12]
+    path = Path(cache_dir) / f"{season}_{seed}_{tag}.npz"
+    if path.is_file():
+        try:
+            return _load_scenario(path)
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+            pass  # unreadable (e.g. a partial copy): generate and overwrite
+    scenario = generate_scenario(season, seed, generator)
+    _save_scenario(scenario, path)
+    return scenario
+
+
+def _save_scenario(scenario: Scenario, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".npz", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(
+                f,
+                lon=scenario.grid.lon, lat=scenario.grid.lat, truth=scenario.truth,
+                background=scenario.background, sea=scenario.sea, barrier=scenario.barrier,
+                truth_times_h=scenario.truth_times_h, background_times_h=scenario.background_times_h,
+                season=scenario.season, seed=-1 if scenario.seed is None else scenario.seed,
+                provenance=scenario.provenance,
+            )
+        os.replace(tmp, path)  # atomic: concurrent workers never read a half-written file
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _load_scenario(path: Path) -> Scenario:
+    from sb3_ocean.ocean.grid import Grid
+
+    with np.load(path) as z:
+        seed = int(z["seed"])
+        return Scenario(
+            grid=Grid(lon=z["lon"], lat=z["lat"]), truth=z["truth"], background=z["background"],
+            sea=z["sea"], barrier=z["barrier"], truth_times_h=z["truth_times_h"],
+            background_times_h=z["background_times_h"], season=str(z["season"]),
+            seed=None if seed < 0 else seed, provenance=str(z["provenance"]),
+        )
 
 
 def eval_scenarios(
-    season: str, n_scenarios: int, generator: Any = None, start: int = 0
+    season: str, n_scenarios: int, generator: Any = None, start: int = 0, cache_dir: str | Path | None = None
 ) -> list[Scenario]:
     """The held-out scenarios ``start .. start + n_scenarios - 1`` of a season's ``"eval"`` seed stream.
 
     Generated scenarios are cached per process (the last :data:`SCENARIO_CACHE_SIZE`), so the cells
-    of a grid that share a season, and a callback's repeated evaluations, generate them once.
+    of a grid that share a season, and a callback's repeated evaluations, generate them once; with
+    ``cache_dir`` they are also stored there (``.npz``, bit-exact, about 1.1 MB each on the paper's
+    grid) and read back by later runs and other processes instead of generated again.
 
     :param season: one of :data:`~sb3_ocean.ocean.scenario.SEASONS`
     :param n_scenarios: how many, > 0
     :param generator: a ``GeneratorConfig``, None for the defaults
     :param start: index of the first, >= 0
+    :param cache_dir: folder of the on-disk scenario cache, or None for none
     """
     if season not in SEASONS:
         raise ValueError(f"season must be one of {list(SEASONS)}, got {season!r}")
     n = _check_count("n_scenarios", n_scenarios)
     if isinstance(start, bool) or not isinstance(start, (int, np.integer)) or start < 0:
         raise ValueError(f"start must be a non-negative integer, got {start!r}")
-    return [_eval_scenario(season, int(start) + i, generator) for i in range(n)]
+    cache = None if cache_dir is None else str(cache_dir)
+    return [_eval_scenario(season, int(start) + i, generator, cache) for i in range(n)]
 
 
 class AssimilationEvaluator:
@@ -301,6 +357,7 @@ class AssimilationEvaluator:
     :param n_scenarios: generated scenarios, > 0 (ignored with explicit ``scenarios``)
     :param assimilation: the analysis error model, default ``AssimilationConfig()``
     :param seed: evaluation seed; episode i is reset with :func:`episode_seed` ``(seed, i)``
+    :param cache_dir: on-disk cache of generated scenarios (see :func:`eval_scenarios`), or None
     """
 
     def __init__(
@@ -313,6 +370,7 @@ class AssimilationEvaluator:
         n_scenarios: int = 100,
         assimilation: AssimilationConfig | None = None,
         seed: int = 0,
+        cache_dir: str | Path | None = None,
     ) -> None:
         from sb3_ocean.envs.fleet import USVFleetEnv
         from sb3_ocean.envs.usv_env import USVSamplingEnv
@@ -329,7 +387,7 @@ class AssimilationEvaluator:
         start = time.perf_counter()
         if scenarios is None:
             n = _check_count("n_scenarios", n_scenarios)
-            scenarios = eval_scenarios(config.season, n, config.generator)
+            scenarios = eval_scenarios(config.season, n, config.generator, cache_dir=cache_dir)
         else:
             if isinstance(scenarios, Scenario):
                 raise ValueError("scenarios must be a sequence of Scenario objects, not one Scenario")
@@ -496,6 +554,7 @@ def evaluate_assimilation(
     seed: int = 0,
     planner_kwargs: Mapping[str, Any] | None = None,
     keep_tracks: bool = False,
+    cache_dir: str | Path | None = None,
 ) -> AssimilationEvaluation:
     """Evaluate a policy by the assimilation of its surveys on held-out scenarios.
 
@@ -516,6 +575,7 @@ def evaluate_assimilation(
     :param seed: evaluation seed, >= 0
     :param planner_kwargs: keyword arguments for a planner name or factory
     :param keep_tracks: keep each scenario's samples in the result
+    :param cache_dir: on-disk cache of generated scenarios (see :func:`eval_scenarios`), or None
     :return: per-scenario rows and their summary
     """
     evaluator = AssimilationEvaluator(
@@ -526,6 +586,7 @@ def evaluate_assimilation(
         n_scenarios=n_scenarios,
         assimilation=assimilation,
         seed=seed,
+        cache_dir=cache_dir,
     )
     return evaluator.evaluate(
         model_or_planner, deterministic=deterministic, planner_kwargs=planner_kwargs, keep_tracks=keep_tracks

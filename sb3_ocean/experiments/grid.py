@@ -176,10 +176,11 @@ def load_model(algorithm: str, path: str) -> Any:
     return cls.load(path, device="cpu", buffer_size=1)
 
 
-def evaluate_cell(cell: GridCell) -> CellResult:
+def evaluate_cell(cell: GridCell, scenario_cache: str | Path | None = None) -> CellResult:
     """Evaluate one cell (in this process).
 
     :param cell: the cell
+    :param scenario_cache: folder of the on-disk scenario cache shared by the cells, or None
     """
     start = time.perf_counter()
     policy: Any = cell.policy
@@ -196,6 +197,7 @@ def evaluate_cell(cell: GridCell) -> CellResult:
         n_scenarios=cell.n_scenarios,
         seed=cell.seed,
         deterministic=cell.deterministic,
+        cache_dir=scenario_cache,
     )
     return CellResult(cell=cell, summary=dict(result.summary), rows=tuple(result.to_records()),
                       elapsed_s=time.perf_counter() - start)
@@ -249,8 +251,8 @@ def read_result(cell: GridCell, out_dir: str | Path) -> CellResult | None:
     return result if result.cell == cell else None
 
 
-def _evaluate_and_write(cell: GridCell, out_dir: str) -> CellResult:
-    result = evaluate_cell(cell)
+def _evaluate_and_write(cell: GridCell, out_dir: str, scenario_cache: str | None) -> CellResult:
+    result = evaluate_cell(cell, scenario_cache)
     write_result(result, out_dir)
     return result
 
@@ -263,6 +265,7 @@ def run_grid(
     n_workers: int | None = None,
     resume: bool = True,
     on_result: Callable[[CellResult], None] | None = None,
+    scenario_cache: bool = True,
 ) -> list[CellResult]:
     """Evaluate every cell, writing each result as soon as it is done; returns results in cell order.
 
@@ -273,6 +276,8 @@ def run_grid(
         started here); default ``os.cpu_count()``
     :param resume: keep cells whose result file exists (False evaluates everything again)
     :param on_result: called with each newly evaluated result, in completion order (local backend)
+    :param scenario_cache: keep the generated scenarios in ``<out_dir>/scenarios`` (about 1.1 MB
+        each), so that the 30 cells of a season, every worker and a resumed run generate them once
     :raises ValueError: an unknown backend, no cells, duplicate cells, or ``n_workers`` < 1
     :raises ImportError: ``backend="ray"`` without Ray installed
     """
@@ -290,6 +295,7 @@ def run_grid(
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"n_workers must be an integer >= 1, got {n_workers!r}")
     out = str(out_dir)
+    cache = str(Path(out_dir) / "scenarios") if scenario_cache else None
     done: dict[GridCell, CellResult] = {}
     if resume:
         for c in cells:
@@ -299,19 +305,23 @@ def run_grid(
     todo = [c for c in cells if c not in done]
     if todo:
         if backend == "ray":
-            done.update(_run_ray(todo, out, workers))
+            done.update(_run_ray(todo, out, workers, cache))
         else:
-            done.update(_run_local(todo, out, workers, on_result))
+            done.update(_run_local(todo, out, workers, on_result, cache))
     return [done[c] for c in cells]
 
 
 def _run_local(
-    cells: list[GridCell], out_dir: str, workers: int, on_result: Callable[[CellResult], None] | None
+    cells: list[GridCell],
+    out_dir: str,
+    workers: int,
+    on_result: Callable[[CellResult], None] | None,
+    cache: str | None,
 ) -> dict[GridCell, CellResult]:
     results: dict[GridCell, CellResult] = {}
     if workers == 1 or len(cells) == 1:
         for c in cells:
-            results[c] = _evaluate_and_write(c, out_dir)
+            results[c] = _evaluate_and_write(c, out_dir, cache)
             if on_result is not None:
                 on_result(results[c])
         return results
@@ -321,7 +331,7 @@ def _run_local(
     # spawn, not fork: a forked child of a process that has started torch's thread pool can hang.
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=min(workers, len(cells)), mp_context=context) as pool:
-        futures = {pool.submit(_evaluate_and_write, c, out_dir): c for c in cells}
+        futures = {pool.submit(_evaluate_and_write, c, out_dir, cache): c for c in cells}
         for future in as_completed(futures):
             result = future.result()
             results[futures[future]] = result
@@ -330,7 +340,9 @@ def _run_local(
     return results
 
 
-def _run_ray(cells: list[GridCell], out_dir: str, workers: int) -> dict[GridCell, CellResult]:
+def _run_ray(
+    cells: list[GridCell], out_dir: str, workers: int, cache: str | None
+) -> dict[GridCell, CellResult]:
     try:
         import ray
     except ImportError as err:
@@ -341,7 +353,7 @@ def _run_ray(cells: list[GridCell], out_dir: str, workers: int) -> dict[GridCell
         started = True
     try:
         task = ray.remote(num_cpus=1)(_evaluate_and_write)
-        refs = [task.remote(c, out_dir) for c in cells]
+        refs = [task.remote(c, out_dir, cache) for c in cells]
         return dict(zip(cells, ray.get(refs), strict=True))
     finally:
         if started:
@@ -413,6 +425,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", default="results/grid", help="result folder (cell JSON, tables/)")
     parser.add_argument("--backend", choices=BACKENDS, default="local")
     parser.add_argument("--workers", type=int, default=None, help="parallel workers")
+    parser.add_argument("--no-scenario-cache", action="store_true",
+                        help="do not keep generated scenarios in <out>/scenarios")
     args = parser.parse_args(argv)
     models = {}
     for item in args.model:
@@ -428,7 +442,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{r.cell.season:7s} {r.cell.row:11s} {r.cell.policy:16s} analysis RMSE {s.mean:.5f} "
               f"± {s.sem:.5f} K  ({r.elapsed_s:.1f} s)", flush=True)
 
-    results = run_grid(cells, args.out, backend=args.backend, n_workers=args.workers, on_result=report)
+    results = run_grid(cells, args.out, backend=args.backend, n_workers=args.workers, on_result=report,
+                       scenario_cache=not args.no_scenario_cache)
     tables = grid_tables(results)
     for table in tables.values():
         md, _ = table.write(Path(args.out) / "tables")

@@ -260,3 +260,20 @@ def test_ordering_over_eval_scenarios() -> None:
     assert variance_trace.mean() < random_trace.mean()
     assert genetic_trace.mean() < random_trace.mean()
     assert eta_paper.mean() > random_paper.mean()
+
+
+def test_sb3_evaluate_policy_runs_a_planner() -> None:
+    """SB3's own evaluation loop drives a bound planner through a DummyVecEnv (auto-reset included)."""
+    import warnings
+
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    vec = DummyVecEnv([lambda: Monitor(USVSamplingEnv(scenario_pool_size=2))])
+    planner = make_planner("greedy_eta", vec.envs[0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        rewards, lengths = evaluate_policy(planner, vec, n_eval_episodes=3, return_episode_rewards=True)
+    assert lengths == [20, 20, 20]
+    assert all(np.isfinite(rewards))

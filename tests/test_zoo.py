@@ -19,7 +19,7 @@ from rl_zoo3.utils import ALGOS
 from stable_baselines3 import DQN
 from stable_baselines3.common.sb2_compat.rmsprop_tf_like import RMSpropTFLike
 
-from sb3_ocean import zoo
+from sb3_ocean import cli, zoo
 
 ZOO_CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs"
 ALGO_NAMES = ("dqn", "d3qn", "drqn", "d3rqn")
@@ -227,8 +227,8 @@ def test_fleet_setting_trains_and_plays_through_rl_zoo3(
     capsys.readouterr()
 
     zoo.run_enjoy(
-        ["--algo", "dqn", "--env", "sb3_ocean/USVFleet2-v0", "-f", logs, "--no-render", "-n", "20", "--seed", "0",
-         "--num-threads", "1"]
+        ["--algo", "dqn", "--env", "sb3_ocean/USVFleet2-v0", "-f", logs, "--no-render", "-n", "20",
+         "--seed", "0", "--num-threads", "1"]
     )  # fmt: skip
     lines = [line for line in capsys.readouterr().out.splitlines() if "episode reward" in line]
     # one 20-step episode per vessel slot
@@ -258,7 +258,9 @@ def _hparams(event_file: Path) -> dict[str, Any]:
 
 
 @pytest.mark.parametrize("algo", ALGO_NAMES)
-def test_tiny_train_writes_model_and_tensorboard_then_enjoy_plays_it(algo: str, tmp_path: Path) -> None:
+def test_tiny_train_writes_model_and_tensorboard_then_enjoy_plays_it(
+    algo: str, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
     train = _cli(
         "train", "--algo", algo, "--env", "CartPole-v1", "-n", "300", "--seed", "0", "--num-threads", "1",
         "-tb", "tb", "-f", "logs", "--eval-freq", "-1", "--verbose", "0",
@@ -281,9 +283,12 @@ def test_tiny_train_writes_model_and_tensorboard_then_enjoy_plays_it(algo: str, 
     )
     assert {"rollout/ep_rew_mean", "rollout/exploration_rate", "train/loss"} <= set(hparams["_scalars"])
 
-    enjoy = _cli(
-        "enjoy", "--algo", algo, "--env", "CartPole-v1", "-f", "logs", "--no-render", "-n", "60",
-        "--num-threads", "1", cwd=tmp_path,
+    # enjoy in-process through the same CLI entry (the console script itself is exercised by train)
+    capsys.readouterr()
+    monkeypatch.chdir(tmp_path)
+    status = cli.main(
+        ["enjoy", "--algo", algo, "--env", "CartPole-v1", "-f", "logs", "--no-render", "-n", "60",
+         "--num-threads", "1"]
     )  # fmt: skip
-    assert enjoy.returncode == 0, enjoy.stderr[-3000:]
-    assert "Episode Reward" in enjoy.stdout
+    assert status == 0
+    assert "Episode Reward" in capsys.readouterr().out

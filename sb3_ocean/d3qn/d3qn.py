@@ -186,7 +186,8 @@ class D3QN(DQN):
         self._update_learning_rate(self.policy.optimizer)
 
         losses: list[float] = []
-        q_taken: list[float] = []
+        # Detached views, reduced once after the loop: a per-step .mean().item() costs ~2% of a step.
+        q_taken: list[th.Tensor] = []
         for _ in range(gradient_steps):
             # Experience replay: a uniform minibatch from D (the expectation in eq. 6).
             replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
@@ -210,7 +211,7 @@ class D3QN(DQN):
             else:
                 loss = F.mse_loss(current_q_values, target_q_values)
             losses.append(loss.item())
-            q_taken.append(current_q_values.mean().item())
+            q_taken.append(current_q_values.detach())
 
             # Gradient step on theta (the target network theta^- is updated in _on_step).
             self.policy.optimizer.zero_grad()
@@ -222,7 +223,8 @@ class D3QN(DQN):
 
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/loss", np.mean(losses))
-        self.logger.record("train/q_values", np.mean(q_taken))
+        if q_taken:
+            self.logger.record("train/q_values", th.cat(q_taken).mean().item())
 
     def learn(
         self: SelfD3QN,

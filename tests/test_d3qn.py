@@ -116,6 +116,19 @@ def test_multi_env(n_steps: int) -> None:
     assert action.shape == (4,)
 
 
+def test_train_freq_in_episodes_and_all_gradient_steps() -> None:
+    # IdentityEnv episodes are exactly 10 steps: train after every 2 episodes, one step per transition.
+    model = D3QN(
+        "MlpPolicy",
+        IdentityEnv(dim=3, ep_length=10),
+        **{**TINY, "train_freq": (2, "episode"), "gradient_steps": -1, "learning_starts": 20},
+    )
+    model.learn(100)
+    assert model.num_timesteps == 100
+    # Rollouts of 20 steps end at 20, 40, ..., 100; the four past learning_starts train 20 steps each.
+    assert model._n_updates == 80
+
+
 @pytest.mark.parametrize("device", ["cpu", "auto"])
 def test_device(device: str) -> None:
     model = D3QN("MlpPolicy", "CartPole-v1", policy_kwargs=dict(net_arch=[8]), **{**TINY, "device": device})

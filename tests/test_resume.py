@@ -276,3 +276,28 @@ def test_sigkilled_training_resumes_where_the_checkpoint_left_it(tmp_path: Path)
     done = Checkpoint.latest(run)
     assert done is not None and done.num_timesteps == total and done.replay_buffer_transitions == total
     assert np.isfinite(final.q_net.q_net[0].weight.detach().numpy()).all()
+
+
+@pytest.mark.parametrize("algo", ["drqn", "d3rqn"])
+def test_recurrent_algorithms_resume_without_joining_episodes(algo: str, tmp_path: Path) -> None:
+    from sb3_ocean.zoo import register_algorithms
+
+    algorithm = register_algorithms()[algo]
+    kwargs = {"learning_starts": 30, "train_freq": 4, "buffer_size": 1_000, "window_length": 4, "seed": 0}
+    model = algorithm("MlpPolicy", make_vec_env("CartPole-v1", n_envs=2, seed=0), **kwargs)
+    callback = ResumableCheckpointCallback(tmp_path, save_freq=60, keep_last=5)
+    model.learn(120, callback=callback)
+    first = callback.saved[0]
+    assert first.num_timesteps == 64  # first boundary of 4 calls x 2 slots at or after 60
+    assert first.replay_buffer_transitions == 64
+
+    interrupted = Checkpoint(**{**first.__dict__, "total_timesteps": 160})
+    resumed = load_checkpoint(algorithm, interrupted, make_vec_env("CartPole-v1", n_envs=2, seed=5))
+    cut = resumed.replay_buffer.pos  # first row written after the resume
+    resumed.learn(interrupted.remaining_timesteps, reset_num_timesteps=False)
+    assert resumed.num_timesteps == 160
+    buffer = resumed.replay_buffer
+    assert buffer.size() * buffer.n_envs == 160
+    # the interrupted episodes end as truncations; the resumed ones start afresh in every slot
+    assert (buffer.dones[cut - 1] == 1.0).all() and (buffer.timeouts[cut - 1] == 1.0).all()
+    assert (buffer.episode_steps[cut] == 0).all()

@@ -292,3 +292,40 @@ def test_tiny_train_writes_model_and_tensorboard_then_enjoy_plays_it(
     )  # fmt: skip
     assert status == 0
     assert "Episode Reward" in capsys.readouterr().out
+
+
+def test_enjoy_loads_our_off_policy_algorithms_without_their_buffer(tmp_path: Path) -> None:
+    algorithm = zoo.register_algorithms()["d3rqn"]
+    model = algorithm("MlpPolicy", "CartPole-v1", buffer_size=5_000, window_length=3, learning_starts=10)
+    model.learn(20)
+    model.save(tmp_path / "m.zip")
+    loader = zoo._inference_only(algorithm)
+    assert loader.__name__ == "D3RQN"
+    played = loader.load(tmp_path / "m.zip")
+    assert type(played) is algorithm  # the original class, not the loader
+    assert played.buffer_size == 1 and played.replay_buffer.buffer_size == 1
+    assert algorithm.load(tmp_path / "m.zip").replay_buffer.buffer_size == 5_000
+
+
+def test_hparams_name_the_run_settings() -> None:
+    from sb3_ocean.common.callbacks import HParamCallback, collect_hparams
+
+    manager = _manager("d3rqn", "sb3_ocean/USVSampling-v0")
+    hyperparams, _ = manager.read_hyperparameters()
+    processed, *_ = manager._preprocess_hyperparams(hyperparams)
+    processed["buffer_size"] = 100  # the values below do not depend on it; memory does
+    model = ALGOS["d3rqn"](env="CartPole-v1", **processed)
+    hparams = collect_hparams(model)
+    assert hparams["algorithm"] == "D3RQN" and hparams["policy"] == type(model.policy).__name__
+    assert hparams["learning_rate"] == pytest.approx(5e-4)
+    assert hparams["batch_size"] == 64 and hparams["buffer_size"] == 100 and hparams["learning_starts"] == 200
+    assert hparams["gamma"] == 0.99 and hparams["tau"] == 0.003 and hparams["window_length"] == 21
+    assert hparams["exploration_fraction"] == pytest.approx(0.018)
+    assert hparams["train_freq"] == "4 step"
+    assert hparams["optimizer"] == "RMSpropTFLike"
+    assert hparams["optimizer/eps"] == 0.01 and hparams["optimizer/alpha"] == 0.95
+    assert all(isinstance(value, (bool, str, int, float)) or value is None for value in hparams.values())
+    with pytest.raises(ValueError, match="at least one scalar tag"):
+        HParamCallback(metrics=())
+    with pytest.raises(ValueError, match=r"extra_hparams\['bad'\] must be a bool, str, int, float or None"):
+        HParamCallback(extra_hparams={"bad": [1, 2]})  # type: ignore[dict-item]

@@ -263,7 +263,8 @@ def _add_train(parser: argparse.ArgumentParser) -> None:
         metavar="RUN_DIR",
         help="continue an interrupted run from its newest checkpoint, with the same step count, "
         "exploration rate and replay buffer; RUN_DIR is <log-folder>/<algo>/<env>_<k> (without it: "
-        "the newest such run with a checkpoint); hyperparameters come from the checkpoint",
+        "the newest such run with a checkpoint); hyperparameters come from the checkpoint except those "
+        "given again with -params",
     )
     parser.add_argument(
         "--save-replay-buffer", action="store_true", help="also save the replay buffer beside the final model"

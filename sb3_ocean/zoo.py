@@ -546,13 +546,23 @@ class OceanExperimentManager(ExperimentManager):
             return super().setup_experiment()
         checkpoint = self.checkpoint
         unprocessed, saved_hyperparams = self.read_hyperparameters()
-        _, self.env_wrapper, self.callbacks, self.vec_env_wrapper = self._preprocess_hyperparams(unprocessed)
+        processed, self.env_wrapper, self.callbacks, self.vec_env_wrapper = self._preprocess_hyperparams(
+            unprocessed
+        )
         if not self._n_timesteps_from_command_line:
             self.n_timesteps = checkpoint.total_timesteps
         self.create_log_folder()
         self.create_callbacks()
         env = self.create_envs(self.n_envs, no_log=False)
-        # Hyperparameters come from the checkpoint; only run-time settings are given again.
+        # Hyperparameters come from the checkpoint; only those given again with -params change, as
+        # rl_zoo3's --trained-agent does (the network cannot: SB3 refuses other policy_kwargs at load).
+        overrides = {
+            key: processed[key]
+            for key in self.custom_hyperparams or {}
+            if key in processed and key not in ("policy", "policy_kwargs")
+        }
+        if overrides:
+            print(f"Resuming with -params overrides: {sorted(overrides)}")
         model = load_checkpoint(
             ALGOS[self.algo],
             checkpoint,
@@ -560,6 +570,7 @@ class OceanExperimentManager(ExperimentManager):
             tensorboard_log=self.tensorboard_log,
             verbose=self.verbose,
             device=self.device,
+            **overrides,
         )
         self._record_resume(model, checkpoint)
         return model, saved_hyperparams

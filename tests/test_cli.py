@@ -96,6 +96,10 @@ def _one_line_error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
         (["train", "--algo", "dqn", "--env", "CartPole-v1", "--save-freq", "0"], "--save-freq must be"),
         (["train", "--algo", "dqn", "--env", "CartPole-v1", "--resume", "no/such/run"], "does not exist"),
         (
+            ["train", "--algo", "dqn", "--env", "CartPole-v1", "--resume"],
+            "--resume: no run of dqn on CartPole-v1 with a checkpoint under logs/dqn",
+        ),
+        (
             ["optimize", "--algo", "dqn", "--env", "CartPole-v1", "--storage", "s.log"],
             "--storage needs --study-name",
         ),

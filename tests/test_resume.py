@@ -301,3 +301,34 @@ def test_recurrent_algorithms_resume_without_joining_episodes(algo: str, tmp_pat
     # the interrupted episodes end as truncations; the resumed ones start afresh in every slot
     assert (buffer.dones[cut - 1] == 1.0).all() and (buffer.timeouts[cut - 1] == 1.0).all()
     assert (buffer.episode_steps[cut] == 0).all()
+
+
+def test_zoo_resume_in_process_with_a_new_total_and_overrides(tmp_path: Path) -> None:
+    from sb3_ocean.zoo import OceanOptions, run_train
+
+    common = ["--algo", "dqn", "--env", "CartPole-v1", "-f", str(tmp_path / "logs"), "--verbose", "0",
+              "--eval-freq", "-1", "--save-freq", "100", "--num-threads", "1", "--seed", "0"]  # fmt: skip
+    run_train(
+        [
+            *common,
+            "-n",
+            "200",
+            "-params",
+            "learning_starts:50",
+            "buffer_size:1000",
+            "train_freq:4",
+            "gradient_steps:1",
+        ]
+    )
+    run = tmp_path / "logs" / "dqn" / "CartPole-v1_1"
+    assert Checkpoint.latest(run).num_timesteps == 200  # type: ignore[union-attr]
+    # a finished run extended to 300 steps, with a changed final epsilon
+    run_train([*common, "-n", "300", "-params", "exploration_final_eps:0.2"], OceanOptions(resume="latest"))
+    final = DQN.load(run / "CartPole-v1.zip")
+    assert final.num_timesteps == 300
+    assert final.exploration_final_eps == 0.2 and final.buffer_size == 1000  # the rest from the checkpoint
+    assert not (tmp_path / "logs" / "dqn" / "CartPole-v1_2").exists()  # same run folder
+    # nothing left to do: the run is complete
+    run_train([*common, "-n", "300"], OceanOptions(resume=str(run)))
+    lines = (run / "CartPole-v1" / "resumed.jsonl").read_text().splitlines()
+    assert [json.loads(line)["num_timesteps"] for line in lines] == [200, 300]

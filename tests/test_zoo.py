@@ -329,3 +329,17 @@ def test_hparams_name_the_run_settings() -> None:
         HParamCallback(metrics=())
     with pytest.raises(ValueError, match=r"extra_hparams\['bad'\] must be a bool, str, int, float or None"):
         HParamCallback(extra_hparams={"bad": [1, 2]})  # type: ignore[dict-item]
+
+
+def test_key_check_accepts_every_entry_of_rl_zoo3s_own_files() -> None:
+    # No false alarms: the check must pass whatever rl_zoo3 itself ships for the algorithms it knows.
+    import rl_zoo3
+
+    checked = 0
+    for path in sorted((Path(rl_zoo3.__file__).parent / "hyperparams").glob("*.yml")):
+        if path.stem not in ALGOS:
+            continue  # e.g. her.yml, an algorithm rl_zoo3 no longer registers
+        for env_id, entry in yaml.safe_load(path.read_text(encoding="utf-8")).items():
+            zoo.check_hyperparameter_names(path.stem, dict(entry), f"{path.name} [{env_id}]")
+            checked += 1
+    assert checked > 100

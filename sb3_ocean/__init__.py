@@ -1,16 +1,34 @@
 """sb3-ocean: Stable-Baselines3 algorithms and environments for planning ocean survey paths.
 
 Importing the package registers the environment ids ``sb3_ocean/USVSampling-v0`` and
-``sb3_ocean/USVSamplingBarrier-v0`` with gymnasium.
+``sb3_ocean/USVSamplingBarrier-v0`` with gymnasium. The algorithms are imported on first access
+(``from sb3_ocean import D3RQN``), so that users of the ocean, assimilation and env layers alone do not
+pay for torch.
 """
 
+from __future__ import annotations
+
+import importlib
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from sb3_ocean import envs as _envs  # noqa: F401  (registers the env ids)
-from sb3_ocean.d3qn import D3QN
-from sb3_ocean.d3rqn import D3RQN
-from sb3_ocean.drqn import DRQN
+
+if TYPE_CHECKING:
+    from sb3_ocean.d3qn import D3QN
+    from sb3_ocean.d3rqn import D3RQN
+    from sb3_ocean.drqn import DRQN
 
 __version__ = (Path(__file__).parent / "version.txt").read_text(encoding="utf-8").strip()
 
+_ALGORITHMS = {"D3QN": "sb3_ocean.d3qn", "DRQN": "sb3_ocean.drqn", "D3RQN": "sb3_ocean.d3rqn"}
+
 __all__ = ["D3QN", "D3RQN", "DRQN", "__version__"]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _ALGORITHMS:
+        value = getattr(importlib.import_module(_ALGORITHMS[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'sb3_ocean' has no attribute {name!r}")

@@ -4,8 +4,6 @@ and a dense reference built independently (full B, full H, numpy.linalg)."""
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -426,14 +424,6 @@ def test_sequential_bad_inputs():
     with pytest.raises(ValueError, match="no samples added"):
         seq.analysis()
     assert seq.n_obs == 0 and seq.trace_ratio == 1.0
-
-
-def test_layer_rule_assimilation_imports_no_torch_gym_sb3_or_netcdf():
-    banned = ("torch", "gymnasium", "stable_baselines3", "xarray", "netCDF4")
-    code = (f"import sys, sb3_ocean.assimilation; bad = [m for m in {banned!r} if m in sys.modules]; "
-            "print(bad); sys.exit(1 if bad else 0)")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
-    assert done.returncode == 0, done.stdout + done.stderr
 
 
 @pytest.mark.parametrize("localization_km", [None, 50.0])

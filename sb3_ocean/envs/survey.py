@@ -474,7 +474,7 @@ class Survey:
             hit = data.blocked_flat[seg[..., 1] * self.width + seg[..., 0]].any(axis=-1)
             legal = inside & ~hit
         pts = np.where(legal[..., None], end, self.pos[:, None, :]).reshape(-1, 2)
-        index, weight = bilinear_weights(self.grid, pts[:, 0], pts[:, 1])
+        index, weight = bilinear_weights(self.grid, pts[:, 0], pts[:, 1], check=False)  # pts lie in the hull
         eta = (data.eta[k][index] * weight).sum(axis=1).reshape(self.n, N_ACTIONS)
         index = index.reshape(self.n, N_ACTIONS, 4)
         weight = weight.reshape(self.n, N_ACTIONS, 4)

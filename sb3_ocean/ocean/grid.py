@@ -120,33 +120,51 @@ class Grid:
         return (x >= 0) & (x <= nx - 1) & (y >= 0) & (y <= ny - 1)
 
 
-def bilinear_weights(grid: Grid, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def bilinear_weights(
+    grid: Grid, x: np.ndarray, y: np.ndarray, *, check: bool = True
+) -> tuple[np.ndarray, np.ndarray]:
     """Flat cell indices and weights of the four cells around each point (cell coordinates).
 
     :param grid: the grid
     :param x: fractional column, shape (m,), inside [0, nx - 1]
     :param y: fractional row, shape (m,), inside [0, ny - 1]
+    :param check: validate shapes and bounds (a caller that has already checked them, such as the
+        environment's step, may skip it; out-of-grid points then give meaningless weights)
     :return: ``(index, weight)``, both shape (m, 4): ``field.ravel()[index] @ weight`` is the bilinear
-        value; indices are row-major over (ny, nx); weights sum to 1
+        value; indices are row-major over (ny, nx), in the order (j, i), (j, i+1), (j+1, i), (j+1, i+1);
+        weights sum to 1
     """
-    x = np.atleast_1d(np.asarray(x, dtype=np.float64))
-    y = np.atleast_1d(np.asarray(y, dtype=np.float64))
-    if x.shape != y.shape or x.ndim != 1:
-        raise ValueError(f"x and y must be 1-D of equal length, got shapes {x.shape} and {y.shape}")
-    inside = grid.contains_xy(x, y)
-    if not np.all(inside):
-        bad = int(np.flatnonzero(~inside)[0])
-        ny, nx = grid.shape
-        raise ValueError(
-            f"point {bad} at cell coordinates ({x[bad]:.3f}, {y[bad]:.3f}) lies outside the grid "
-            f"(x in [0, {nx - 1}], y in [0, {ny - 1}])"
-        )
     ny, nx = grid.shape
-    i0 = np.minimum(np.floor(x).astype(np.int64), nx - 2)
-    j0 = np.minimum(np.floor(y).astype(np.int64), ny - 2)
-    fx, fy = x - i0, y - j0
-    index = np.stack([j0 * nx + i0, j0 * nx + i0 + 1, (j0 + 1) * nx + i0, (j0 + 1) * nx + i0 + 1], axis=1)
-    weight = np.stack([(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy], axis=1)
+    if check:
+        x = np.atleast_1d(np.asarray(x, dtype=np.float64))
+        y = np.atleast_1d(np.asarray(y, dtype=np.float64))
+        if x.shape != y.shape or x.ndim != 1:
+            raise ValueError(f"x and y must be 1-D of equal length, got shapes {x.shape} and {y.shape}")
+        inside = grid.contains_xy(x, y)
+        if not np.all(inside):
+            bad = int(np.flatnonzero(~inside)[0])
+            raise ValueError(
+                f"point {bad} at cell coordinates ({x[bad]:.3f}, {y[bad]:.3f}) lies outside the grid "
+                f"(x in [0, {nx - 1}], y in [0, {ny - 1}])"
+            )
+    # Clamp the lower corner so that points on the last row/column use the last cell pair with weight 1.
+    i0 = np.minimum(x.astype(np.int64), nx - 2)
+    j0 = np.minimum(y.astype(np.int64), ny - 2)
+    fx = x - i0
+    fy = y - j0
+    index = np.empty((x.shape[0], 4), dtype=np.int64)
+    base = j0 * nx + i0
+    index[:, 0] = base
+    index[:, 1] = base + 1
+    index[:, 2] = base + nx
+    index[:, 3] = base + nx + 1
+    weight = np.empty((x.shape[0], 4), dtype=np.float64)
+    gx = 1.0 - fx
+    gy = 1.0 - fy
+    np.multiply(gx, gy, out=weight[:, 0])
+    np.multiply(fx, gy, out=weight[:, 1])
+    np.multiply(gx, fy, out=weight[:, 2])
+    np.multiply(fx, fy, out=weight[:, 3])
     return index, weight
 
 

@@ -160,3 +160,14 @@ def test_dqn_learns_500_steps_on_a_two_vessel_fleet(scenarios):
     model.learn(500)
     assert model.num_timesteps >= 500
     assert model.replay_buffer.size() > 0
+
+
+def test_fleet_vec_env_answers_config_for_every_slot():
+    from sb3_ocean.common.vec_env import make_fleet_vec_env
+
+    vec = make_fleet_vec_env(2, n_envs=2)
+    configs = vec.get_attr("config")
+    assert len(configs) == vec.num_envs == 4
+    assert all(c.n_vessels == 2 for c in configs)
+    assert len(vec.get_attr("config", [1])) == 1
+    vec.close()

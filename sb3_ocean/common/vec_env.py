@@ -28,10 +28,13 @@ class FleetVecEnv(VecEnvWrapper):
     ``reset(seed=...)``, which seeds fleet copy c with ``seed + c``.
 
     :param venv: the ``SB3VecEnvWrapper`` from ``concat_vec_envs_v1(..., base_class="stable_baselines3")``
+    :param config: the fleet's survey configuration, answered for ``get_attr("config")`` (SuperSuit's
+        vector env cannot reach its copies' attributes)
     """
 
-    def __init__(self, venv: VecEnv) -> None:
+    def __init__(self, venv: VecEnv, config: SurveyConfig | None = None) -> None:
         super().__init__(venv)
+        self.config = config
         self._pending_seed: int | None = None
 
     def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
@@ -39,9 +42,12 @@ class FleetVecEnv(VecEnvWrapper):
 
         :param attr_name: attribute name
         :param indices: slots (ignored for ``render_mode``)
+        :return: one value per slot
         """
         if attr_name == "render_mode":
             return [getattr(self.venv, "render_mode", None)] * self.venv.num_envs
+        if attr_name == "config" and self.config is not None:
+            return [self.config] * len(self._get_indices(indices))
         return self.venv.get_attr(attr_name, indices)
 
     def seed(self, seed: int | None = None) -> list[int | None]:  # type: ignore[override]
@@ -101,7 +107,8 @@ def make_fleet_vec_env(
     fleet = USVFleetEnv(config, setting=setting, scenarios=scenarios, n_vessels=n_vessels, **overrides)
     vec = supersuit.pettingzoo_env_to_vec_env_v1(fleet)
     vec_env = FleetVecEnv(
-        supersuit.concat_vec_envs_v1(vec, n_envs, num_cpus=0, base_class="stable_baselines3")
+        supersuit.concat_vec_envs_v1(vec, n_envs, num_cpus=0, base_class="stable_baselines3"),
+        config=fleet.config,
     )
     if seed is not None:
         vec_env.seed(seed)

@@ -8,7 +8,7 @@ What it does, end to end:
 
 1. trains :class:`sb3_ocean.D3QN` (dueling head eq. 8, double-Q target eq. 7) on
    ``sb3_ocean/USVSamplingBarrier-v0`` (one vessel, the paper's barrier map) with Table 1's settings;
-2. every ``--eval-freq`` steps, :class:`~sb3_ocean.experiments.callback.AssimilationEvalCallback`
+2. every ``--eval-freq`` steps, :class:`~sb3_ocean.common.callbacks.AssimilationEvalCallback`
    flies the greedy policy over held-out scenarios, assimilates the samples and keeps the model with
    the lowest mean analysis RMSE (``<out>/best/best_model.zip``); its scores are in
    ``<out>/eval/evaluations.npz`` and, with ``--tensorboard``, in TensorBoard (``eval/analysis_rmse``,
@@ -29,8 +29,8 @@ from stable_baselines3.common.monitor import Monitor
 
 import sb3_ocean  # noqa: F401  (registers the env ids)
 from sb3_ocean import D3QN
+from sb3_ocean.common.callbacks import AssimilationEvalCallback
 from sb3_ocean.experiments import evaluate_assimilation
-from sb3_ocean.experiments.callback import AssimilationEvalCallback
 
 ENV_ID = "sb3_ocean/USVSamplingBarrier-v0"
 
@@ -97,7 +97,10 @@ def main() -> None:
     print(f"held-out {args.season} scenarios ({args.eval_scenarios}), barrier setting:")
     for name, policy in (("d3qn", best), ("random", "random"), ("lawnmower", "lawnmower")):
         result = evaluate_assimilation(
-            policy, setting="single_barrier", season=args.season, n_scenarios=args.eval_scenarios,
+            policy,
+            setting="single_barrier",
+            season=args.season,
+            n_scenarios=args.eval_scenarios,
             seed=args.seed,
         )
         s = result.summary

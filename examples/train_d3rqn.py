@@ -89,7 +89,8 @@ def main() -> None:
 
     # evaluate_policy threads the recurrent window through predict(state, episode_start).
     mean_return, std_return = evaluate_policy(loaded, env, n_eval_episodes=args.eval_episodes)
-    print(f"evaluate_policy: return {mean_return:.1f} +/- {std_return:.1f} over {args.eval_episodes} episodes")
+    n = args.eval_episodes
+    print(f"evaluate_policy: return {mean_return:.1f} +/- {std_return:.1f} over {n} episodes")
 
     print(f"assimilation on {args.eval_scenarios} held-out {args.season} scenarios:")
     for name, policy in (("d3rqn", loaded), ("random", "random")):

@@ -8,9 +8,11 @@ import json
 import math
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_ocean.assimilation import AssimilationConfig, assimilate, rmse
 from sb3_ocean.envs import USVSamplingEnv, default_config
@@ -283,7 +285,7 @@ def test_callback_logs_keys_figure_and_best_model(tmp_path, winter3):
     from stable_baselines3 import DQN
     from stable_baselines3.common.logger import configure
 
-    from sb3_ocean.experiments.callback import AssimilationEvalCallback
+    from sb3_ocean.common.callbacks import AssimilationEvalCallback
 
     env = USVSamplingEnv(scenario_pool_size=2)
     callback = AssimilationEvalCallback(
@@ -319,8 +321,8 @@ def test_callback_on_a_fleet_vec_env(tmp_path):
     from stable_baselines3 import DQN
     from stable_baselines3.common.logger import configure
 
+    from sb3_ocean.common.callbacks import AssimilationEvalCallback
     from sb3_ocean.common.vec_env import make_fleet_vec_env
-    from sb3_ocean.experiments.callback import AssimilationEvalCallback
 
     config = default_config(n_vessels=2, scenario_pool_size=2)
     venv = make_fleet_vec_env(2, config, seed=0)
@@ -341,15 +343,18 @@ def test_callback_on_a_fleet_vec_env(tmp_path):
 
 
 def test_callback_bad_inputs():
+    from sb3_ocean.common.callbacks import AssimilationEvalCallback
     from sb3_ocean.common.vec_env import make_fleet_vec_env
-    from sb3_ocean.experiments.callback import AssimilationEvalCallback
 
     with pytest.raises(ValueError, match="eval_env or config"):
         AssimilationEvalCallback()
     with pytest.raises(ValueError, match="n_eval_scenarios"):
         AssimilationEvalCallback(config=default_config(), n_eval_scenarios=0)
     with pytest.raises(ValueError, match="config="):
-        AssimilationEvalCallback(make_fleet_vec_env(2, default_config(n_vessels=2, scenario_pool_size=1)))
+        AssimilationEvalCallback(DummyVecEnv([lambda: gym.make("CartPole-v1")]))
+    # A fleet VecEnv answers its config, so no config= is needed there.
+    fleet = AssimilationEvalCallback(make_fleet_vec_env(2, default_config(n_vessels=2, scenario_pool_size=1)))
+    assert fleet.survey_config.n_vessels == 2
 
 
 def test_planners_by_name_and_factory_are_deterministic(winter3):

@@ -1,7 +1,7 @@
 """Experiments: assimilation evaluation of policies, the paper's experiment grid, paper-style tables.
 
-:class:`AssimilationEvalCallback` (SB3 callback) lives in :mod:`sb3_ocean.experiments.callback` and is
-imported from there, so that this package imports neither torch nor SB3.
+:class:`AssimilationEvalCallback`, the SB3 callback built on this evaluation, lives with the other
+callbacks in :mod:`sb3_ocean.common.callbacks`, so that this package imports neither torch nor SB3.
 """
 
 from sb3_ocean.experiments.evaluation import (

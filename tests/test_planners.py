@@ -169,22 +169,26 @@ def test_genetic_fly_is_the_env_path() -> None:
     env.reset(seed=1)
     planner = GeneticPlanner(env, **SMALL_GA)
     genome = np.random.default_rng(3).integers(N_ACTIONS, size=(1, 20, 5))
+    probe = MoveProbe(env.survey)
     actions, pos, refused, _ = planner.fly(genome)
     env_refused = 0
     for t in range(20):
         now = current_moves(env.survey)
+        safe = probe.safe(current_state(env.survey), now, 2)
         for v in range(5):
             gene, repaired = genome[0, t, v], actions[0, t, v]
-            # Repair changes only illegal or clashing genes, to the nearest legal (clear) action.
+            # Repair keeps a gene that is legal, safe and clear; else the nearest action that is.
             earlier = now.end[np.arange(v), actions[0, t, :v]]
             gap = np.hypot(*(now.end[v][:, None, :] - earlier[None, :, :]).transpose(2, 0, 1))
             clear = gap.min(axis=1) >= 2.0 if v else np.ones(N_ACTIONS, dtype=bool)
-            ok = now.legal[v] & clear if (now.legal[v] & clear).any() else now.legal[v]
-            if not now.legal[v].any() or ok[gene]:
+            best = safe[v] & clear
+            if best[gene] or not now.legal[v].any():
                 assert repaired == gene
             else:
-                assert ok[repaired]
-                assert abs(repaired - gene) == np.abs(np.flatnonzero(ok) - gene).min()
+                assert now.legal[v, repaired]
+                if best.any():
+                    assert best[repaired]
+                    assert abs(repaired - gene) == np.abs(np.flatnonzero(best) - gene).min()
         _, _, _, _, infos = env.step({a: int(actions[0, t, v]) for v, a in enumerate(env.agents)})
         env_refused += sum(infos[a]["refused"] for a in infos)
     tracks = env.tracks.reshape(21, 5)

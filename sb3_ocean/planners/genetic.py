@@ -5,11 +5,12 @@ first predict the GA plans every remaining step of every vessel, then the plan i
 
 - Genome: one action (heading change, 0..6) per remaining step and vessel, step-major, vessel-minor.
 - Decoding: the genome is flown with the survey core's own kinematics and legality
-  (:class:`~sb3_ocean.planners.moves.MoveProbe`, the whole population at once). An illegal gene is
-  repaired to the legal action with the smallest change of turn (ties to the smaller turn), so a
-  decoded path is feasible wherever a legal move exists; in a fleet, vessel by vessel, a move ending
-  closer than the safety distance to an earlier vessel's is repaired the same way to the nearest legal
-  move that keeps clear, where one exists. The replayed plan is the repaired one.
+  (:class:`~sb3_ocean.planners.moves.MoveProbe`, the whole population at once). A gene whose move is
+  illegal is repaired to the legal action with the smallest change of turn (ties to the smaller turn);
+  one that is legal but leads into a trap (no legal move within ``lookahead`` steps) or, in a fleet,
+  ends closer than the safety distance to an earlier vessel's chosen move, is repaired likewise to the
+  nearest move free of that, where one exists (traps weigh more than clashes). The replayed plan is
+  the repaired one.
 - Fitness: ``-(tr(Pa) + tr(B) (refusals + collisions))``, tr(Pa) of the analysis of the samples already
   taken plus the path's samples (:func:`~sb3_ocean.assimilation.oi.analysis`, the evaluation's own
   numerics). tr(Pa) < tr(B), so any feasible path beats any path with a refusal or a collision.
@@ -47,8 +48,11 @@ class GeneticPlanner(BasePlanner):
     :param population: solutions per generation, >= 2
     :param generations: generations, >= 1
     :param parents: parents mating per generation, 1..population
-    :param mutation_probability: probability that a gene is redrawn, in [0, 1]
+    :param mutation_probability: probability that a gene is redrawn, in [0, 1]; None: about four genes
+        per child, ``min(0.1, 4 / genes)`` (an early gene moves the whole rest of the path, so long
+        fleet genomes need a lower rate)
     :param seed: seed of the GA's generators (None: fresh entropy)
+    :param lookahead: steps for which decoding keeps a legal move open when it repairs, >= 0
     :param assimilation: the analysis error model (default: the env's, see
         :func:`~sb3_ocean.envs.assimilation_reward.assimilation_config_for`); use the evaluation's
     """
@@ -59,8 +63,9 @@ class GeneticPlanner(BasePlanner):
         population: int = 24,
         generations: int = 30,
         parents: int = 8,
-        mutation_probability: float = 0.1,
+        mutation_probability: float | None = None,
         seed: int | None = None,
+        lookahead: int = 2,
         assimilation: AssimilationConfig | None = None,
     ) -> None:
         super().__init__(env)
@@ -69,7 +74,7 @@ class GeneticPlanner(BasePlanner):
         self.parents = _int_param("parents", parents, 1)
         if self.parents > self.population:
             raise ValueError(f"GeneticPlanner parents must be <= population ({population}), got {parents}")
-        if (
+        if mutation_probability is not None and (
             isinstance(mutation_probability, bool)
             or not isinstance(mutation_probability, (int, float))
             or not 0.0 <= mutation_probability <= 1.0
@@ -78,10 +83,11 @@ class GeneticPlanner(BasePlanner):
                 "GeneticPlanner mutation_probability must be a number in [0, 1], "
                 f"got {mutation_probability!r}"
             )
-        self.mutation_probability = float(mutation_probability)
+        self.mutation_probability = None if mutation_probability is None else float(mutation_probability)
         if seed is not None:
             _int_param("seed", seed, 0)
         self.seed = seed
+        self.lookahead = _int_param("lookahead", lookahead, 0)
         if assimilation is not None and not isinstance(assimilation, AssimilationConfig):
             raise ValueError(
                 "GeneticPlanner assimilation must be an AssimilationConfig or None, "
@@ -124,11 +130,15 @@ class GeneticPlanner(BasePlanner):
         turn_cost += np.abs(np.arange(N_ACTIONS) - N_ACTIONS // 2)[None, :]  # ties go to the smaller turn
         clearance = survey.config.safety_distance_cells
         clash_cost = 100.0 * float(turn_cost.max())
+        trap_cost = 10.0 * clash_cost  # a trap costs a refusal every step after, a clash one collision
         for t in range(steps):
             moves = self._probe.moves(state)
             gene = genomes[:, t, :].reshape(-1)
             # Repair: the legal action nearest the gene; a state with no legal move keeps the gene.
-            cost = np.where(moves.legal, turn_cost[gene], np.inf).reshape(n_sol, n, N_ACTIONS)
+            cost = np.where(moves.legal, turn_cost[gene], np.inf)
+            if self.lookahead:
+                cost += np.where(self._probe.safe(state, moves, self.lookahead), 0.0, trap_cost)
+            cost = cost.reshape(n_sol, n, N_ACTIONS)
             ends = moves.end.reshape(n_sol, n, N_ACTIONS, 2)
             chosen = np.empty((n_sol, n), dtype=np.intp)
             for v in range(n):
@@ -179,7 +189,10 @@ class GeneticPlanner(BasePlanner):
 
     def plan(self) -> np.ndarray:
         """Run the GA from the survey's current state; returns and stores the plan, (steps, n) actions."""
-        import pygad
+        try:
+            import pygad
+        except ImportError as error:  # an optional dependency: the "ga" extra
+            raise ImportError("GeneticPlanner needs PyGAD: pip install 'sb3-ocean[ga]'") from error
 
         survey = self.survey
         n, steps = survey.n, TRUTH_FRAMES - 1 - survey.frame
@@ -192,6 +205,7 @@ class GeneticPlanner(BasePlanner):
         rng = np.random.default_rng(self.seed)
         initial = rng.integers(N_ACTIONS, size=(self.population, steps * n))
         initial[0] = N_ACTIONS // 2
+        rate = min(0.1, 4.0 / (steps * n)) if self.mutation_probability is None else self.mutation_probability
         ga = pygad.GA(
             num_generations=self.generations,
             num_parents_mating=self.parents,
@@ -205,7 +219,7 @@ class GeneticPlanner(BasePlanner):
             keep_elitism=1,
             crossover_type="two_points",
             mutation_type="random",
-            mutation_probability=self.mutation_probability,
+            mutation_probability=rate,
             random_seed=self.seed,
             suppress_warnings=True,
         )

@@ -39,6 +39,7 @@ RECURRENT_KWARGS = dict(
     exploration_fraction=0.1,
     exploration_final_eps=0.02,
     window_length=8,
+    double_q=True,
     policy_kwargs=dict(lstm_hidden_size=64, net_arch=[64]),
 )
 #: rl_zoo3's tuned DQN settings for CartPole-v1.

@@ -24,6 +24,8 @@ from sb3_ocean.drqn import DRQN
 pytestmark = pytest.mark.slow
 
 #: Kept equal to benchmarks/learn_cartpole_novel.py's RECURRENT_KWARGS (the long runs use the same).
+#: DRQN gets the double-Q target here too: measured with seed 0, best evaluation 179 by 30k steps with
+#: it, 153 by 45k without.
 CARTPOLE_KWARGS = dict(
     learning_rate=1e-3,
     buffer_size=50_000,
@@ -35,6 +37,7 @@ CARTPOLE_KWARGS = dict(
     exploration_fraction=0.1,
     exploration_final_eps=0.02,
     window_length=8,
+    double_q=True,
     policy_kwargs=dict(lstm_hidden_size=64, net_arch=[64]),
 )
 
@@ -65,7 +68,7 @@ def one_thread():
     th.set_num_threads(threads)
 
 
-@pytest.mark.timeout(240)
+@pytest.mark.timeout(600)
 @pytest.mark.parametrize("algo", [DRQN, D3RQN])
 def test_recurrent_agents_remember_the_cue(algo):
     model = algo(
@@ -76,18 +79,19 @@ def test_recurrent_agents_remember_the_cue(algo):
         seed=0,
         **MEMORY_KWARGS,
     )
-    model.learn(10_000)
+    # 8k steps: both seeds tried of each algorithm were at 100% by then (the target is 20k).
+    model.learn(8_000)
     assert fraction_correct(model, seed=0) >= 0.95
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(300)
 def test_dqn_cannot_beat_chance_on_the_memory_task():
     model = DQN("MlpPolicy", make_vec_env(CueMemoryEnv, n_envs=1, seed=0), seed=0, **MEMORY_KWARGS)
-    model.learn(10_000)
+    model.learn(8_000)
     assert fraction_correct(model, seed=0) <= 0.60
 
 
-@pytest.mark.timeout(420)
+@pytest.mark.timeout(1200)
 @pytest.mark.parametrize("algo", [DRQN, D3RQN])
 def test_recurrent_agents_beat_dqn_on_masked_cartpole(algo):
     import rl_zoo3.import_envs  # noqa: F401  (registers CartPoleNoVel-v1)

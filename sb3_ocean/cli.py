@@ -639,5 +639,392 @@ def enjoy(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------------------------------------
+# Evaluation, scenarios and the demo (thin wrappers: the work is in sb3_ocean.experiments and .ocean)
+# ---------------------------------------------------------------------------------------------------
+
+
+def _model_spec(text: str) -> tuple[str, str]:
+    algo, sep, path = text.partition(":")
+    if not sep or not algo or not path:
+        raise argparse.ArgumentTypeError(f"expected ALGO:PATH (e.g. d3rqn:logs/best_model.zip), got {text!r}")
+    return algo.lower(), path
+
+
+def _add_evaluate(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--model",
+        nargs="+",
+        type=_model_spec,
+        default=[],
+        metavar="ALGO:PATH",
+        help="saved models with their algorithm (dqn, d3qn, drqn, d3rqn), e.g. d3rqn:logs/best_model.zip; "
+        "PATH may hold {row}, {setting} and {season}, filled in per table cell",
+    )
+    parser.add_argument(
+        "--planner",
+        nargs="+",
+        default=[],
+        metavar="NAME",
+        help="planners: random, lawnmower, greedy_eta, greedy_variance, genetic",
+    )
+    parser.add_argument(
+        "--settings",
+        nargs="+",
+        default=["single"],
+        metavar="SETTING",
+        help="table rows: the paper's rows (single, single_obs, dual, dual_obs, five, five_obs), "
+        "setting names of envs/ (single_barrier_free, ...) or setting YAML paths",
+    )
+    parser.add_argument(
+        "--seasons", nargs="+", default=["winter"], metavar="SEASON",
+        help="seasons: spring, summer, autumn, winter (one table each)",
+    )
+    parser.add_argument(
+        "--n-scenarios",
+        type=int,
+        default=100,
+        help="held-out scenarios per cell, the first N of the season's evaluation seed stream "
+        "(the paper's 100 groups)",
+    )
+    parser.add_argument(
+        "--seed", type=int, default=0, help="evaluation seed (random starts, sensor noise, random planner)"
+    )
+    parser.add_argument(
+        "--metric",
+        default="analysis_rmse",
+        help="tabulated metric: analysis_rmse (K), reduction_percent (%%), background_rmse (K), "
+        "trace_ratio, dfs, episode_return, illegal_moves, ...",
+    )
+    parser.add_argument("--csv", default=None, metavar="FILE", help="also write the tables as one CSV file")
+    parser.add_argument(
+        "--out", default=None, metavar="DIR",
+        help="also write <season>.md and <season>.csv tables and one JSON file per cell into DIR",
+    )
+    parser.add_argument(
+        "--scenario-cache", default=None, metavar="DIR",
+        help="keep generated scenarios in DIR (about 1.1 MB each) for later runs",
+    )
+
+
+def _add_scenario(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", required=True, metavar="FILE", help="netCDF scenario file to write (CF-1.8)")
+    generate = parser.add_argument_group("generate (the embedded nature run and its degraded forecast)")
+    generate.add_argument(
+        "--season", default=None,
+        help="spring, summer, autumn or winter (generate: default winter; convert: default inferred "
+        "from the start month)",
+    )
+    generate.add_argument("--seed", type=int, default=None, help="generator seed (exclusive with --index)")
+    generate.add_argument(
+        "--index", type=int, default=None,
+        help="scenario number in the --split seed stream (default 0 when --seed is not given)",
+    )
+    generate.add_argument(
+        "--split", default=None, choices=["train", "eval"],
+        help="seed stream of --index: train (the env's training pool) or eval (held-out; default)",
+    )
+    convert = parser.add_argument_group(
+        "convert (CF netCDF products: OISST, GHRSST, CMEMS, ROMS, HYCOM, ...)"
+    )
+    convert.add_argument("--truth", default=None, metavar="FILE", help="truth / nature-run netCDF file")
+    convert.add_argument(
+        "--background", default=None, metavar="FILE",
+        help="forecast netCDF file; without it, --truth must be a scenario file or --background-start "
+        "must be given (the truth lagged in time)",
+    )
+    convert.add_argument("--variable", default=None, help="SST variable of --truth (default: searched)")
+    convert.add_argument("--background-variable", default=None, help="SST variable of --background")
+    convert.add_argument(
+        "--box", nargs=4, type=float, default=None, metavar=("LON_MIN", "LON_MAX", "LAT_MIN", "LAT_MAX"),
+        help="target box, cell edges in degrees (default: the source's extent)",
+    )
+    convert.add_argument(
+        "--resolution", type=float, default=None, help="target cell size, degrees (default: the source's)"
+    )
+    parser.add_argument(
+        "--start", default=None,
+        help="window start, ISO time (e.g. 2021-01-05T00:00); convert: where the window is read from "
+        "(default the truth's first time); generate: the time origin written to the file",
+    )
+    convert.add_argument(
+        "--background-start", default=None,
+        help="time of the first background frame, ISO (default --start; earlier: a lagged forecast)",
+    )
+
+
+def _add_demo(parser: argparse.ArgumentParser) -> None:
+    from sb3_ocean.experiments import demo
+
+    parser.add_argument("--out", default="results/demo", metavar="DIR", help="folder for every file written")
+    parser.add_argument(
+        "--env", default="sb3_ocean/USVSampling-v0", choices=list(demo.DEMO_ENVS),
+        help="survey env to train on (its training scenario pool)",
+    )
+    parser.add_argument(
+        "--reward", default=demo.DEFAULT_REWARD, choices=list(demo.DEMO_REWARDS),
+        help="training reward: paper (eq. 10-12, time-gradient eta) or assimilation (drop of the analysis "
+        "error variance, truth-free); docs/demo.md has the measurements behind the default",
+    )
+    parser.add_argument(
+        "--timesteps", type=int, default=demo.DEFAULT_TIMESTEPS,
+        help="training steps (20 per episode); the default takes about 4 CPU minutes",
+    )
+    parser.add_argument(
+        "--n-eval-scenarios", type=int, default=100,
+        help="held-out test scenarios (evaluation seed stream 0..N-1; the paper's 100 groups)",
+    )
+    parser.add_argument(
+        "--n-validation-scenarios", type=int, default=10,
+        help=f"scenarios of the evaluations during training (evaluation stream from index "
+        f"{demo.VALIDATION_START}, disjoint from the test scenarios)",
+    )
+    parser.add_argument("--n-evaluations", type=int, default=5, help="validation evaluations during training")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the model, training env and evaluation")
+    parser.add_argument("--device", default="auto", help="PyTorch device of the training: cpu, cuda, auto")
+    parser.add_argument("--num-threads", type=int, default=1, help="PyTorch CPU threads (1 is fastest here)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar during training")
+    parser.add_argument("--verbose", type=int, default=1, choices=[0, 1, 2],
+                        help="0 quiet, 1 progress lines, 2 also SB3's training log")
+
+
+def _evaluation_rows(settings: Sequence[str]) -> list[tuple[str, str | None]]:
+    """(table row, setting or None) for each --settings entry."""
+    from sb3_ocean.envs.settings import list_settings
+    from sb3_ocean.experiments.tables import PAPER_ROWS
+
+    by_setting = {setting: row for row, setting in PAPER_ROWS.items()}
+    rows: list[tuple[str, str | None]] = []
+    for name in settings:
+        if name in PAPER_ROWS:
+            rows.append((name, None))
+        elif name in by_setting:
+            rows.append((by_setting[name], None))
+        elif Path(name).suffix in (".yml", ".yaml"):
+            if not Path(name).is_file():
+                raise UsageError(f"--settings: file {name} does not exist")
+            rows.append((Path(name).stem, name))
+        else:
+            allowed = [*PAPER_ROWS, *list_settings()]
+            raise UsageError(
+                f"--settings: unknown setting {name!r}; allowed: {', '.join(allowed)} or a YAML path"
+            )
+    if len({row for row, _ in rows}) != len(rows):
+        raise UsageError(f"--settings names one table row twice: {' '.join(settings)}")
+    return rows
+
+
+@subcommand(
+    "evaluate",
+    help="score models and planners by assimilation on held-out scenarios; paper-style tables",
+    arguments=_add_evaluate,
+)
+def evaluate(args: argparse.Namespace) -> int:
+    """Run models and planners on held-out scenarios, assimilate their samples, print the tables.
+
+    Each (setting, season, policy) cell surveys the first --n-scenarios scenarios of the season's
+    evaluation seed stream (never seen in training), assimilates the samples into the background and
+    scores the analysis against the truth. One Markdown table per season goes to stdout (mean ± standard
+    error; the best entry of each row in bold; the background RMSE, RMSE_raw, in the caption):
+
+      sb3-ocean evaluate --planner random lawnmower --n-scenarios 100
+      sb3-ocean evaluate --model d3rqn:results/demo/best_model.zip --planner random --csv table.csv
+      sb3-ocean evaluate --model d3rqn:runs/{setting}_{season}/best_model.zip --settings single dual \\
+          --seasons winter summer --planner random --out results/tables
+    """
+    import time
+
+    from sb3_ocean.experiments.evaluation import METRICS
+    from sb3_ocean.experiments.grid import ALGORITHMS, GridCell, evaluate_cell, grid_tables, write_result
+    from sb3_ocean.ocean.scenario import SEASONS
+    from sb3_ocean.planners import PLANNERS
+
+    if not args.model and not args.planner:
+        raise UsageError("nothing to evaluate: give --model ALGO:PATH and/or --planner NAME")
+    if args.n_scenarios < 1:
+        raise UsageError(f"--n-scenarios must be >= 1, got {args.n_scenarios}")
+    if args.seed < 0:
+        raise UsageError(f"--seed must be >= 0, got {args.seed}")
+    if args.metric not in METRICS:
+        raise UsageError(f"--metric must be one of {', '.join(METRICS)}, got {args.metric!r}")
+    for season in args.seasons:
+        if season not in SEASONS:
+            raise UsageError(f"--seasons: unknown season {season!r}; allowed: {', '.join(SEASONS)}")
+    algos = [algo for algo, _ in args.model]
+    for algo in algos:
+        if algo not in ALGORITHMS:
+            raise UsageError(f"--model: unknown algorithm {algo!r}; allowed: {', '.join(ALGORITHMS)}")
+    if len(set(algos)) != len(algos):
+        raise UsageError("--model: give each algorithm once (it names the table column)")
+    for name in args.planner:
+        if name in ALGORITHMS:
+            raise UsageError(f"--planner {name!r} is an algorithm: give it as --model {name}:PATH")
+        if name not in PLANNERS:
+            close = difflib.get_close_matches(name, PLANNERS, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise UsageError(f"--planner: unknown planner {name!r}{hint}; allowed: {', '.join(PLANNERS)}")
+    if len(set(args.planner)) != len(args.planner):
+        raise UsageError("--planner: give each planner once")
+    rows = _evaluation_rows(args.settings)
+    cells = []
+    for season in args.seasons:
+        for row, setting in rows:
+            fields = {"row": row, "setting": setting if setting is not None else "", "season": season}
+            for algo, template in args.model:
+                path = template.format(**fields) if "{" in template else template
+                if not Path(path).is_file():
+                    raise UsageError(f"--model {algo}: file {path} does not exist")
+                cells.append(GridCell(row, season, algo, model_path=path, n_scenarios=args.n_scenarios,
+                                      seed=args.seed, setting=setting))
+            for name in args.planner:
+                cells.append(GridCell(row, season, name, n_scenarios=args.n_scenarios, seed=args.seed,
+                                      setting=setting))
+    results = []
+    for k, cell in enumerate(cells, 1):
+        start = time.perf_counter()
+        result = evaluate_cell(cell, scenario_cache=args.scenario_cache)
+        s = result.summary["analysis_rmse"]
+        print(f"[{k}/{len(cells)}] {cell.season} {cell.row} {cell.policy}: analysis RMSE {s.mean:.5f} "
+              f"± {s.sem:.5f} K ({time.perf_counter() - start:.1f} s)", file=sys.stderr, flush=True)
+        if args.out is not None:
+            write_result(result, args.out)
+        results.append(result)
+    tables = grid_tables(results, metric=args.metric)
+    for table in tables.values():
+        print(table.to_markdown())
+        if args.out is not None:
+            table.write(args.out)
+    if args.csv is not None:
+        lines: list[str] = []
+        for season, table in tables.items():
+            body = table.to_csv().splitlines()
+            if not lines:
+                lines.append("season," + body[0])
+            lines += [f"{season},{line}" for line in body[1:]]
+        Path(args.csv).write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return 0
+
+
+@subcommand(
+    "scenario",
+    help="generate a scenario or convert netCDF products into one (netCDF out)",
+    arguments=_add_scenario,
+)
+def scenario(args: argparse.Namespace) -> int:
+    """Write a scenario file (truth, background, sea and barrier masks) that surveys and evaluations read.
+
+    Generate one from the embedded generator (a nature run and its degraded forecast, deterministic per
+    season and seed), or convert a truth and a forecast product (any CF netCDF SST; Kelvin, 0-360
+    longitudes and curvilinear grids handled) onto a regular grid:
+
+      sb3-ocean scenario --season summer --index 3 --split eval --out summer_eval_3.nc
+      sb3-ocean scenario --truth oisst.nc --background forecast.nc --box 124 129 16 21 \\
+          --start 2021-01-05 --out january.nc
+    """
+    from sb3_ocean.ocean.generator import generate_scenario, scenario_seed
+    from sb3_ocean.ocean.io import convert, write_scenario
+    from sb3_ocean.ocean.scenario import SEASONS
+
+    out = Path(args.out)
+    if out.suffix != ".nc":
+        raise UsageError(f"--out must be a netCDF file ending in .nc, got {args.out}")
+    if args.season is not None and args.season not in SEASONS:
+        raise UsageError(f"--season must be one of {', '.join(SEASONS)}, got {args.season!r}")
+    if args.truth is not None:
+        given = [flag for flag, value in (("--seed", args.seed), ("--index", args.index),
+                                          ("--split", args.split)) if value is not None]
+        if given:
+            raise UsageError(f"{', '.join(given)} generate a scenario; they do not apply with --truth")
+        inputs = [args.truth] if args.background is None else [args.truth, args.background]
+        for path in inputs:
+            if not Path(path).is_file():
+                raise UsageError(f"input file {path} does not exist")
+        options = {
+            "variable": args.variable,
+            "background_variable": args.background_variable,
+            "box": None if args.box is None else tuple(args.box),
+            "resolution": args.resolution,
+            "start": args.start,
+            "background_start": args.background_start,
+            "season": args.season,
+        }
+        result = convert(inputs, out, **{k: v for k, v in options.items() if v is not None})
+        origin = "converted from " + " and ".join(inputs)
+    else:
+        given = [flag for flag, value in (("--background", args.background), ("--variable", args.variable),
+                                          ("--background-variable", args.background_variable),
+                                          ("--box", args.box), ("--resolution", args.resolution),
+                                          ("--background-start", args.background_start))
+                 if value is not None]
+        if given:
+            raise UsageError(f"{', '.join(given)} convert netCDF products: give --truth FILE too")
+        if args.seed is not None and (args.index is not None or args.split is not None):
+            raise UsageError("give either --seed or --index/--split, not both")
+        season = args.season or "winter"
+        if args.seed is not None:
+            if args.seed < 0:
+                raise UsageError(f"--seed must be >= 0, got {args.seed}")
+            seed = args.seed
+            origin = f"generated, {season} seed {seed}"
+        else:
+            index = 0 if args.index is None else args.index
+            split = args.split or "eval"
+            if index < 0:
+                raise UsageError(f"--index must be >= 0, got {index}")
+            seed = scenario_seed(split, season, index)
+            origin = f"generated, {season} {split} scenario {index} (seed {seed})"
+        result = generate_scenario(season, seed)
+        write_scenario(result, out, start=args.start)
+    ny, nx = result.shape
+    print(f"wrote {out}: {origin}; {result.n_frames} truth frames, {len(result.background)} background "
+          f"frames, {nx} x {ny} cells, {int(result.sea.sum())} sea cells, season {result.season}")
+    return 0
+
+
+@subcommand(
+    "demo",
+    help="train D3RQN briefly and compare its paths with random and lawnmower ones by assimilation",
+    arguments=_add_demo,
+)
+def demo(args: argparse.Namespace) -> int:
+    """Train D3RQN on the default survey, evaluate it against random and lawnmower paths, report.
+
+    D3RQN trains on sb3_ocean/USVSampling-v0's training scenarios (Table 1 hyperparameters) with
+    validation evaluations by analysis RMSE, keeps the best model, and is evaluated beside random and
+    lawnmower paths on held-out scenarios: survey, assimilation, analysis RMSE against the truth. It
+    prints the paper-style table and a verdict line computed from the paired differences, and writes
+    results.json, summary.md, table.md/.csv and the figures training.png, paths.png, survey.png and
+    rmse.png into --out. See docs/demo.md.
+
+      sb3-ocean demo --out results/demo
+      sb3-ocean demo --timesteps 2000 --n-eval-scenarios 10 --out /tmp/demo     # a quick look
+    """
+    from sb3_ocean.experiments.demo import DemoConfig, run_demo
+
+    config = DemoConfig(
+        out_dir=args.out,
+        env_id=args.env,
+        reward=args.reward,
+        timesteps=args.timesteps,
+        n_eval_scenarios=args.n_eval_scenarios,
+        n_validation_scenarios=args.n_validation_scenarios,
+        n_evaluations=args.n_evaluations,
+        seed=args.seed,
+        device=args.device,
+        num_threads=args.num_threads,
+        progress_bar=not args.no_progress,
+        verbose=args.verbose,
+    )
+    result = run_demo(config)
+    print()
+    print(result.table.to_markdown())
+    for comparison in result.comparisons[1:]:
+        print(comparison.line())
+    print(f"VERDICT: {result.verdict.line()}")
+    timing = result.timings["total"]
+    print(f"time: {timing['wall_s']:.0f} s wall, {timing['cpu_s']:.0f} s CPU; files in {config.out_dir}")
+    return 0
+
+
 if __name__ == "__main__":
     sys.exit(main())

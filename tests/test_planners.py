@@ -281,3 +281,22 @@ def test_sb3_evaluate_policy_runs_a_planner() -> None:
         rewards, lengths = evaluate_policy(planner, vec, n_eval_episodes=3, return_episode_rewards=True)
     assert lengths == [20, 20, 20]
     assert all(np.isfinite(rewards))
+
+
+def test_genetic_plan_is_shared_by_scenarios_of_one_geometry() -> None:
+    """tr(Pa) ignores the measured values, so one start on one sea and barrier map needs one GA run."""
+    env = USVFleetEnv(setting="single_barrier_free", scenario_pool_size=3)
+    planner = GeneticPlanner(env, **SMALL_GA)
+    runs = [_run_fleet(env, planner, seed=i, options={"scenario_index": i}) for i in range(3)]
+    assert len(planner._cache) == 1
+    for run in runs[1:]:
+        np.testing.assert_array_equal(run["actions"], runs[0]["actions"])
+    # The cached plan is the one a fresh planner makes on that scenario.
+    fresh = GeneticPlanner(env, **SMALL_GA)
+    np.testing.assert_array_equal(_run_fleet(env, fresh, seed=0, options={"scenario_index": 2})["actions"],
+                                  runs[0]["actions"])
+    other = USVFleetEnv(setting="single_barrier_free", scenario_pool_size=3, start_cells=((20.0, 20.0),))
+    planner_other = GeneticPlanner(other, **SMALL_GA)
+    _run_fleet(other, planner_other, seed=0)
+    _run_fleet(other, planner_other, seed=0, options={"scenario_index": 1})
+    assert len(planner_other._cache) == 1

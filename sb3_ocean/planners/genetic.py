@@ -34,6 +34,9 @@ from sb3_ocean.ocean.scenario import TRUTH_FRAMES
 from sb3_ocean.planners.base import BasePlanner
 from sb3_ocean.planners.moves import FleetState, MoveProbe, advance, current_state, samples_at
 
+#: Plans kept per planner, keyed by geometry (see ``GeneticPlanner._geometry_key``).
+PLAN_CACHE_SIZE = 64
+
 
 def _int_param(name: str, value: Any, low: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
@@ -99,6 +102,7 @@ class GeneticPlanner(BasePlanner):
         self._plan = np.zeros((0, 0), dtype=np.intp)  # (steps, n) repaired actions
         self._plan_start = -1
         self._plan_key: tuple[Any, ...] | None = None
+        self._cache: dict[tuple[Any, ...], tuple[np.ndarray, int, float]] = {}
         #: Fitness of the replayed plan (see the module docstring), set by :meth:`plan`.
         self.best_fitness = float("nan")
 
@@ -187,6 +191,28 @@ class GeneticPlanner(BasePlanner):
 
     # -- planning and replay ---------------------------------------------------------------------
 
+    def _geometry_key(self) -> tuple[Any, ...]:
+        """What a plan depends on: the fleet's state, the samples taken, the blocked cells and the sea.
+
+        tr(Pa) depends on where and when samples are taken, never on the measured values, so two
+        scenarios with the same sea, barriers and start (the paper settings fix the start cells) share
+        one plan: evaluating a setting over many scenarios runs the GA once.
+        """
+        survey = self.survey
+        data = survey.data
+        assert data is not None
+        tracks = survey.tracks
+        return (
+            survey.frame,
+            survey.pos.tobytes(),
+            survey.heading.tobytes(),
+            tracks["x"].tobytes(),
+            tracks["y"].tobytes(),
+            data.blocked.tobytes(),
+            data.scenario.sea.tobytes(),
+            data.scenario.truth_times_h.tobytes(),
+        )
+
     def plan(self) -> np.ndarray:
         """Run the GA from the survey's current state; returns and stores the plan, (steps, n) actions."""
         try:
@@ -238,10 +264,18 @@ class GeneticPlanner(BasePlanner):
         :param deterministic: ignored: the plan is fixed once made (its randomness is ``seed``'s)
         """
         survey = self.survey
-        key = (id(survey.data), survey.pos.tobytes(), survey.heading.tobytes())
-        if (survey.frame == 0 and key != self._plan_key) or self._plan_start < 0 or not (
+        if survey.frame == 0 or self._plan_start < 0 or not (
             0 <= survey.frame - self._plan_start < self._plan.shape[0]
         ):
-            self.plan()
-            self._plan_key = key if survey.frame == 0 else None
+            key = self._geometry_key()
+            if key != self._plan_key:
+                cached = self._cache.get(key)
+                if cached is None:
+                    self.plan()
+                    self._cache[key] = (self._plan, self._plan_start, self.best_fitness)
+                    while len(self._cache) > PLAN_CACHE_SIZE:
+                        self._cache.pop(next(iter(self._cache)))
+                else:
+                    self._plan, self._plan_start, self.best_fitness = cached
+                self._plan_key = key
         return self._plan[survey.frame - self._plan_start]

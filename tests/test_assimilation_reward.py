@@ -89,19 +89,21 @@ def test_episode_rmse_sum_equals_batch_rmse() -> None:
 
 
 def test_scale_is_order_one_and_reference_earns_one() -> None:
-    env = USVSamplingEnv(scenario_pool_size=1, reward="assimilation")
+    env = USVSamplingEnv(scenario_pool_size=1, reward="assimilation", start_cells=((3.0, 3.0),))
     env.reset(seed=0)
     reward = env._runtime.reward
     fresh = ar.AssimilationReward(env.config)
     fresh.reset(env.survey)
     ref = ar.reference_sample(env.survey)
-    # With only the frame-0 sample taken far away, the reference sample earns close to 1.
-    far = np.hypot(env.tracks["x"][0] - ref["x"][0], env.tracks["y"][0] - ref["y"][0]) > 15
+    assert (ref["x"][0], ref["y"][0], ref["frame"][0]) == (24.0, 24.0, 10)
+    # With only the frame-0 sample taken, 30 cells and 60 h away, the reference sample earns nearly 1.
     gain = fresh(env.survey, _outcome(ref))[0]
-    assert 0 < gain <= 1.0 + 1e-12
-    if far:
-        assert gain > 0.95
+    assert 0.95 < gain <= 1.0 + 1e-12
     assert reward.norm == pytest.approx(fresh.norm)
+    # The same sample at the box corner removes less (half its neighbourhood is outside the box).
+    corner = ar.AssimilationReward(env.config)
+    corner.reset(env.survey)
+    assert corner(env.survey, _outcome(samples_at(env.survey, np.array([[49.0, 49.0]]), 10)))[0] < 0.5
 
 
 def test_repeated_sample_earns_less_than_a_fresh_one() -> None:

@@ -157,7 +157,7 @@ def test_viable_moves_never_trap() -> None:
     probe = MoveProbe(env.survey)
     rng = np.random.default_rng(1)
     while env.agents:
-        _, (viable, _, legal) = ranked_moves(probe, 2)
+        _, (viable, _, legal, _) = ranked_moves(probe, 2)
         assert np.all(viable <= legal)
         assert viable.any()
         _, _, _, _, infos = env.step({"usv_0": int(rng.choice(np.flatnonzero(viable[0])))})
@@ -300,3 +300,14 @@ def test_genetic_plan_is_shared_by_scenarios_of_one_geometry() -> None:
     _run_fleet(other, planner_other, seed=0)
     _run_fleet(other, planner_other, seed=0, options={"scenario_index": 1})
     assert len(planner_other._cache) == 1
+
+
+@pytest.mark.parametrize("name", ["lawnmower", "greedy_eta", "greedy_variance"])
+def test_a_vessel_facing_the_edge_turns_in_place_and_escapes(name: str) -> None:
+    """No legal move at the start (facing south at the south edge): refused turns head for open water."""
+    env = USVFleetEnv(n_vessels=1, scenario_pool_size=1, start_cells=((39.0, 1.0),),
+                      start_headings_deg=(270.0,))
+    env.reset(seed=0)
+    assert not current_moves(env.survey).legal.any()
+    result = _run_fleet(env, make_planner(name, env), seed=0)
+    assert 1 <= result["refused"] <= 2

@@ -207,9 +207,22 @@ class MoveProbe:
         :param depth: further steps that must stay possible, >= 0
         :return: (b, 7) bool
         """
+        return moves.legal & self.onward(state, moves, depth)
+
+    def onward(self, state: FleetState, moves: Moves, depth: int) -> np.ndarray:
+        """Moves, taken or refused, after which a legal move remains for ``depth`` steps.
+
+        A refused move still turns the vessel, so a vessel facing the edge with no legal move can turn
+        in place towards open water: these are the moves that do so.
+
+        :param state: b vessel states
+        :param moves: their moves
+        :param depth: further steps that must stay possible, >= 0
+        :return: (b, 7) bool
+        """
         depth = min(depth, TRUTH_FRAMES - 2 - state.frame)
         if depth <= 0:
-            return moves.legal.copy()
+            return np.ones_like(moves.legal)
         b = state.heading.size
         rows = np.repeat(np.arange(b), N_ACTIONS)
         actions = np.tile(np.arange(N_ACTIONS), b)
@@ -218,8 +231,7 @@ class MoveProbe:
                             state.frame)
         child, _ = advance(parent, expanded, actions)
         child_moves = self.moves(child)
-        onward = self.safe(child, child_moves, depth - 1).any(axis=1).reshape(b, N_ACTIONS)
-        return moves.legal & onward
+        return self.safe(child, child_moves, depth - 1).any(axis=1).reshape(b, N_ACTIONS)
 
 
 def samples_at(
@@ -297,12 +309,14 @@ def pick_moves(
 def ranked_moves(probe: MoveProbe, lookahead: int) -> tuple[Moves, list[np.ndarray]]:
     """The fleet's current moves and the masks :func:`pick_moves` prefers, most demanding first.
 
-    ``[viable, safe, legal]``: moves that leave a full circle open (never trapped), moves that keep a
-    legal move for ``lookahead`` steps, legal moves.
+    ``[viable, safe, legal, escape]``: moves that leave a full circle open (never trapped), moves that
+    keep a legal move for ``lookahead`` steps, legal moves, and, for a vessel with no legal move (a
+    random start facing the edge), the refused turns after which one exists.
 
     :param probe: the probe of the bound survey
     :param lookahead: steps of the fallback look-ahead, >= 0
     """
     survey = probe.survey
     state, moves = current_state(survey), current_moves(survey)
-    return moves, [probe.viable(state, moves), probe.safe(state, moves, lookahead), moves.legal]
+    escape = probe.onward(state, moves, 1) & ~moves.legal.any(axis=1, keepdims=True)
+    return moves, [probe.viable(state, moves), probe.safe(state, moves, lookahead), moves.legal, escape]

@@ -28,7 +28,7 @@ import torch
 import sb3_ocean  # noqa: F401  (registers the env ids)
 from sb3_ocean import DRQN
 from sb3_ocean.assimilation import assimilate
-from sb3_ocean.envs import HEADING_CHANGES_DEG
+from sb3_ocean.envs import HEADING_CHANGES_DEG, USVSamplingEnv
 
 ENV_ID = "sb3_ocean/USVSampling-v0"
 
@@ -93,7 +93,8 @@ def main() -> None:
             + (" (move refused: the vessel stays)" if info["refused"] else "")
         )
 
-    survey = env.unwrapped
+    survey = env.unwrapped  # the USVSamplingEnv under gymnasium's wrappers: scenario and tracks
+    assert isinstance(survey, USVSamplingEnv)
     result = assimilate(survey.scenario, survey.tracks)
     print(f"episode return {episode_return:.1f}, {survey.tracks.size} samples")
     print(

@@ -35,7 +35,7 @@ RUN_TIMEOUT_S = 120
 NUMBER = r"(-?\d+(?:\.\d+)?)"
 
 
-def run_example(name: str, *args: str | Path, cwd: Path) -> str:
+def run_example(name: str, *args: object, cwd: Path) -> str:
     """Run ``examples/<name>`` in a fresh interpreter; return its stdout (and fail with its output).
 
     :param name: file name in examples/
@@ -252,14 +252,26 @@ def test_optuna_workers_share_the_study(tmp_path: Path) -> None:
     assert (tmp_path / "study" / "d3qn_study.log").is_file()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="rl_zoo3's ExperimentManager.read_hyperparameters tests `self.trial_id` for truth "
-    "(rl_zoo3/exp_manager.py: `if self.storage and self.study_name and self.trial_id`), so "
-    "`sb3-ocean train --trial-id 0` silently trains with the config's values; the example detects it",
-)
+#: What the example prints when the trained model did not get the trial's hyperparameters.
+NOT_APPLIED = "its hyperparameters were not applied"
+
+
 def test_optuna_trains_the_best_trial(tmp_path: Path) -> None:
     # One trial: the best is trial 0.
-    out = run_example("optuna_d3qn.py", *optuna_args(tmp_path, 0), cwd=tmp_path)
-    assert "trained with trial 0's hyperparameters" in out
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    proc = subprocess.run(
+        [sys.executable, str(EXAMPLES / "optuna_d3qn.py"), *map(str, optuna_args(tmp_path, 0))],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=RUN_TIMEOUT_S,
+    )
+    if proc.returncode != 0 and NOT_APPLIED in proc.stderr:
+        # rl_zoo3's ExperimentManager.read_hyperparameters tests the trial id for truth
+        # (`if self.storage and self.study_name and self.trial_id`), so `--trial-id 0` trains with the
+        # config's values. Any other failure fails the test; once fixed, the checks below run.
+        pytest.xfail("sb3-ocean train --trial-id 0 ignores the trial (rl_zoo3 tests the id for truth)")
+    assert proc.returncode == 0, f"{proc.stdout}\n{proc.stderr}"
+    assert "trained with trial 0's hyperparameters" in proc.stdout
     assert list((tmp_path / "study" / "logs" / "d3qn").glob("*/*.zip"))

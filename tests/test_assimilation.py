@@ -389,7 +389,7 @@ def test_sequential_without_truth_gives_the_same_mean_and_no_rmse():
     grid, times, xb, sea, s = small_problem(m=6)
     seq = SequentialAnalysis(grid, times, xb, sea=sea)
     for i in range(6):
-        assert set(seq.add(s[i : i + 1])) == {"variance_drop"}
+        assert set(seq.add(s[i : i + 1])) == {"variance_drop", "variance_drops"}
     np.testing.assert_allclose(seq.mean, analysis(xb, grid, times, s, sea=sea).mean, atol=1e-10)
     with pytest.raises(ValueError, match="truth"):
         _ = seq.analysis_rmse
@@ -442,3 +442,38 @@ def test_candidate_drops_equal_adding_each_candidate_alone(localization_km):
         trial = copy.deepcopy(seq)
         assert drops[j] == pytest.approx(trial.add(candidates[j : j + 1])["variance_drop"], rel=1e-10)
     assert drops[-1] < 0.5 * first  # a repeat is worth less than half of what it was worth first
+
+
+def test_per_sample_variance_drops_equal_adding_one_at_a_time():
+    import copy
+
+    grid, times, xb, sea, s = small_problem(m=9)
+    joint = SequentialAnalysis(grid, times, xb, AssimilationConfig(), sea=sea)
+    joint.add(s[:2])
+    one_by_one = copy.deepcopy(joint)
+    out = joint.add(s[2:6])
+    assert out["variance_drops"].shape == (4,)
+    assert out["variance_drops"].sum() == pytest.approx(out["variance_drop"], rel=1e-12)
+    for j in range(2, 6):
+        alone = one_by_one.add(s[j : j + 1])["variance_drop"]
+        assert out["variance_drops"][j - 2] == pytest.approx(alone, rel=1e-9)
+
+
+def test_numerics_run_with_one_blas_thread_and_restore_the_callers_setting():
+    from threadpoolctl import ThreadpoolController, threadpool_limits
+
+    from sb3_ocean.assimilation.threads import single_blas_thread
+
+    controller = ThreadpoolController()
+    seen: list[int] = []
+
+    @single_blas_thread
+    def inside() -> None:
+        seen.extend(info["num_threads"] for info in controller.select(user_api="blas").info())
+
+    with threadpool_limits(2, user_api="blas"):
+        before = [info["num_threads"] for info in controller.select(user_api="blas").info()]
+        inside()
+        after = [info["num_threads"] for info in controller.select(user_api="blas").info()]
+    assert seen and set(seen) == {1}
+    assert after == before

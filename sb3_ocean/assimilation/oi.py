@@ -21,6 +21,7 @@ import scipy.sparse as sp
 from sb3_ocean.assimilation import diagnostics
 from sb3_ocean.assimilation.config import AssimilationConfig
 from sb3_ocean.assimilation.covariance import StateSpace, covariance_columns, time_correlation
+from sb3_ocean.assimilation.threads import single_blas_thread
 from sb3_ocean.ocean.grid import Grid, bilinear_weights
 from sb3_ocean.ocean.samples import check_samples
 
@@ -205,6 +206,7 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
+@single_blas_thread
 def analysis(
     xb: np.ndarray,
     grid: Grid,

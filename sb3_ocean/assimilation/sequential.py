@@ -17,6 +17,8 @@ so it earns little by construction.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
@@ -26,6 +28,7 @@ from sb3_ocean.assimilation.config import AssimilationConfig
 from sb3_ocean.assimilation.covariance import StateSpace, covariance_columns, time_correlation
 from sb3_ocean.assimilation.metrics import rmse
 from sb3_ocean.assimilation.oi import Analysis, Observations, check_background, prepare_observations
+from sb3_ocean.assimilation.threads import single_blas_thread
 from sb3_ocean.ocean.grid import Grid
 from sb3_ocean.ocean.scenario import Scenario
 
@@ -110,13 +113,16 @@ class SequentialAnalysis:
 
     # -- the step ------------------------------------------------------------------------------------
 
-    def add(self, samples: np.ndarray) -> dict[str, float]:
+    @single_blas_thread
+    def add(self, samples: np.ndarray) -> dict[str, Any]:
         """Assimilate one or more new samples (e.g. the whole fleet's samples of one step).
 
         :param samples: structured array of :data:`sb3_ocean.ocean.samples.SAMPLE_DTYPE`, shape (k,), k >= 1
         :return: ``variance_drop``: tr(Pa) before minus after, K**2 summed over sea cells x frames (>= 0,
-            truth-free); with a truth also ``rmse_drop``: analysis RMSE before minus after, K (negative
-            when the samples' noise pulls the analysis away from the truth)
+            truth-free); ``variance_drops``: shape (k,), each sample's share, its drop given the samples
+            before it in the order passed (they add up to ``variance_drop``); with a truth also
+            ``rmse_drop``: analysis RMSE before minus after, K (negative when the samples' noise pulls the
+            analysis away from the truth)
         """
         obs = prepare_observations(samples, self.grid, self.times_h, self._space)
         f1, f2, m1, k = self._frame, obs.frame, self._frame.size, obs.n_obs
@@ -133,7 +139,10 @@ class SequentialAnalysis:
         # New rows of L^-1: N = L22^-1 [-X^T, I] with X = L11^-T L21^T.
         X = _solve_lower(L11, L21.T, trans=True)  # (m1, k)
         E = Q22 - X.T @ Q12 - Q12.T @ X + X.T @ (self._Q @ X)  # [-X^T, I] Q [-X^T, I]^T
-        variance_drop = float(np.trace(_solve_lower(L22, _solve_lower(L22, E).T)))
+        # M = L22^-1 E L22^-T. Its diagonal is each new sample's drop given the earlier ones *in the order
+        # passed* (the rows of L^-1 whiten the innovations sequentially), so the entries add up to the trace.
+        drops = np.diag(_solve_lower(L22, _solve_lower(L22, E).T)).copy()
+        variance_drop = float(drops.sum())
         a = _solve_lower(L22, e2, trans=True)
         dz_old, dz_new = -X @ a, a  # N^T e2, split at the old/new boundary
 
@@ -146,7 +155,7 @@ class SequentialAnalysis:
         self._d = np.concatenate([self._d, d2])
         self._z = np.concatenate([self._z + dz_old, dz_new])
         self._reduced += variance_drop
-        out = {"variance_drop": variance_drop}
+        out: dict[str, Any] = {"variance_drop": variance_drop, "variance_drops": drops}
         if self._mean is not None:
             self._mean += diagnostics.increment(G1, ct1, dz_old) + diagnostics.increment(G2, ct2, dz_new)
             new_rmse = self._state_rmse(self._mean)
@@ -154,6 +163,7 @@ class SequentialAnalysis:
             self._rmse = new_rmse
         return out
 
+    @single_blas_thread
     def candidate_variance_drops(self, samples: np.ndarray) -> np.ndarray:
         """The variance drop each candidate sample would bring on its own if it were added next.
 
@@ -210,6 +220,7 @@ class SequentialAnalysis:
             raise ValueError("truth was not given: SequentialAnalysis(..., truth=...) is needed for RMSE")
         return float(self._rmse)
 
+    @single_blas_thread
     def analysis(self, compute_variance: bool = True) -> Analysis:
         """A snapshot equal to the batch :func:`~sb3_ocean.assimilation.oi.analysis` of all samples added.
 

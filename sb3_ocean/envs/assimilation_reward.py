@@ -169,11 +169,15 @@ class AssimilationReward:
         """
         analysis = self.analysis
         n = outcome.samples.size
-        key = "variance_drop" if self.metric == "variance" else "rmse_drop"
         drop = np.zeros(n)
         # Marginal contributions in a rotating order: they telescope to the joint drop of the step.
-        for v in np.roll(np.arange(n), -(outcome.frame % n)):
-            drop[v] = analysis.add(outcome.samples[v : v + 1])[key]
+        order = np.roll(np.arange(n), -(outcome.frame % n))
+        if self.metric == "variance":
+            # One joint update; its per-sample shares are the marginal drops in the order passed.
+            drop[order] = analysis.add(outcome.samples[order])["variance_drops"]
+        else:
+            for v in order:  # the RMSE drop of each sample needs the mean after the ones before it
+                drop[v] = analysis.add(outcome.samples[v : v + 1])["rmse_drop"]
         gain = drop / self.norm
         self._penalties(survey, outcome)
         paper = self._penalties.terms

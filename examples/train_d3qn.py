@@ -26,6 +26,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.sb2_compat.rmsprop_tf_like import RMSpropTFLike
 
 import sb3_ocean  # noqa: F401  (registers the env ids)
 from sb3_ocean import D3QN
@@ -33,6 +34,10 @@ from sb3_ocean.common.callbacks import AssimilationEvalCallback
 from sb3_ocean.experiments import evaluate_assimilation
 
 ENV_ID = "sb3_ocean/USVSamplingBarrier-v0"
+
+#: Table 1's "min squared gradient" 0.01: RMSProp with the floor inside the square root, as DeepMind's
+#: DQN (SB3's RMSpropTFLike; torch's RMSprop adds eps outside). zoo_configs/*.yml use the same.
+TABLE1_OPTIMIZER = dict(optimizer_class=RMSpropTFLike, optimizer_kwargs=dict(alpha=0.95, eps=0.01))
 
 
 def parse_args() -> argparse.Namespace:
@@ -63,11 +68,14 @@ def main() -> None:
         gamma=0.99,
         learning_rate=5e-4,
         exploration_final_eps=0.1,
+        # Table 1: epsilon reaches 0.1 after 180 episodes (3,600 steps); a short run decays over at
+        # most half its budget, so that it ends mostly greedy.
         exploration_fraction=min(0.5, 3600 / max(args.timesteps, 1)),
         tau=0.003,
         target_update_interval=1,
         double_q=True,  # eq. (7); the default, written out to show the flag
-        policy_kwargs=dict(dueling=True),  # eq. (8); dueling=False with double_q=False is SB3's DQN
+        # eq. (8); dueling=False with double_q=False is SB3's DQN, bit for bit
+        policy_kwargs=dict(dueling=True, **TABLE1_OPTIMIZER),
         tensorboard_log=str(args.out / "tb") if args.tensorboard else None,
         seed=args.seed,
         verbose=0,

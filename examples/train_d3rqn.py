@@ -27,12 +27,17 @@ import numpy as np
 import torch
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.sb2_compat.rmsprop_tf_like import RMSpropTFLike
 
 import sb3_ocean  # noqa: F401  (registers the env ids)
 from sb3_ocean import D3RQN
 from sb3_ocean.experiments import evaluate_assimilation
 
 ENV_ID = "sb3_ocean/USVSampling-v0"
+
+#: Table 1's "min squared gradient" 0.01: RMSProp with the floor inside the square root, as DeepMind's
+#: DQN (SB3's RMSpropTFLike; torch's RMSprop adds eps outside). zoo_configs/*.yml use the same.
+TABLE1_OPTIMIZER = dict(optimizer_class=RMSpropTFLike, optimizer_kwargs=dict(alpha=0.95, eps=0.01))
 
 
 def parse_args() -> argparse.Namespace:
@@ -65,12 +70,13 @@ def main() -> None:
         learning_rate=5e-4,
         exploration_initial_eps=1.0,
         exploration_final_eps=0.1,
-        # Epsilon falls to 0.1 within 180 episodes in the paper; a short run keeps the same 3,600
-        # steps but never less than half of its budget, so it still ends mostly greedy.
+        # Table 1: epsilon reaches 0.1 after 180 episodes (3,600 steps); a short run decays over at
+        # most half its budget, so that it ends mostly greedy.
         exploration_fraction=min(0.5, 3600 / max(args.timesteps, 1)),
         tau=0.003,
         target_update_interval=1,
         window_length=21,  # the whole 21-sample survey: Q_t reads o_0..o_t
+        policy_kwargs=TABLE1_OPTIMIZER,
         seed=args.seed,
         verbose=0,
     )

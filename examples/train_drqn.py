@@ -24,6 +24,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import torch
+from stable_baselines3.common.sb2_compat.rmsprop_tf_like import RMSpropTFLike
 
 import sb3_ocean  # noqa: F401  (registers the env ids)
 from sb3_ocean import DRQN
@@ -31,6 +32,10 @@ from sb3_ocean.assimilation import assimilate
 from sb3_ocean.envs import HEADING_CHANGES_DEG, USVSamplingEnv
 
 ENV_ID = "sb3_ocean/USVSampling-v0"
+
+#: Table 1's "min squared gradient" 0.01: RMSProp with the floor inside the square root, as DeepMind's
+#: DQN (SB3's RMSpropTFLike; torch's RMSprop adds eps outside). zoo_configs/*.yml use the same.
+TABLE1_OPTIMIZER = dict(optimizer_class=RMSpropTFLike, optimizer_kwargs=dict(alpha=0.95, eps=0.01))
 
 
 def parse_args() -> argparse.Namespace:
@@ -60,10 +65,12 @@ def main() -> None:
         gamma=0.99,
         learning_rate=5e-4,
         exploration_final_eps=0.1,
+        # Table 1: epsilon reaches 0.1 after 180 episodes (3,600 steps); a short run decays over at
+        # most half its budget, so that it ends mostly greedy.
         exploration_fraction=min(0.5, 3600 / max(args.timesteps, 1)),
         tau=0.003,
         target_update_interval=1,
-        policy_kwargs=dict(lstm_hidden_size=64),
+        policy_kwargs=dict(lstm_hidden_size=64, **TABLE1_OPTIMIZER),
         seed=args.seed,
         verbose=0,
     )

@@ -28,12 +28,17 @@ matplotlib.use("Agg")  # draw to a file; no display needed
 
 import matplotlib.pyplot as plt
 import torch
+from stable_baselines3.common.sb2_compat.rmsprop_tf_like import RMSpropTFLike
 from stable_baselines3.common.vec_env import VecMonitor
 
 from sb3_ocean import D3QN
 from sb3_ocean.common.vec_env import make_fleet_vec_env
 from sb3_ocean.envs import load_barrier_map, load_setting, plot_survey
 from sb3_ocean.experiments import AssimilationEvaluator
+
+#: Table 1's "min squared gradient" 0.01: RMSProp with the floor inside the square root, as DeepMind's
+#: DQN (SB3's RMSpropTFLike; torch's RMSprop adds eps outside). zoo_configs/*.yml use the same.
+TABLE1_OPTIMIZER = dict(optimizer_class=RMSpropTFLike, optimizer_kwargs=dict(alpha=0.95, eps=0.01))
 
 
 def parse_args() -> argparse.Namespace:
@@ -81,6 +86,8 @@ def main() -> None:
         gamma=0.99,
         learning_rate=5e-4,
         exploration_final_eps=0.1,
+        # Table 1: epsilon reaches 0.1 after 180 episodes (3,600 steps); a short run decays over at
+        # most half its budget, so that it ends mostly greedy.
         exploration_fraction=min(0.5, 3600 * n_vessels / max(args.timesteps, 1)),
         tau=0.003,
         # SB3 divides target_update_interval by the number of slots: this is one soft update per
@@ -88,6 +95,7 @@ def main() -> None:
         target_update_interval=vec_env.num_envs,
         # SB3 trains every train_freq calls of env.step, each adding num_envs transitions.
         train_freq=max(4 // vec_env.num_envs, 1),
+        policy_kwargs=TABLE1_OPTIMIZER,
         seed=args.seed,
         verbose=0,
     )

@@ -33,7 +33,8 @@ from stable_baselines3.common.vec_env import VecMonitor
 
 from sb3_ocean import D3QN
 from sb3_ocean.common.vec_env import make_fleet_vec_env
-from sb3_ocean.envs import load_barrier_map, load_setting, plot_survey
+from sb3_ocean.envs import load_setting, plot_survey
+from sb3_ocean.envs.settings import barrier_mask
 from sb3_ocean.experiments import AssimilationEvaluator
 
 #: Table 1's "min squared gradient" 0.01: RMSProp with the floor inside the square root, as DeepMind's
@@ -121,9 +122,7 @@ def main() -> None:
 
     scenario = evaluator.scenarios[0]
     # The setting's barrier map is not part of the generated scenario: rasterise it onto its grid.
-    blocked = scenario.barrier.copy()
-    if setting.barrier_map is not None:
-        blocked |= load_barrier_map(setting.barrier_map).mask(scenario.grid)
+    blocked = scenario.barrier | barrier_mask(setting, scenario.grid)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.5), constrained_layout=True)
     for ax, (name, result) in zip(axes, results.items(), strict=True):
         assert result.tracks is not None  # keep_tracks=True

@@ -141,6 +141,6 @@ def test_sequential_from_scenario_ends_at_the_assimilate_scores():
     assert seq.analysis_rmse == pytest.approx(res.analysis_rmse, abs=1e-10)
     np.testing.assert_allclose(seq.mean, res.analysis.mean, atol=1e-8)
     free = SequentialAnalysis.from_scenario(scenario, with_truth=False)
-    assert set(free.add(samples[:3])) == {"variance_drop"}
+    assert set(free.add(samples[:3])) == {"variance_drop", "variance_drops"}
     with pytest.raises(ValueError, match="scenario must be a Scenario"):
         SequentialAnalysis.from_scenario(scenario.truth)  # type: ignore[arg-type]

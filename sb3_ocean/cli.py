@@ -999,7 +999,7 @@ def demo(args: argparse.Namespace) -> int:
       sb3-ocean demo --out results/demo
       sb3-ocean demo --timesteps 2000 --n-eval-scenarios 10 --out /tmp/demo     # a quick look
     """
-    from sb3_ocean.experiments.demo import DemoConfig, run_demo
+    from sb3_ocean.experiments.demo import DemoConfig, metrics_markdown, run_demo
 
     config = DemoConfig(
         out_dir=args.out,
@@ -1018,6 +1018,7 @@ def demo(args: argparse.Namespace) -> int:
     result = run_demo(config)
     print()
     print(result.table.to_markdown())
+    print(metrics_markdown(result.evaluations))
     for comparison in result.comparisons[1:]:
         print(comparison.line())
     print(f"VERDICT: {result.verdict.line()}")

@@ -98,6 +98,12 @@ def test_demo_scores_every_policy_on_the_same_held_out_scenarios(demo_run: dict[
     for phase in ("training", "evaluation", "figures", "total"):
         assert results["timings"][phase]["wall_s"] > 0
         assert results["timings"][phase]["cpu_s"] >= 0
+    summary = (demo_run["out"] / "summary.md").read_text(encoding="utf-8")
+    for label, name in (("D3RQN", "d3rqn"), ("Random", "random"), ("Lawnmower", "lawnmower")):
+        s = results["test"]["policies"][name]["summary"]
+        refused = f"{s['illegal_moves']['mean']:.2f} ± {s['illegal_moves']['sem']:.2f}"
+        assert f"| {label} | {s['analysis_rmse']['mean']:.5f} ± {s['analysis_rmse']['sem']:.5f} |" in summary
+        assert refused in summary
     table = (demo_run["out"] / "table.md").read_text(encoding="utf-8")
     assert "| single |" in table and "D3RQN" in table and "Random" in table
 

@@ -710,6 +710,30 @@ def _write_json(
     return path
 
 
+#: Columns of :func:`metrics_markdown`: metric, heading, decimals.
+METRIC_COLUMNS: tuple[tuple[str, str, int], ...] = (
+    ("analysis_rmse", "analysis RMSE (K)", 5),
+    ("reduction_percent", "reduction (%)", 2),
+    ("analysis_rmse_last", "last-frame RMSE (K)", 5),
+    ("dfs", "DFS", 2),
+    ("illegal_moves", "refused moves", 2),
+    ("episode_return", "return", 1),
+)
+
+
+def metrics_markdown(evaluations: Mapping[str, AssimilationEvaluation]) -> str:
+    """Per policy, the means (± standard error) of the main metrics, as a Markdown table.
+
+    :param evaluations: policy name -> its test evaluation
+    """
+    head = "| policy | " + " | ".join(h for _, h, _ in METRIC_COLUMNS) + " |"
+    lines = [head, "|---|" + "---:|" * len(METRIC_COLUMNS)]
+    for name, e in evaluations.items():
+        cells = [f"{e.summary[m].mean:.{d}f} ± {e.summary[m].sem:.{d}f}" for m, _, d in METRIC_COLUMNS]
+        lines.append(f"| {COLUMN_LABELS.get(name, name)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def summary_markdown(result: DemoResult) -> str:
     """The run as Markdown: setup, the paper-style table, the paired comparisons, the verdict, timings.
 
@@ -725,6 +749,7 @@ def summary_markdown(result: DemoResult) -> str:
         "stream.",
         "",
         result.table.to_markdown(),
+        metrics_markdown(result.evaluations),
         "Paired differences (D3RQN minus baseline, same scenarios and sensor noise):",
         "",
         *[f"- {cmp.line()}" for cmp in result.comparisons],

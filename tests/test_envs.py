@@ -689,3 +689,14 @@ def test_assimilation_reward_is_found_without_importing_its_module():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "True"
+
+
+def test_the_episode_scenario_carries_the_barrier_map():
+    from sb3_ocean.envs.settings import barrier_mask
+
+    env = gym.make("sb3_ocean/USVSamplingBarrier-v0")
+    env.reset(seed=0)
+    scenario = env.unwrapped.scenario
+    blocked = barrier_mask(env.unwrapped.config, scenario.grid)
+    assert blocked.any() and np.all(scenario.barrier[blocked])
+    env.close()

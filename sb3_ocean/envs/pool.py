@@ -8,6 +8,7 @@ share a scenario. Generated entries are also cached per process, so the envs of 
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from functools import lru_cache
 from typing import Any
@@ -86,6 +87,10 @@ class ScenarioPool:
                 cfg = self.config
                 scenario, pre = _generated(cfg.season, cfg.split, index, cfg.generator)
             check_starts(self.config, self.grid, scenario.barrier | self._map)
+            if (self._map & ~scenario.barrier).any():
+                # The episode's scenario carries the setting's barrier map, so everything downstream
+                # (env.unwrapped.scenario, plot_survey's default, evaluations) sees the cells blocked.
+                scenario = dataclasses.replace(scenario, barrier=scenario.barrier | self._map)
             entry = SurveyData.build(scenario, pre, self._map, self._pad)
             if self.config.start_cells is not None:
                 x, y = np.asarray(self.config.start_cells).T

@@ -30,6 +30,7 @@ import os
 import sys
 import time
 import warnings
+from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -468,6 +469,13 @@ class OceanExperimentManager(ExperimentManager):
         :return: the hyperparameters and the copy rl_zoo3 saves in ``config.yml``
         """
         hyperparams, saved_hyperparams = super().read_hyperparameters()
+        if self.storage and self.study_name and self.trial_id == 0:
+            # rl_zoo3 tests `self.trial_id` for truth, so `--trial-id 0` silently trained the config's
+            # values; apply trial 0 the way it applies any other trial (study first, then -params).
+            hyperparams.update(self.load_trial(self.storage, self.study_name, 0))
+            if self.custom_hyperparams is not None:
+                hyperparams.update(self.custom_hyperparams)
+            saved_hyperparams = OrderedDict((key, hyperparams[key]) for key in sorted(hyperparams))
         check_hyperparameter_names(self.algo, hyperparams, f"{self.config} [{self.env_name.gym_id}]")
         return hyperparams, saved_hyperparams
 

@@ -267,11 +267,8 @@ def test_optuna_trains_the_best_trial(tmp_path: Path) -> None:
         text=True,
         timeout=RUN_TIMEOUT_S,
     )
-    if proc.returncode != 0 and NOT_APPLIED in proc.stderr:
-        # rl_zoo3's ExperimentManager.read_hyperparameters tests the trial id for truth
-        # (`if self.storage and self.study_name and self.trial_id`), so `--trial-id 0` trains with the
-        # config's values. Any other failure fails the test; once fixed, the checks below run.
-        pytest.xfail("sb3-ocean train --trial-id 0 ignores the trial (rl_zoo3 tests the id for truth)")
+    # Trial 0 is the case rl_zoo3 itself skips (it tests the id for truth); sb3_ocean.zoo applies it.
+    assert NOT_APPLIED not in proc.stderr
     assert proc.returncode == 0, f"{proc.stdout}\n{proc.stderr}"
     assert "trained with trial 0's hyperparameters" in proc.stdout
     assert list((tmp_path / "study" / "logs" / "d3qn").glob("*/*.zip"))

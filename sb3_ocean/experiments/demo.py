@@ -54,7 +54,7 @@ DEMO_ENVS: dict[str, str] = {
 #: Rewards the demo can train with: the paper's eq. (10)-(12) and the truth-free variance drop.
 DEMO_REWARDS: tuple[str, ...] = ("paper", "assimilation")
 #: The demo's reward: see docs/demo.md for the measurements behind the choice.
-DEFAULT_REWARD = "assimilation"
+DEFAULT_REWARD = "paper"
 #: Training steps of the default demo (episodes of 20 steps): sized to finish, with evaluation and
 #: figures, well inside 10 minutes on one CPU core (docs/demo.md has the timings).
 DEFAULT_TIMESTEPS = 30_000
@@ -543,7 +543,7 @@ def plot_rmse(
     ax2.set_yticks(range(len(diffs)), [f"D3RQN - {COLUMN_LABELS.get(c.baseline, c.baseline)}"
                                         for c in comparisons])
     ax2.set_ylim(-0.7, len(diffs) - 0.3)
-    ax2.set_xlabel(f"D3RQN minus baseline, analysis RMSE (K), {100 * (1 - SIGNIFICANCE_LEVEL):g} % interval")
+    ax2.set_xlabel(f"analysis RMSE difference (K), {100 * (1 - SIGNIFICANCE_LEVEL):g} % interval")
     ax2.set_title("paired differences (< 0: D3RQN better)")
     fig.tight_layout()
     fig.savefig(path)

@@ -754,21 +754,22 @@ def _add_scenario(parser: argparse.ArgumentParser) -> None:
 
 
 def _add_demo(parser: argparse.ArgumentParser) -> None:
-    from sb3_ocean.experiments import demo
+    from sb3_ocean.experiments import demo as demo_module
 
     parser.add_argument("--out", default="results/demo", metavar="DIR", help="folder for every file written")
     parser.add_argument(
-        "--env", default="sb3_ocean/USVSampling-v0", choices=list(demo.DEMO_ENVS),
+        "--env", default="sb3_ocean/USVSampling-v0", choices=list(demo_module.DEMO_ENVS),
         help="survey env to train on (its training scenario pool)",
     )
     parser.add_argument(
-        "--reward", default=demo.DEFAULT_REWARD, choices=list(demo.DEMO_REWARDS),
+        "--reward", default=demo_module.DEFAULT_REWARD, choices=list(demo_module.DEMO_REWARDS),
         help="training reward: paper (eq. 10-12, time-gradient eta) or assimilation (drop of the analysis "
         "error variance, truth-free); docs/demo.md has the measurements behind the default",
     )
     parser.add_argument(
-        "--timesteps", type=int, default=demo.DEFAULT_TIMESTEPS,
-        help="training steps (20 per episode); the default takes about 4 CPU minutes",
+        "--timesteps", type=int, default=demo_module.DEFAULT_TIMESTEPS,
+        help="training steps (20 per episode); the default takes about 3 CPU minutes with evaluation "
+        "and figures",
     )
     parser.add_argument(
         "--n-eval-scenarios", type=int, default=100,
@@ -777,7 +778,7 @@ def _add_demo(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--n-validation-scenarios", type=int, default=10,
         help=f"scenarios of the evaluations during training (evaluation stream from index "
-        f"{demo.VALIDATION_START}, disjoint from the test scenarios)",
+        f"{demo_module.VALIDATION_START}, disjoint from the test scenarios)",
     )
     parser.add_argument("--n-evaluations", type=int, default=5, help="validation evaluations during training")
     parser.add_argument("--seed", type=int, default=0, help="seed of the model, training env and evaluation")

@@ -379,7 +379,7 @@ def write_scenario(scenario: Scenario, path: str | Path, *, start: str | np.date
 
 
 def convert(in_paths: Sequence[str | Path], out_path: str | Path, **options: Any) -> Scenario:
-    """Read products and write the scenario file a survey runs on (what ``sb3-ocean convert`` calls).
+    """Read products and write the scenario file a survey runs on (``sb3-ocean scenario --truth ...``).
 
     :param in_paths: ``[truth]`` (a scenario file, or a product with ``background_start`` set) or
         ``[truth, background]``

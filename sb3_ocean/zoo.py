@@ -29,7 +29,6 @@ import json
 import os
 import sys
 import time
-import warnings
 from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -723,10 +722,7 @@ def _inference_only(algorithm: type[BaseAlgorithm]) -> type[BaseAlgorithm]:
         def load(cls, path: Any, *args: Any, **kwargs: Any) -> Any:
             kwargs.setdefault("buffer_size", 1)
             kwargs.setdefault("optimize_memory_usage", False)
-            with warnings.catch_warnings():
-                # A sequence buffer warns that one slot is shorter than its window: playing never samples it.
-                warnings.filterwarnings("ignore", message="buffer_size // n_envs", category=UserWarning)
-                return algorithm.load(path, *args, **kwargs)
+            return algorithm.load(path, *args, **kwargs)
 
     InferenceOnly.__name__ = InferenceOnly.__qualname__ = algorithm.__name__
     return InferenceOnly

@@ -226,3 +226,14 @@ def test_empty_buffer_cannot_be_sampled():
     buffer = SequenceReplayBuffer(100, OBS_SPACE, ACT_SPACE, device="cpu")
     with pytest.raises(ValueError, match="empty"):
         buffer.sample(4)
+
+
+def test_inference_only_buffer_is_silent_and_accepts_fewer_steps_than_env_slots():
+    import warnings
+
+    box = spaces.Box(-1.0, 1.0, (3,), np.float32)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        # What SB3's load(..., buffer_size=1) builds for a model saved on a 5-vessel fleet VecEnv.
+        buffer = SequenceReplayBuffer(1, box, spaces.Discrete(7), device="cpu", n_envs=5, window_length=21)
+    assert buffer.buffer_size == 1 and buffer.n_envs == 5

@@ -47,7 +47,7 @@ class FleetVecEnv(VecEnvWrapper):
         if attr_name == "render_mode":
             return [getattr(self.venv, "render_mode", None)] * self.venv.num_envs
         if attr_name == "config" and self.config is not None:
-            return [self.config] * len(self._get_indices(indices))
+            return [self.config] * len(list(self._get_indices(indices)))
         return self.venv.get_attr(attr_name, indices)
 
     def seed(self, seed: int | None = None) -> list[int | None]:  # type: ignore[override]

@@ -581,14 +581,9 @@ class DemoResult:
 
 
 def _load(path: Path) -> Any:
-    import warnings
-
     from sb3_ocean.experiments.grid import load_model
 
-    with warnings.catch_warnings():
-        # load_model gives the (never used) replay buffer one slot; its window warning is moot here.
-        warnings.filterwarnings("ignore", message=".*shorter than a window", category=UserWarning)
-        return load_model("d3rqn", str(path))
+    return load_model("d3rqn", str(path))
 
 
 def run_demo(config: DemoConfig) -> DemoResult:

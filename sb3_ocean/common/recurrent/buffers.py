@@ -70,15 +70,15 @@ class SequenceReplayBuffer(ReplayBuffer):
             )
         if not isinstance(n_envs, int | np.integer) or n_envs < 1:
             raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
-        if buffer_size < n_envs:
-            raise ValueError(f"buffer_size must be >= n_envs ({n_envs}), got {buffer_size}")
         # BaseBuffer only, not ReplayBuffer.__init__: that one cannot allocate Dict observations.
         BaseBuffer.__init__(self, buffer_size, observation_space, action_space, device, n_envs=n_envs)
         self.buffer_size = max(buffer_size // n_envs, 1)
         self.window_length = int(window_length)
         self.optimize_memory_usage = False
         self.handle_timeout_termination = handle_timeout_termination
-        if self.buffer_size < self.window_length + 1:
+        # buffer_size <= n_envs is SB3's "inference only" load (rl_zoo3's enjoy passes buffer_size=1):
+        # nothing will be sampled, so there is nothing to warn about.
+        if buffer_size > n_envs and self.buffer_size < self.window_length + 1:
             warnings.warn(
                 f"buffer_size // n_envs = {self.buffer_size} is shorter than a window ({self.window_length} "
                 "+ 1 steps): windows of long episodes will be cut at the oldest stored step"

@@ -46,7 +46,7 @@ from sb3_ocean.ocean.scenario import (
     check_season,
 )
 
-GENERATOR_NAME = "sb3_ocean.ocean.generator/1"  #: recorded in every scenario's provenance
+GENERATOR_NAME = "sb3_ocean.ocean.generator/2"  #: in every provenance and cache key; bump when outputs change
 SPLITS: tuple[str, ...] = ("train", "eval")  #: the seed streams of :func:`scenario_seed`
 
 _SECONDS_PER_HOUR = 3600.0
@@ -357,15 +357,32 @@ def simulate(season: str, seed: int, config: GeneratorConfig | None = None) -> S
     u_out = np.empty((TRUTH_FRAMES, ny, nx))
     v_out = np.empty((TRUTH_FRAMES, ny, nx))
     truth[0], u_out[0], v_out[0] = sst[box], scale * u0[box], scale * v0[box]
+    # Step k only needs the water that can still reach the box in the time left, so its domain shrinks
+    # linearly from the full margin at the start to 2 cells at the end (the same margin rule applied to
+    # the remaining time); that halves the cost of the cubic interpolation, the generator's main cost.
+    n_steps = TRUTH_FRAMES - 1
+
+    def domain(k: int) -> tuple[slice, slice]:
+        ey = math.ceil((my - 2) * (n_steps - k) / n_steps) + 2
+        ex = math.ceil((mx - 2) * (n_steps - k) / n_steps) + 2
+        return slice(my - ey, my + ny + ey), slice(mx - ex, mx + nx + ex)
+
+    previous = domain(0)  # the whole padded domain
     for k in range(1, TRUTH_FRAMES):
         u_mid, v_mid = velocity(float(truth_times_h[k - 1]) + TRUTH_STEP_H / 2.0)
         cu, cv = scale * u_mid * dt_s / dx_m, scale * v_mid * dt_s / dy_m  # cells per step
-        half_r, half_c = rows - 0.5 * cv, cols - 0.5 * cu
-        dep_r = rows - _interp(cv, half_r, half_c, order=1)
-        dep_c = cols - _interp(cu, half_r, half_c, order=1)
-        sst = _interp(sst, dep_r, dep_c, order=3)
+        current = domain(k)
+        r, c = rows[current], cols[current]
+        half_r, half_c = r - 0.5 * cv[current], c - 0.5 * cu[current]
+        dep_r = r - _interp(cv, half_r, half_c, order=1)
+        dep_c = c - _interp(cu, half_r, half_c, order=1)
+        # Departure points are in padded-domain cells; the field lives on the previous step's domain.
+        sst = _interp(sst, dep_r - previous[0].start, dep_c - previous[1].start, order=3)
+        previous = current
+        inner = (slice(my - current[0].start, my - current[0].start + ny),
+                 slice(mx - current[1].start, mx - current[1].start + nx))
         uk, vk = velocity(float(truth_times_h[k]))
-        truth[k], u_out[k], v_out[k] = sst[box], scale * uk[box], scale * vk[box]
+        truth[k], u_out[k], v_out[k] = sst[inner], scale * uk[box], scale * vk[box]
 
     # 4. Diurnal warm layer: surface heating, so it is added after advection, patchy where winds are calm.
     if config.diurnal and preset.diurnal_amplitude > 0:

@@ -224,7 +224,7 @@ class DRQN(RecurrentOffPolicyAlgorithm):
     def predict(  # type: ignore[override]
         self,
         observation: NumpyObs,
-        state: WindowState | tuple[NumpyObs, np.ndarray] | None = None,
+        state: tuple[Any, ...] | None = None,
         episode_start: np.ndarray | None = None,
         deterministic: bool = False,
     ) -> tuple[np.ndarray, WindowState]:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch as th
@@ -25,7 +25,9 @@ class WindowState(NamedTuple):
     :param lengths: shape (n_envs,), int64, number of valid steps per row, in ``0..window_length``
     """
 
-    observations: NumpyObs
+    # Typed Any (an array, or a dict of arrays for Dict spaces) so that the state fits SB3's
+    # PolicyPredictor protocol (``tuple[np.ndarray, ...]``) and evaluate_policy type-checks with it.
+    observations: Any
     lengths: np.ndarray
 
 

@@ -24,38 +24,11 @@ from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_ocean.d3rqn import D3RQN
 from sb3_ocean.drqn import DRQN
+from sb3_ocean.zoo import zoo_hyperparameters
 
 ENV_ID = "CartPoleNoVel-v1"
 
-#: The settings of the CI learning test (CARTPOLE_KWARGS in tests/test_learning_recurrent.py).
-RECURRENT_KWARGS = dict(
-    learning_rate=1e-3,
-    buffer_size=50_000,
-    learning_starts=1000,
-    batch_size=64,
-    gamma=0.99,
-    train_freq=4,
-    target_update_interval=1000,
-    exploration_fraction=0.1,
-    exploration_final_eps=0.02,
-    window_length=8,
-    double_q=True,
-    policy_kwargs=dict(lstm_hidden_size=64, net_arch=[64]),
-)
-#: rl_zoo3's tuned DQN settings for CartPole-v1.
-DQN_KWARGS = dict(
-    learning_rate=2.3e-3,
-    batch_size=64,
-    buffer_size=100_000,
-    learning_starts=1000,
-    gamma=0.99,
-    target_update_interval=10,
-    train_freq=256,
-    gradient_steps=128,
-    exploration_fraction=0.16,
-    exploration_final_eps=0.04,
-    policy_kwargs=dict(net_arch=[256, 256]),
-)
+#: The settings are zoo_configs/<algo>.yml's CartPoleNoVel-v1 entries, which the CI learning test reads too.
 
 
 class PrintEvaluation(BaseCallback):
@@ -89,9 +62,9 @@ def run(algo: str, steps: int, seed: int, eval_freq: int, window_length: int) ->
     )
     model: DQN | DRQN
     if algo == "dqn":
-        model = DQN("MlpPolicy", env, seed=seed, **DQN_KWARGS)  # type: ignore[arg-type]
+        model = DQN("MlpPolicy", env, seed=seed, **zoo_hyperparameters("dqn", ENV_ID))
     else:
-        kwargs = {**RECURRENT_KWARGS, "window_length": window_length}
+        kwargs = {**zoo_hyperparameters(algo, ENV_ID), "window_length": window_length}
         model = {"drqn": DRQN, "d3rqn": D3RQN}[algo]("MlpPolicy", env, seed=seed, **kwargs)  # type: ignore[arg-type]
     model.learn(steps, callback=callback)
     return np.array(printer.returns)

@@ -221,6 +221,41 @@ def default_config_file(algo: str) -> Path | None:
     return path if path.is_file() else None
 
 
+def zoo_hyperparameters(algo: str, env_id: str) -> dict[str, Any]:
+    """The constructor keyword arguments our ``zoo_configs/<algo>.yml`` gives ``env_id``.
+
+    For code that builds a model directly (tests, benchmarks, notebooks) from the same entry that
+    ``sb3-ocean train`` uses, so that settings live in one place. ``policy_kwargs`` strings are evaluated
+    in rl_zoo3's own namespace (``nn``, ``th``, ``np``, ``RMSpropTFLike``), ``train_freq`` lists become
+    tuples, and the keys rl_zoo3 consumes itself (``n_timesteps``, ``policy``, ``n_envs``, ...) are left
+    out.
+
+    :param algo: rl_zoo3 algorithm name (``"d3rqn"``, ``"dqn"``, ...)
+    :param env_id: the entry's env id
+    :return: keyword arguments for the algorithm's constructor
+    :raises ValueError: no file for ``algo``, no entry for ``env_id``, or a schedule string
+    """
+    import yaml
+    from rl_zoo3 import exp_manager
+
+    path = default_config_file(algo)
+    if path is None:
+        raise ValueError(f"algo {algo!r} has no zoo_configs file")
+    with path.open(encoding="utf-8") as f:
+        entries = yaml.safe_load(f)
+    if env_id not in entries:
+        raise ValueError(f"env_id {env_id!r} has no entry in {path.name}; entries: {sorted(entries)}")
+    kwargs = {key: value for key, value in entries[env_id].items() if key not in ZOO_KEYS}
+    if isinstance(kwargs.get("policy_kwargs"), str):
+        kwargs["policy_kwargs"] = eval(kwargs["policy_kwargs"], vars(exp_manager))
+    if isinstance(kwargs.get("train_freq"), list):
+        kwargs["train_freq"] = tuple(kwargs["train_freq"])
+    schedules = [key for key, value in kwargs.items() if isinstance(value, str) and value.startswith("lin_")]
+    if schedules:
+        raise ValueError(f"{path.name} [{env_id}]: schedules {schedules} need rl_zoo3; use sb3-ocean train")
+    return kwargs
+
+
 # Keys rl_zoo3 consumes itself before the rest reaches the algorithm constructor.
 ZOO_KEYS = frozenset(
     {

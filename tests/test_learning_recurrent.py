@@ -20,26 +20,14 @@ from stable_baselines3.common.evaluation import evaluate_policy
 
 from sb3_ocean.d3rqn import D3RQN
 from sb3_ocean.drqn import DRQN
+from sb3_ocean.zoo import zoo_hyperparameters
 
 pytestmark = pytest.mark.slow
 
-#: Kept equal to benchmarks/learn_cartpole_novel.py's RECURRENT_KWARGS (the long runs use the same).
-#: DRQN gets the double-Q target here too: measured with seed 0, best evaluation 179 by 30k steps with
-#: it, 153 by 45k without.
-CARTPOLE_KWARGS = dict(
-    learning_rate=1e-3,
-    buffer_size=50_000,
-    learning_starts=1000,
-    batch_size=64,
-    gamma=0.99,
-    train_freq=4,
-    target_update_interval=1000,
-    exploration_fraction=0.1,
-    exploration_final_eps=0.02,
-    window_length=8,
-    double_q=True,
-    policy_kwargs=dict(lstm_hidden_size=64, net_arch=[64]),
-)
+#: The masked-CartPole settings live in zoo_configs/{drqn,d3rqn}.yml (benchmarks/learn_cartpole_novel.py and
+#: `sb3-ocean train` read the same entries). DRQN's entry turns the double-Q target on: measured with
+#: seed 0, best evaluation 179 by 30k steps with it, 153 by 45k without.
+ZOO_ENV_ID = "CartPoleNoVel-v1"
 
 MEMORY_KWARGS = dict(
     learning_rate=1e-3,
@@ -99,7 +87,7 @@ def test_recurrent_agents_beat_dqn_on_masked_cartpole(algo):
     env = make_vec_env("CartPoleNoVel-v1", n_envs=1, seed=0)
     eval_env = make_vec_env("CartPoleNoVel-v1", n_envs=1, seed=10_000)
     callback = EvalCallback(eval_env, n_eval_episodes=10, eval_freq=5000, verbose=0)
-    model = algo("MlpPolicy", env, seed=0, **CARTPOLE_KWARGS)
+    model = algo("MlpPolicy", env, seed=0, **zoo_hyperparameters(algo.__name__.lower(), ZOO_ENV_ID))
     model.learn(40_000, callback=callback)
     assert callback.best_mean_reward >= 150, f"best evaluation {callback.best_mean_reward}"
     assert np.isfinite(model.logger.name_to_value["train/loss"])

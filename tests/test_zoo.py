@@ -343,3 +343,18 @@ def test_key_check_accepts_every_entry_of_rl_zoo3s_own_files() -> None:
             zoo.check_hyperparameter_names(path.stem, dict(entry), f"{path.name} [{env_id}]")
             checked += 1
     assert checked > 100
+
+
+def test_zoo_hyperparameters_give_constructor_kwargs_from_the_yaml():
+    from sb3_ocean.zoo import zoo_hyperparameters
+
+    kwargs = zoo_hyperparameters("drqn", "CartPoleNoVel-v1")
+    assert "n_timesteps" not in kwargs and "policy" not in kwargs
+    assert kwargs["window_length"] == 8 and kwargs["double_q"] is True
+    assert kwargs["policy_kwargs"] == {"lstm_hidden_size": 64, "net_arch": [64]}  # the string, evaluated
+    table1 = zoo_hyperparameters("d3rqn", "sb3_ocean/USVSampling-v0")
+    assert table1["policy_kwargs"]["optimizer_kwargs"]["eps"] == 0.01  # Table 1's min squared gradient
+    with pytest.raises(ValueError, match="env_id"):
+        zoo_hyperparameters("drqn", "NoSuchEnv-v0")
+    with pytest.raises(ValueError, match="algo"):
+        zoo_hyperparameters("ppo_unknown", "CartPole-v1")

@@ -104,21 +104,21 @@ CartPole-v1:
   policy_kwargs: "dict(net_arch=[64])"
 
 # CartPole with the velocities zeroed (rl_zoo3's MaskVelocityWrapper): the POMDP of the recurrent tests.
-# A starting point (untuned): DQN's schedule, a window of 8 observations, a 64-unit LSTM, more frequent
-# smaller updates (one per 4 steps) since each window costs 8 forward steps.
+# Measured settings: a window of 8 observations, a 64-unit LSTM, one update per 4 steps (each window
+# costs 8 forward steps), a hard target update every 1,000 steps.
 CartPoleNoVel-v1:
-  n_timesteps: 100000
+  # The settings of the CI learning test (tests/test_learning_recurrent.py, 40k steps, best evaluation
+  # >= 150) and of benchmarks/learn_cartpole_novel.py (the 300k-step goal), both read from here.
+  n_timesteps: 300000
   policy: MlpPolicy
   learning_rate: 1.0e-3
   batch_size: 64
-  buffer_size: 100000
+  buffer_size: 50000
   learning_starts: 1000
   gamma: 0.99
-  target_update_interval: 1
-  tau: 0.005
+  target_update_interval: 1000
   train_freq: 4
-  gradient_steps: 1
-  exploration_fraction: 0.2
-  exploration_final_eps: 0.05
+  exploration_fraction: 0.1
+  exploration_final_eps: 0.02
   window_length: 8
   policy_kwargs: "dict(lstm_hidden_size=64, net_arch=[64])"

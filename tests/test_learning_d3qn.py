@@ -19,22 +19,12 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 
 from sb3_ocean.d3qn import D3QN
+from sb3_ocean.zoo import zoo_hyperparameters
 
 THRESHOLD = 475.0
 
-ZOO_CARTPOLE: dict[str, Any] = dict(
-    learning_rate=2.3e-3,
-    batch_size=64,
-    buffer_size=100_000,
-    learning_starts=1000,
-    gamma=0.99,
-    target_update_interval=10,
-    train_freq=256,
-    gradient_steps=128,
-    exploration_fraction=0.16,
-    exploration_final_eps=0.04,
-    policy_kwargs=dict(net_arch=[256, 256]),
-)
+#: rl_zoo3's tuned CartPole-v1 settings, from zoo_configs/d3qn.yml (what `sb3-ocean train` uses).
+ZOO_CARTPOLE: dict[str, Any] = zoo_hyperparameters("d3qn", "CartPole-v1")
 
 
 def train_until_solved(seed: int, total_timesteps: int = 50_000) -> tuple[D3QN, EvalCallback]:

@@ -333,6 +333,7 @@ def test_callback_on_a_fleet_vec_env(tmp_path):
     model = DQN("MlpPolicy", venv, learning_starts=10, buffer_size=200, seed=0)
     model.set_logger(configure(str(tmp_path), ["csv"]))
     model.learn(40, callback=callback)  # 2 slots: 20 env.step calls, evaluations at 10 and 20
+    model.logger.close()
     assert callback.n_calls == 20
     assert callback.last_evaluation is not None
     assert callback.last_evaluation.rows[0].n_samples == 42

@@ -116,3 +116,25 @@ class SurveyRuntime:
             patches = self.survey.patches()
             return [{"vector": vectors[v], "patch": patches[v]} for v in range(self.survey.n)]
         return list(vectors)
+
+
+class SurveyViews:
+    """What both envs expose of their :class:`SurveyRuntime` (``self._runtime``), for assimilation,
+    planners and plots."""
+
+    _runtime: SurveyRuntime
+
+    @property
+    def scenario(self) -> Scenario:
+        """The current episode's scenario (barrier map included)."""
+        return self._runtime.data.scenario
+
+    @property
+    def tracks(self) -> np.ndarray:
+        """Every sample of the current episode so far, SAMPLE_DTYPE rows ordered by frame then vessel."""
+        return self._runtime.survey.tracks
+
+    @property
+    def survey(self) -> Survey:
+        """The survey core (positions, headings, fields), read-only use."""
+        return self._runtime.survey

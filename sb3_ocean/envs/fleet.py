@@ -10,11 +10,11 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from sb3_ocean.envs.config import SurveyConfig
-from sb3_ocean.envs.core import SurveyRuntime, resolve_config, sample_dict
+from sb3_ocean.envs.core import SurveyRuntime, SurveyViews, resolve_config, sample_dict
 from sb3_ocean.ocean.scenario import Scenario
 
 
-class USVFleetEnv(ParallelEnv):
+class USVFleetEnv(SurveyViews, ParallelEnv):
     """N vessels (the paper: 1, 2, 5) surveying one scenario together, acting simultaneously.
 
     Every vessel sees, acts and is rewarded as in :class:`~sb3_ocean.envs.usv_env.USVSamplingEnv`
@@ -74,21 +74,6 @@ class USVFleetEnv(ParallelEnv):
         :param agent: an agent name
         """
         return self._runtime.action_space
-
-    @property
-    def scenario(self) -> Scenario:
-        """The current episode's scenario."""
-        return self._runtime.data.scenario
-
-    @property
-    def tracks(self) -> np.ndarray:
-        """Every sample of the current episode so far, SAMPLE_DTYPE rows ordered by frame then vessel."""
-        return self._runtime.survey.tracks
-
-    @property
-    def survey(self) -> Any:
-        """The survey core (positions, headings, fields), read-only use."""
-        return self._runtime.survey
 
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None

@@ -9,11 +9,11 @@ import gymnasium as gym
 import numpy as np
 
 from sb3_ocean.envs.config import SurveyConfig
-from sb3_ocean.envs.core import SurveyRuntime, resolve_config, sample_dict
+from sb3_ocean.envs.core import SurveyRuntime, SurveyViews, resolve_config, sample_dict
 from sb3_ocean.ocean.scenario import Scenario
 
 
-class USVSamplingEnv(gym.Env):
+class USVSamplingEnv(SurveyViews, gym.Env):
     """One unmanned survey vessel choosing where to sample sea-surface temperature over 5 days.
 
     ## Description
@@ -121,21 +121,6 @@ class USVSamplingEnv(gym.Env):
         self.observation_space = self._runtime.observation_space
         self.action_space = self._runtime.action_space
         self._renderer: Any = None
-
-    @property
-    def scenario(self) -> Scenario:
-        """The current episode's scenario."""
-        return self._runtime.data.scenario
-
-    @property
-    def tracks(self) -> np.ndarray:
-        """Every sample of the current episode so far, SAMPLE_DTYPE rows (frame + 1,)."""
-        return self._runtime.survey.tracks
-
-    @property
-    def survey(self) -> Any:
-        """The survey core (positions, headings, fields), read-only use."""
-        return self._runtime.survey
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None

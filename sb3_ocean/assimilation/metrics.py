@@ -7,6 +7,7 @@ value on a sea cell is an error, not something to skip.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -91,16 +92,21 @@ def assimilate(
     samples: np.ndarray,
     config: AssimilationConfig | None = None,
     compute_variance: bool = False,
+    ensemble: np.ndarray | None = None,
 ) -> AssimilationResult:
     """Assimilate a survey's samples into a scenario's background and score it against the truth.
 
     The background (``Tb`` forecast frames) is first interpolated linearly in time onto the truth frames
-    (:func:`sb3_ocean.ocean.preprocessing.interpolate_frames`), where the samples were taken.
+    (:func:`sb3_ocean.ocean.preprocessing.interpolate_frames`), where the samples were taken; so are
+    the ensemble members of an ensemble or hybrid B.
 
     :param scenario: truth, background, grid and sea mask
     :param samples: structured array of :data:`sb3_ocean.ocean.samples.SAMPLE_DTYPE`, shape (m,), m >= 1
     :param config: the error model (default :class:`AssimilationConfig()`)
     :param compute_variance: also compute the posterior variance field (``result.analysis.variance``)
+    :param ensemble: members on the forecast frames, degC, (N, Tb, ny, nx), for an ensemble or hybrid
+        ``config``; None draws them from the background
+        (:func:`~sb3_ocean.assimilation.ensemble.scenario_members`)
     :return: the :class:`AssimilationResult`
     """
     # Imported here: preprocessing is the ocean layer's, and the numerics above do not need it.
@@ -109,8 +115,9 @@ def assimilate(
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario must be a Scenario, got {type(scenario).__name__}")
     xb = interpolate_frames(scenario.background, scenario.background_times_h, scenario.truth_times_h)
+    members = analysis_members(scenario, config, ensemble)
     result = analysis(xb, scenario.grid, scenario.truth_times_h, samples, config, sea=scenario.sea,
-                      compute_variance=compute_variance)
+                      compute_variance=compute_variance, ensemble=members)
     sea = scenario.sea
     b_all = rmse(xb, scenario.truth, sea)
     a_all = rmse(result.mean, scenario.truth, sea)
@@ -127,3 +134,28 @@ def assimilate(
         reduction_percent=reduction_percent(b_all, a_all),
         reduction_percent_last=reduction_percent(b_last, a_last),
     )
+
+
+def analysis_members(scenario: Scenario, config: AssimilationConfig | None,
+                     ensemble: np.ndarray | None = None) -> Any:
+    """What an analysis of ``scenario`` uses as its ensemble: None for a static B, else an
+    :class:`~sb3_ocean.assimilation.ensemble.EnsembleCovariance` on its truth frames.
+
+    :param scenario: the survey window
+    :param config: the error model; static B needs no members (and refuses an ensemble)
+    :param ensemble: the user's members on the forecast frames (N, Tb, ny, nx), or None to draw them
+        from the background (:func:`~sb3_ocean.assimilation.ensemble.scenario_ensemble`, cached)
+    """
+    from sb3_ocean.assimilation.covariance import StateSpace
+    from sb3_ocean.assimilation.ensemble import EnsembleCovariance, check_members, scenario_ensemble
+    from sb3_ocean.ocean.preprocessing import interpolate_frames
+
+    if config is None or not config.uses_ensemble:
+        if ensemble is not None:
+            raise ValueError("ensemble was given but config.covariance is 'static': use 'ensemble' or 'hybrid'")
+        return None
+    if ensemble is None:
+        return scenario_ensemble(scenario, config)
+    members = check_members(ensemble, scenario.background.shape[0], scenario.grid, scenario.sea)
+    members = np.stack([interpolate_frames(m, scenario.background_times_h, scenario.truth_times_h) for m in members])
+    return EnsembleCovariance(StateSpace(scenario.grid, scenario.sea), members, config)

@@ -6,13 +6,15 @@
 - ``y`` (m,) degC, the measured values; ``H`` (m, T * P) bilinear in space at each sample's frame, built
   from :func:`sb3_ocean.ocean.grid.bilinear_weights`, the weights the environment samples the truth with;
 - ``B`` separable space-time covariance (:mod:`sb3_ocean.assimilation.covariance`), of which only the
-  columns ``B H^T`` are built, in factored form; ``R = sigma_o**2 I``;
+  columns ``B H^T`` are built, in factored form, or an ensemble or hybrid B
+  (:mod:`sb3_ocean.assimilation.ensemble`); ``R = sigma_o**2 I``;
 - the m x m system is solved by Cholesky (``scipy.linalg.cho_factor``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -215,6 +217,7 @@ def analysis(
     config: AssimilationConfig | None = None,
     sea: np.ndarray | None = None,
     compute_variance: bool = True,
+    ensemble: Any = None,
 ) -> Analysis:
     """Optimal interpolation of samples into a background over the window.
 
@@ -225,6 +228,9 @@ def analysis(
     :param config: the error model (default :class:`AssimilationConfig()`)
     :param sea: sea mask (ny, nx); default: where ``xb`` is finite at every frame
     :param compute_variance: also return the posterior variance field (about T * P * m**2 flops)
+    :param ensemble: members on the same frames, degC, (N, T, ny, nx), or an
+        :class:`~sb3_ocean.assimilation.ensemble.EnsembleCovariance` built on the same grid, sea and
+        frames: needed when ``config.covariance`` is ``"ensemble"`` or ``"hybrid"``, refused otherwise
     :return: the :class:`Analysis`
     :raises ValueError: naming the argument for mismatched shapes, times or grids, samples outside the
         grid or on land, or empty samples
@@ -233,9 +239,24 @@ def analysis(
     if not isinstance(config, AssimilationConfig):
         raise ValueError(f"config must be an AssimilationConfig, got {type(config).__name__}")
     xb, times_h, sea = check_background(xb, grid, times_h, sea)
+    if config.uses_ensemble != (ensemble is not None):
+        raise ValueError(
+            f"ensemble must be given exactly when config.covariance is 'ensemble' or 'hybrid' "
+            f"(covariance={config.covariance!r}, ensemble {'given' if ensemble is not None else 'None'})"
+        )
     space = StateSpace(grid, sea)
     obs = prepare_observations(samples, grid, times_h, space)
     xb_state = space.to_state(xb)  # (T, P)
+    if ensemble is not None:
+        from sb3_ocean.assimilation.ensemble import EnsembleCovariance, check_members
+
+        if isinstance(ensemble, EnsembleCovariance):
+            if ensemble.x.shape[:2] != xb_state.shape or not np.array_equal(ensemble.space.cells, space.cells):
+                raise ValueError("ensemble was built for another grid, sea mask or frame count than xb")
+            ens = ensemble
+        else:
+            ens = EnsembleCovariance(space, check_members(ensemble, times_h.size, grid, sea), config)
+        return _hybrid_analysis(space, obs, xb_state, times_h, ens, config, compute_variance)
 
     G = covariance_columns(space, obs.cells, obs.weights, config)  # (P, m)
     ct = config.sigma_b**2 * time_correlation(times_h, config)[:, obs.frame]  # (T, m), K^2
@@ -256,6 +277,47 @@ def analysis(
         variance=variance,
         prior_trace=float(prior_trace),
         posterior_trace=float(posterior_trace),
+        dfs=diagnostics.degrees_of_freedom_for_signal(S_inv, config.obs_error_std),
+        innovation=_frozen(d),
+        residual=_frozen(obs.value - obs.apply(xa_state)),
+    )
+
+
+def _hybrid_analysis(space: StateSpace, obs: Observations, xb_state: np.ndarray, times_h: np.ndarray,
+                     ens: Any, config: AssimilationConfig, compute_variance: bool) -> Analysis:
+    """The analysis with ``B = w_s B_s + w_e B_e`` (ensemble or hybrid covariance)."""
+    ws, we = config.static_share, config.ensemble_weight
+    v = ens.stencil_values(obs.frame, obs.state_index)  # (m, 4, N)
+    HBHt = we * ens.hbh(v, obs.state_index, obs.weights, v, obs.state_index, obs.weights)
+    if ws > 0:
+        G = diagnostics.dense(covariance_columns(space, obs.cells, obs.weights, config))  # (P, m)
+        ct = ws * config.sigma_b**2 * time_correlation(times_h, config)[:, obs.frame]  # (T, m), K^2
+        HBHt = HBHt + ct[obs.frame] * diagnostics.dense(obs.matrix(space.n_cells) @ G)
+    S = 0.5 * (HBHt + HBHt.T) + config.obs_error_std**2 * np.eye(obs.n_obs)
+    factor = sla.cho_factor(S, lower=True)
+    d = obs.value - obs.apply(xb_state)
+    z = sla.cho_solve(factor, d)
+    xa_state = xb_state + we * ens.increment(v, obs.state_index, obs.weights, z)
+    if ws > 0:
+        xa_state += diagnostics.increment(G, ct, z)
+    S_inv = sla.cho_solve(factor, np.eye(obs.n_obs))
+    # Columns of B H^T over the whole state, (T, P, m): for tr(Pa) and the variance field.
+    cols = we * ens.columns(ens.coefficients(v, obs.state_index, obs.weights))
+    prior_var = we * ens.variance
+    if ws > 0:
+        cols += ct[:, None, :] * G[None, :, :]
+        prior_var += ws * config.sigma_b**2
+    flat = cols.reshape(-1, obs.n_obs)
+    explained = np.einsum("ij,ij->i", flat @ S_inv, flat).reshape(prior_var.shape)
+    prior_trace = float(prior_var.sum())
+    variance = None
+    if compute_variance:
+        variance = _frozen(space.to_field(np.maximum(prior_var - explained, 0.0)))
+    return Analysis(
+        mean=_frozen(space.to_field(xa_state)),
+        variance=variance,
+        prior_trace=prior_trace,
+        posterior_trace=prior_trace - float(explained.sum()),
         dfs=diagnostics.degrees_of_freedom_for_signal(S_inv, config.obs_error_std),
         innovation=_frozen(d),
         residual=_frozen(obs.value - obs.apply(xa_state)),

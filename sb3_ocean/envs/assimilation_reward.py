@@ -39,7 +39,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sb3_ocean.assimilation.config import AssimilationConfig
+from sb3_ocean.assimilation.config import AssimilationConfig, twin_assimilation_config
 from sb3_ocean.assimilation.sequential import SequentialAnalysis
 from sb3_ocean.envs.rewards import PaperReward, StepOutcome, register_reward
 from sb3_ocean.ocean.samples import empty_samples
@@ -55,17 +55,19 @@ PENALTY_TERMS: tuple[str, ...] = ("meas", "obst", "collision")
 
 
 def assimilation_config_for(config: SurveyConfig) -> AssimilationConfig:
-    """The analysis error model matching a survey: the defaults, with R from the sensor noise.
+    """The analysis error model matching a survey: its twin's B, with R from the sensor noise.
 
-    The observation error of the analysis is the env's sensor noise ``obs_error_std`` when that is
-    positive; with a noiseless sensor R keeps its default (0.1 K), which also carries the
-    representativeness error of a point against a cell and keeps ``H B H^T + R`` well conditioned.
+    B is the one that matches the scenario generator's twin in the survey's season
+    (:func:`~sb3_ocean.assimilation.config.twin_assimilation_config`: static for the homogeneous twin,
+    hybrid ensemble + static for the flow twins). The observation error of the analysis is the env's
+    sensor noise ``obs_error_std`` when that is positive; with a noiseless sensor R keeps its default
+    (0.1 K), which also carries the representativeness error of a point against a cell and keeps
+    ``H B H^T + R`` well conditioned. The env's reward, the planners and the evaluator all use this.
 
     :param config: the survey configuration
     """
-    if config.obs_error_std > 0:
-        return AssimilationConfig(obs_error_std=float(config.obs_error_std))
-    return AssimilationConfig()
+    obs_error_std = float(config.obs_error_std) if config.obs_error_std > 0 else AssimilationConfig().obs_error_std
+    return twin_assimilation_config(config.generator, config.season, obs_error_std)
 
 
 def reference_sample(survey: Survey) -> np.ndarray:

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from sb3_ocean.assimilation import AssimilationConfig, assimilate
+from sb3_ocean.envs.assimilation_reward import assimilation_config_for
 from sb3_ocean.envs.config import SurveyConfig
 from sb3_ocean.envs.core import resolve_config
 from sb3_ocean.ocean.scenario import SEASONS, Scenario
@@ -355,7 +356,8 @@ class AssimilationEvaluator:
     :param setting: a setting name from ``envs/`` (e.g. ``"dual_barrier"``) or a YAML path
     :param season: season of the generated scenarios; default the config's
     :param n_scenarios: generated scenarios, > 0 (ignored with explicit ``scenarios``)
-    :param assimilation: the analysis error model, default ``AssimilationConfig()``
+    :param assimilation: the analysis error model, default the twin's
+        (:func:`~sb3_ocean.envs.assimilation_reward.assimilation_config_for`)
     :param seed: evaluation seed; episode i is reset with :func:`episode_seed` ``(seed, i)``
     :param cache_dir: on-disk cache of generated scenarios (see :func:`eval_scenarios`), or None
     """
@@ -400,7 +402,7 @@ class AssimilationEvaluator:
         # The env samples the same scenarios the assimilation scores: the "eval" split only labels them.
         self.config = config.replace(split="eval", scenario_pool_size=len(scenarios))
         self.scenarios: tuple[Scenario, ...] = tuple(scenarios)
-        self.assimilation = assimilation if assimilation is not None else AssimilationConfig()
+        self.assimilation = assimilation if assimilation is not None else assimilation_config_for(self.config)
         self.seed = int(seed)
         self.env: Any
         if self.config.n_vessels == 1:
@@ -570,7 +572,8 @@ def evaluate_assimilation(
     :param setting: a setting name (e.g. ``"five_barrier"``) or a YAML path
     :param season: season of generated scenarios, default the config's
     :param n_scenarios: generated scenarios, > 0 (the paper: 100 "groups" per season)
-    :param assimilation: the analysis error model, default ``AssimilationConfig()``
+    :param assimilation: the analysis error model, default the twin's
+        (:func:`~sb3_ocean.envs.assimilation_reward.assimilation_config_for`)
     :param deterministic: passed to ``predict``
     :param seed: evaluation seed, >= 0
     :param planner_kwargs: keyword arguments for a planner name or factory

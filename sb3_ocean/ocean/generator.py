@@ -1,6 +1,7 @@
 """The embedded scenario generator: a seasonal nature run and its degraded-twin forecast (an OSSE pair).
 
-Recipe (``notes/ocean-osse.md``), on the paper's box east of Luzon by default:
+Recipe (``docs/ocean.md`` gives the sources and the measured statistics), on the paper's box east of
+Luzon by default:
 
 1. **Currents.** A streamfunction drawn as a Gaussian random field (length about 80 km) gives a
    divergence-free eddy current ``u = -dpsi/dy, v = dpsi/dx``, scaled to an rms speed of about
@@ -12,13 +13,23 @@ Recipe (``notes/ocean-osse.md``), on the paper's box east of Luzon by default:
    box over the five days was already inside the padded domain at the start.
 4. **Optional diurnal warming** (spring/summer presets, off by default): a calm-weather warm layer peaking
    at 15 h local time, patchy in space, not advected.
-5. **Background.** The truth at the 11 twelve-hourly forecast times plus a correlated error: a Gaussian
-   random field (length about 40 km) evolving as AR(1) between forecast times (time scale of days),
-   standard deviation 0.22 K, so the background RMSE lands near the paper's 0.217 K.
+5. **Background** (the degraded twin, issued at the 11 twelve-hourly forecast times), by the error model
+   of the chosen twin (:data:`TWINS`, :class:`ErrorModel`):
+
+   - ``flow`` (twins ``paper`` and ``fronts``): the truth *displaced* by a smooth random displacement
+     field (position and phase errors of fronts and eddies: the error is about ``-d . grad T``, so it is
+     largest where the field changes fastest), AR(1) in time, plus a homogeneous amplitude error;
+   - ``homogeneous`` (0.1.0's twin): the truth plus a correlated Gaussian random field (length about
+     40 km, AR(1) with a 72 h time scale, 0.22 K). Its errors know nothing of the flow, so with a correct
+     static B the value of a path is fixed before sailing and adapting to the samples is worth nothing.
+
+   The truth is advected on a domain at least :data:`WARP_MARGIN_CELLS` wider than the box on every
+   side at every frame, so a displacement (clipped to :data:`MAX_DISPLACEMENT_CELLS`) never reads
+   outside it.
 
 Randomness comes from one ``numpy`` SeedSequence per (seed, season), split into independent streams for
-the currents, the anomaly, the diurnal patches and the background error, so that changing e.g. the
-background error settings leaves the truth unchanged.
+the currents, the anomaly, the diurnal patches, the amplitude error and the displacement, so that
+changing the twin or any error setting leaves the truth bit for bit unchanged.
 
 Geometry: the grid is treated as a flat plane with the cell width at the box's central latitude
 (:attr:`~sb3_ocean.ocean.grid.Grid.dx_km`); across 5 degrees of latitude at 16-21 N the true cell width
@@ -28,6 +39,7 @@ differs by under 2 %, and this keeps the discrete current exactly divergence-fre
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
@@ -46,7 +58,7 @@ from sb3_ocean.ocean.scenario import (
     check_season,
 )
 
-GENERATOR_NAME = "sb3_ocean.ocean.generator/2"  #: in every provenance and cache key; bump when outputs change
+GENERATOR_NAME = "sb3_ocean.ocean.generator/3"  #: in every provenance and cache key; bump when outputs change
 SPLITS: tuple[str, ...] = ("train", "eval")  #: the seed streams of :func:`scenario_seed`
 
 _SECONDS_PER_HOUR = 3600.0
@@ -58,6 +70,13 @@ _KERNEL_TRUNCATE = 4.0
 # the box in 160 scenarios (4 seasons x 40 seeds); with 3 x one did.
 _MARGIN_SPEED_FACTOR = 4.0
 _DIURNAL_PEAK_HOUR = 15.0  # local solar time of the warm layer's maximum, h
+#: A displacement component is clipped to this many cells, so a warp reads at most this far out.
+MAX_DISPLACEMENT_CELLS = 9.5
+#: The truth is advected on at least this many cells beyond the box on every side at every frame:
+#: the clipped displacement plus the cubic stencil (2 cells) and a cell of spline boundary.
+WARP_MARGIN_CELLS = 13
+#: Error models of the degraded twin (see :class:`ErrorModel`).
+ERROR_MODELS: tuple[str, ...] = ("homogeneous", "flow")
 
 
 def _check_finite(owner: str, name: str, value: float) -> None:
@@ -67,7 +86,7 @@ def _check_finite(owner: str, name: str, value: float) -> None:
 
 @dataclass(frozen=True)
 class SeasonPreset:
-    """Climatology of one season in the box (estimates from ``notes/ocean-osse.md``).
+    """Climatology of one season in the box (estimates; see ``docs/ocean.md``).
 
     :param months: the months it stands for, e.g. ``"DJF"``
     :param mean_sst: box-mean sea-surface temperature, degC, within [-2, 40]
@@ -115,6 +134,89 @@ SEASON_PRESETS: dict[str, SeasonPreset] = {
 
 
 @dataclass(frozen=True)
+class ErrorModel:
+    """The background (forecast) error of the degraded twin in one season, every value with its unit.
+
+    ``background = warp(truth, d) + a`` at the 11 forecast times, where ``d`` is a displacement field and
+    ``a`` an amplitude error, each a homogeneous Gaussian random field with Gaussian correlation in
+    space and AR(1) memory in time (correlation ``exp(-|dt| / tau)``). The ``homogeneous`` model has no
+    displacement (``background = truth + a``).
+
+    :param kind: one of :data:`ERROR_MODELS`
+    :param displacement_km: rms displacement per component (east, north), km, >= 0 (0 for ``homogeneous``)
+    :param displacement_length_km: correlation length of the displacement field, km, > 0
+    :param displacement_time_scale_h: e-folding time of the displacement's AR(1) memory, h, > 0
+    :param amplitude_std: standard deviation of the amplitude error, K, in [0, 5]
+    :param amplitude_length_km: correlation length of the amplitude error, km, > 0
+    :param amplitude_time_scale_h: e-folding time of the amplitude error's AR(1) memory, h, > 0
+    """
+
+    kind: str
+    displacement_km: float
+    displacement_length_km: float
+    displacement_time_scale_h: float
+    amplitude_std: float
+    amplitude_length_km: float
+    amplitude_time_scale_h: float
+
+    def __post_init__(self) -> None:
+        if self.kind not in ERROR_MODELS:
+            raise ValueError(f"ErrorModel.kind must be one of {list(ERROR_MODELS)}, got {self.kind!r}")
+        for f in dataclasses.fields(self):
+            if f.name != "kind":
+                _check_finite("ErrorModel", f.name, getattr(self, f.name))
+        if not 0.0 <= self.displacement_km <= 200.0:
+            raise ValueError(f"ErrorModel.displacement_km must lie in [0, 200] km, got {self.displacement_km}")
+        if self.kind == "homogeneous" and self.displacement_km != 0:
+            raise ValueError(
+                f"ErrorModel.displacement_km must be 0 for the homogeneous model, got {self.displacement_km}"
+            )
+        if not 0.0 <= self.amplitude_std <= 5.0:
+            raise ValueError(f"ErrorModel.amplitude_std must lie in [0, 5] K, got {self.amplitude_std}")
+        for name in ("displacement_length_km", "displacement_time_scale_h", "amplitude_length_km",
+                     "amplitude_time_scale_h"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"ErrorModel.{name} must be > 0, got {getattr(self, name)}")
+
+
+def _flow(displacement_km: float, length_km: float, amplitude_std: float, amplitude_length_km: float) -> ErrorModel:
+    return ErrorModel("flow", displacement_km, length_km, 120.0, amplitude_std, amplitude_length_km, 72.0)
+
+
+_HOMOGENEOUS = ErrorModel("homogeneous", 0.0, 100.0, 120.0, 0.22, 40.0, 72.0)
+
+#: GeneratorConfig field -> ErrorModel field, for the overrides of a twin's preset.
+_ERROR_FIELDS: dict[str, str] = {
+    "background_error_std": "amplitude_std",
+    "background_error_length_km": "amplitude_length_km",
+    "background_error_time_scale_h": "amplitude_time_scale_h",
+    "displacement_km": "displacement_km",
+    "displacement_length_km": "displacement_length_km",
+    "displacement_time_scale_h": "displacement_time_scale_h",
+}
+
+#: Named twins: the error model of each season. ``paper`` is calibrated so that the background RMSE is
+#: near the paper's 0.217 K in every season and random single-vessel paths remove 12-15 % of it (the
+#: paper's 13-15 %), with flow-dependent errors; ``fronts`` is displacement-dominated (where the choice
+#: of path matters most); ``homogeneous`` is 0.1.0's flow-blind twin, kept for comparison. The measured
+#: statistics of each are in ``docs/ocean.md`` (``benchmarks/calibrate_twin.py``).
+TWIN_PRESETS: dict[str, dict[str, ErrorModel]] = {
+    "paper": {
+        "winter": _flow(10.0, 200.0, 0.19, 300.0),
+        "spring": _flow(12.0, 200.0, 0.19, 300.0),
+        "summer": _flow(18.0, 200.0, 0.19, 300.0),
+        "autumn": _flow(13.0, 200.0, 0.19, 300.0),
+    },
+    "fronts": {season: _flow(20.0, 100.0, 0.0, 300.0) for season in SEASONS},
+    "homogeneous": {season: _HOMOGENEOUS for season in SEASONS},
+}
+#: The names :class:`GeneratorConfig` accepts as ``twin``.
+TWINS: tuple[str, ...] = tuple(TWIN_PRESETS)
+#: The default twin (``docs/ocean.md`` says why).
+DEFAULT_TWIN = "paper"
+
+
+@dataclass(frozen=True)
 class GeneratorConfig:
     """Settings of the embedded generator; the defaults are the paper's box and ``notes/ocean-osse.md``.
 
@@ -127,9 +229,17 @@ class GeneratorConfig:
     :param streamfunction_length_km: correlation length of the eddy streamfunction, km
     :param current_speed: rms surface current speed over the box, m/s
     :param eddy_drift_km_day: westward drift of the eddy pattern, km/day (0: steady currents)
-    :param background_error_std: standard deviation of the background error, K (0: perfect forecast)
-    :param background_error_length_km: correlation length of the background error, km
-    :param background_error_time_scale_h: e-folding time of the background error's AR(1) memory, h
+    :param twin: the degraded twin's error model by name, one of :data:`TWINS` (the preset of each
+        season in :data:`TWIN_PRESETS`); the error fields below override single values of it
+    :param background_error_std: standard deviation of the amplitude error, K (0 with
+        ``twin="homogeneous"``: a perfect forecast); None: the twin's
+    :param background_error_length_km: correlation length of the amplitude error, km; None: the twin's
+    :param background_error_time_scale_h: e-folding time of the amplitude error's AR(1) memory, h;
+        None: the twin's
+    :param displacement_km: rms displacement per component, km (0: no displacement); None: the twin's
+    :param displacement_length_km: correlation length of the displacement field, km; None: the twin's
+    :param displacement_time_scale_h: e-folding time of the displacement's AR(1) memory, h; None: the
+        twin's
     :param diurnal: add the season's diurnal warming to the truth (and so to the forecast)
     :param start_hour_local: local solar time at the window start, h, in [0, 24)
     :param calm_patch_length_km: correlation length of the calm-weather patches that warm by day, km
@@ -144,16 +254,22 @@ class GeneratorConfig:
     streamfunction_length_km: float = 80.0
     current_speed: float = 0.25
     eddy_drift_km_day: float = 8.0
-    background_error_std: float = 0.22
-    background_error_length_km: float = 40.0
-    background_error_time_scale_h: float = 72.0
+    twin: str = DEFAULT_TWIN
+    background_error_std: float | None = None  # K
+    background_error_length_km: float | None = None  # km
+    background_error_time_scale_h: float | None = None  # h
+    displacement_km: float | None = None  # km
+    displacement_length_km: float | None = None  # km
+    displacement_time_scale_h: float | None = None  # h
     diurnal: bool = False
     start_hour_local: float = 0.0
     calm_patch_length_km: float = 200.0
 
     def __post_init__(self) -> None:
+        if not isinstance(self.twin, str) or self.twin not in TWIN_PRESETS:
+            raise ValueError(f"GeneratorConfig.twin must be one of {list(TWINS)}, got {self.twin!r}")
         for f in dataclasses.fields(self):
-            if f.name != "diurnal":
+            if f.name not in ("diurnal", "twin") and not (f.name in _ERROR_FIELDS and getattr(self, f.name) is None):
                 _check_finite("GeneratorConfig", f.name, getattr(self, f.name))
         if not isinstance(self.diurnal, bool):
             raise ValueError(f"GeneratorConfig.diurnal must be True or False, got {self.diurnal!r}")
@@ -181,9 +297,11 @@ class GeneratorConfig:
             "streamfunction_length_km",
             "background_error_length_km",
             "background_error_time_scale_h",
+            "displacement_length_km",
+            "displacement_time_scale_h",
             "calm_patch_length_km",
         ):
-            if getattr(self, name) <= 0:
+            if getattr(self, name) is not None and getattr(self, name) <= 0:
                 raise ValueError(f"GeneratorConfig.{name} must be > 0, got {getattr(self, name)}")
         if not 0.0 <= self.current_speed <= 3.0:
             raise ValueError(
@@ -193,14 +311,36 @@ class GeneratorConfig:
             raise ValueError(
                 f"GeneratorConfig.eddy_drift_km_day must lie in [0, 100] km/day, got {self.eddy_drift_km_day}"
             )
-        if not 0.0 <= self.background_error_std <= 5.0:
+        if self.background_error_std is not None and not 0.0 <= self.background_error_std <= 5.0:
             raise ValueError(
                 f"GeneratorConfig.background_error_std must lie in [0, 5] K, got {self.background_error_std}"
             )
+        if self.displacement_km is not None and not 0.0 <= self.displacement_km <= 200.0:
+            raise ValueError(f"GeneratorConfig.displacement_km must lie in [0, 200] km, got {self.displacement_km}")
+        if self.twin == "homogeneous" and self.displacement_km:
+            raise ValueError(
+                "GeneratorConfig.displacement_km must be 0 or None with twin='homogeneous' (no displacement); "
+                "use twin='paper' or 'fronts' for a displaced background"
+            )
+        for season in SEASONS:  # every season's resolved model must be valid
+            self.error_model(season)
         if not 0.0 <= self.start_hour_local < 24.0:
             raise ValueError(
                 f"GeneratorConfig.start_hour_local must lie in [0, 24) h, got {self.start_hour_local}"
             )
+
+    def error_model(self, season: str) -> ErrorModel:
+        """The twin's error model in ``season`` with this config's overrides applied.
+
+        :param season: one of :data:`~sb3_ocean.ocean.scenario.SEASONS`
+        """
+        check_season(season)
+        base = TWIN_PRESETS[self.twin][season]
+        changes = {model_name: getattr(self, name) for name, model_name in _ERROR_FIELDS.items()
+                   if getattr(self, name) is not None}
+        if self.twin == "homogeneous" and "displacement_km" in changes:
+            changes.pop("displacement_km")  # 0 by construction (a non-zero value is refused above)
+        return dataclasses.replace(base, **changes) if changes else base
 
     def grid(self) -> Grid:
         """The grid of cell centres of the configured box."""
@@ -270,6 +410,109 @@ def gaussian_random_field(
     return smooth[:, py : py + ny, px : px + nx] / std
 
 
+@functools.lru_cache(maxsize=32)
+def _correlation_factor(n: int, length_cells: float) -> np.ndarray:
+    # F with F F^T = C, C[i, j] = exp(-(i - j)^2 / 2L^2) over n cells: eigenvectors times sqrt(eigenvalues),
+    # keeping the modes above 1e-12 of the largest (a smooth field has few).
+    i = np.arange(n, dtype=np.float64)
+    values, vectors = np.linalg.eigh(np.exp(-0.5 * ((i[:, None] - i[None, :]) / length_cells) ** 2))
+    keep = values > 1e-12 * values.max()
+    factor = vectors[:, keep] * np.sqrt(values[keep])
+    factor.setflags(write=False)
+    return factor
+
+
+def separable_random_field(
+    rng: np.random.Generator, shape: tuple[int, int], length_cells: tuple[float, float], n: int = 1
+) -> np.ndarray:
+    """Homogeneous Gaussian random fields with unit variance and Gaussian correlation, exactly.
+
+    The same statistics as :func:`gaussian_random_field` (correlation
+    ``exp(-(dx / Lx)**2 / 2 - (dy / Ly)**2 / 2)``), drawn as ``F_y W F_x^T`` with ``W`` white noise and
+    ``F F^T`` the 1-D correlation matrix along each axis: the Gaussian correlation is separable, so the
+    covariance is exactly ``C_y (x) C_x`` on the grid, with no padding and no edge effect. Its cost
+    falls as the length grows (fewer modes): use it for long, smooth fields (displacements, members),
+    where smoothing by convolution would cost seconds.
+
+    :param rng: the random generator to draw from
+    :param shape: (ny, nx), cells
+    :param length_cells: correlation lengths (Ly, Lx), cells, each > 0
+    :param n: number of independent fields
+    :return: shape (n, ny, nx), dimensionless, each point N(0, 1)
+    """
+    ly, lx = length_cells
+    if not (ly > 0 and lx > 0):
+        raise ValueError(f"length_cells must be > 0, got {length_cells}")
+    fy, fx = _correlation_factor(int(shape[0]), float(ly)), _correlation_factor(int(shape[1]), float(lx))
+    noise = rng.standard_normal((n, fy.shape[1], fx.shape[1]))
+    return np.matmul(np.matmul(fy, noise), fx.T)
+
+
+def ar1_frames(innovations: np.ndarray, step_h: float, time_scale_h: float) -> np.ndarray:
+    """A stationary AR(1) sequence of fields: unit variance, correlation ``exp(-|dt| / tau)``.
+
+    :param innovations: independent unit-variance fields, shape (T, ...)
+    :param step_h: time between consecutive frames, h
+    :param time_scale_h: e-folding time tau, h, > 0
+    :return: shape of ``innovations``
+    """
+    phi = math.exp(-step_h / time_scale_h)
+    out = np.empty_like(innovations)
+    out[0] = innovations[0]
+    for k in range(1, innovations.shape[0]):
+        out[k] = phi * out[k - 1] + math.sqrt(1.0 - phi**2) * innovations[k]
+    return out
+
+
+def displacement_fields(
+    rng: np.random.Generator, n_frames: int, shape: tuple[int, int], grid: Grid, model: ErrorModel,
+    n: int | None = None, step_h: float = FORECAST_STEP_H,
+) -> np.ndarray:
+    """Random displacement fields of an error model, in cells, clipped to :data:`MAX_DISPLACEMENT_CELLS`.
+
+    Each component (east, north) is an independent homogeneous Gaussian random field with rms
+    ``model.displacement_km`` and correlation length ``model.displacement_length_km``, AR(1) over the
+    frames with ``model.displacement_time_scale_h``.
+
+    :param rng: the random generator to draw from
+    :param n_frames: frames, ``step_h`` apart
+    :param shape: (ny, nx), cells
+    :param grid: gives the cell size in km
+    :param model: the error model
+    :param n: draw ``n`` independent sequences (members); None for one
+    :param step_h: time between frames, h
+    :return: shape (n_frames, 2, ny, nx) or (n, n_frames, 2, ny, nx): (dx, dy) in cells
+    """
+    count = 1 if n is None else n
+    dx_km, dy_km = grid.dx_km, grid.dy_km
+    length = (model.displacement_length_km / dy_km, model.displacement_length_km / dx_km)
+    raw = separable_random_field(rng, shape, length, n=count * n_frames * 2)
+    raw = raw.reshape(count, n_frames, 2, *shape).transpose(1, 0, 2, 3, 4)  # time first for the AR(1)
+    d = ar1_frames(raw, step_h, model.displacement_time_scale_h).transpose(1, 0, 2, 3, 4)
+    d[:, :, 0] *= model.displacement_km / dx_km
+    d[:, :, 1] *= model.displacement_km / dy_km
+    np.clip(d, -MAX_DISPLACEMENT_CELLS, MAX_DISPLACEMENT_CELLS, out=d)
+    return d[0] if n is None else d
+
+
+def displace(field: np.ndarray, d: np.ndarray, margin: int = 0, prefiltered: bool = False) -> np.ndarray:
+    """A field seen through a displacement: ``out(x) = field(x - d(x))``, cubic interpolation.
+
+    :param field: values, shape (ny + 2 margin, nx + 2 margin): the box with ``margin`` cells on every
+        side (reads beyond it take the nearest edge value)
+    :param d: displacement (dx, dy) in cells at each box cell, shape (2, ny, nx), or (n, 2, ny, nx) for
+        ``n`` displacements of the same field (ensemble members) in one call
+    :param margin: cells of ``field`` beyond the box on every side
+    :param prefiltered: ``field`` holds cubic spline coefficients
+        (``scipy.ndimage.spline_filter(field, order=3, mode="nearest")``), to warp one field many times
+    :return: shape (ny, nx), or (n, ny, nx)
+    """
+    ny, nx = d.shape[-2:]
+    rows, cols = np.mgrid[0:ny, 0:nx].astype(np.float64)
+    where = (rows + margin - d[..., 1, :, :], cols + margin - d[..., 0, :, :])
+    return ndimage.map_coordinates(field, where, order=3, mode="nearest", prefilter=not prefiltered)
+
+
 def velocity_from_streamfunction(psi: np.ndarray, dx_m: float, dy_m: float) -> tuple[np.ndarray, np.ndarray]:
     """The non-divergent current of a streamfunction, ``u = -dpsi/dy``, ``v = dpsi/dx``.
 
@@ -287,6 +530,34 @@ def velocity_from_streamfunction(psi: np.ndarray, dx_m: float, dy_m: float) -> t
 
 def _interp(field: np.ndarray, rows: np.ndarray, cols: np.ndarray, order: int) -> np.ndarray:
     return ndimage.map_coordinates(field, (rows, cols), order=order, mode="nearest")
+
+
+def _degraded_twin(
+    truth: np.ndarray, wide: np.ndarray, diurnal: np.ndarray, truth_index: np.ndarray, grid: Grid,
+    model: ErrorModel, rng_error: np.random.Generator, rng_displacement: np.random.Generator,
+) -> np.ndarray:
+    """The background at the forecast times: the truth (displaced, for ``flow``) plus the amplitude error.
+
+    :param truth: the truth with its diurnal term, (21, ny, nx)
+    :param wide: the advected SST without the diurnal term on the box + WARP_MARGIN_CELLS, (21, ...)
+    :param diurnal: the diurnal term of each truth frame, (21, ny, nx) (the forecast predicts it)
+    :param truth_index: the truth frame of each forecast time, (11,)
+    """
+    ny, nx = grid.shape
+    if model.kind == "flow" and model.displacement_km > 0:
+        d = displacement_fields(rng_displacement, truth_index.size, (ny, nx), grid, model)
+        background = np.stack([displace(wide[i], d[k], WARP_MARGIN_CELLS) for k, i in enumerate(truth_index)])
+        background += diurnal[truth_index]
+    else:
+        background = truth[truth_index].copy()
+    if model.amplitude_std > 0:
+        length = (model.amplitude_length_km / grid.dy_km, model.amplitude_length_km / grid.dx_km)
+        # The homogeneous twin keeps 0.1.0's convolution draw (same seed, same error field); the long
+        # amplitude error of the flow twins is drawn in separable form, whose cost falls with the length.
+        draw = gaussian_random_field if model.kind == "homogeneous" else separable_random_field
+        innovations = draw(rng_error, (ny, nx), length, n=truth_index.size)
+        background += model.amplitude_std * ar1_frames(innovations, FORECAST_STEP_H, model.amplitude_time_scale_h)
+    return background
 
 
 def simulate(season: str, seed: int, config: GeneratorConfig | None = None) -> Simulation:
@@ -307,8 +578,12 @@ def simulate(season: str, seed: int, config: GeneratorConfig | None = None) -> S
     grid = config.grid()
     ny, nx = grid.shape
     dx_km, dy_km = grid.dx_km, grid.dy_km
-    streams = np.random.SeedSequence(int(seed), spawn_key=(SEASONS.index(season),)).spawn(4)
-    rng_current, rng_anomaly, rng_diurnal, rng_error = (np.random.default_rng(s) for s in streams)
+    model = config.error_model(season)
+    # spawn(5)'s first four children are spawn(4)'s: the displacement stream left the others unchanged.
+    streams = np.random.SeedSequence(int(seed), spawn_key=(SEASONS.index(season),)).spawn(5)
+    rng_current, rng_anomaly, rng_diurnal, rng_error, rng_displacement = (
+        np.random.default_rng(s) for s in streams
+    )
 
     truth_times_h = np.arange(TRUTH_FRAMES) * TRUTH_STEP_H
     duration_s = float(truth_times_h[-1]) * _SECONDS_PER_HOUR
@@ -316,7 +591,8 @@ def simulate(season: str, seed: int, config: GeneratorConfig | None = None) -> S
 
     # Padded advection domain (cells): everything that reaches the box within the window starts inside.
     margin_km = _MARGIN_SPEED_FACTOR * config.current_speed * duration_s / 1000.0
-    my, mx = math.ceil(margin_km / dy_km) + 2, math.ceil(margin_km / dx_km) + 2
+    my = max(math.ceil(margin_km / dy_km) + 2, WARP_MARGIN_CELLS)
+    mx = max(math.ceil(margin_km / dx_km) + 2, WARP_MARGIN_CELLS)
     # The eddy pattern drifts west, so the streamfunction extends further east by the drift distance.
     drift_cells_per_h = config.eddy_drift_km_day / 24.0 / dx_km
     extra_east = math.ceil(drift_cells_per_h * truth_times_h[-1]) + 2
@@ -358,15 +634,20 @@ def simulate(season: str, seed: int, config: GeneratorConfig | None = None) -> S
     v_out = np.empty((TRUTH_FRAMES, ny, nx))
     truth[0], u_out[0], v_out[0] = sst[box], scale * u0[box], scale * v0[box]
     # Step k only needs the water that can still reach the box in the time left, so its domain shrinks
-    # linearly from the full margin at the start to 2 cells at the end (the same margin rule applied to
-    # the remaining time); that halves the cost of the cubic interpolation, the generator's main cost.
+    # linearly from the full margin at the start (the same margin rule applied to the remaining time),
+    # but never below WARP_MARGIN_CELLS, so that the displaced background reads truth values at every
+    # frame; that halves the cost of the cubic interpolation, the generator's main cost. The domains do
+    # not depend on the error model, so the truth is the same whatever the twin.
     n_steps = TRUTH_FRAMES - 1
+    w = WARP_MARGIN_CELLS
+    wide = np.empty((TRUTH_FRAMES, ny + 2 * w, nx + 2 * w))  # the advected SST, box + w cells
 
     def domain(k: int) -> tuple[slice, slice]:
-        ey = math.ceil((my - 2) * (n_steps - k) / n_steps) + 2
-        ex = math.ceil((mx - 2) * (n_steps - k) / n_steps) + 2
+        ey = max(math.ceil((my - 2) * (n_steps - k) / n_steps) + 2, w)
+        ex = max(math.ceil((mx - 2) * (n_steps - k) / n_steps) + 2, w)
         return slice(my - ey, my + ny + ey), slice(mx - ex, mx + nx + ex)
 
+    wide[0] = sst[my - w : my + ny + w, mx - w : mx + nx + w]
     previous = domain(0)  # the whole padded domain
     for k in range(1, TRUTH_FRAMES):
         u_mid, v_mid = velocity(float(truth_times_h[k - 1]) + TRUTH_STEP_H / 2.0)
@@ -383,32 +664,23 @@ def simulate(season: str, seed: int, config: GeneratorConfig | None = None) -> S
                  slice(mx - current[1].start, mx - current[1].start + nx))
         uk, vk = velocity(float(truth_times_h[k]))
         truth[k], u_out[k], v_out[k] = sst[inner], scale * uk[box], scale * vk[box]
+        oy, ox = my - current[0].start - w, mx - current[1].start - w
+        wide[k] = sst[oy : oy + ny + 2 * w, ox : ox + nx + 2 * w]
 
     # 4. Diurnal warm layer: surface heating, so it is added after advection, patchy where winds are calm.
+    diurnal = np.zeros_like(truth)
     if config.diurnal and preset.diurnal_amplitude > 0:
         patch = (config.calm_patch_length_km / dy_km, config.calm_patch_length_km / dx_km)
         calm = ndtr(gaussian_random_field(rng_diurnal, (ny, nx), patch)[0])  # in (0, 1): how calm
         hour = config.start_hour_local + truth_times_h
         phase = 0.5 * (1.0 + np.cos(2.0 * np.pi * (hour - _DIURNAL_PEAK_HOUR) / 24.0))
-        truth = truth + preset.diurnal_amplitude * phase[:, None, None] * calm[None]
+        diurnal = preset.diurnal_amplitude * phase[:, None, None] * calm[None]
+        truth = truth + diurnal
 
-    # 5. Background: truth at the forecast times plus a correlated AR(1) error.
     background_times_h = np.arange(FORECAST_FRAMES) * FORECAST_STEP_H
     truth_index = np.rint(background_times_h / TRUTH_STEP_H).astype(int)
-    innovations = gaussian_random_field(
-        rng_error,
-        (ny, nx),
-        (config.background_error_length_km / dy_km, config.background_error_length_km / dx_km),
-        n=FORECAST_FRAMES,
-    )
-    phi = math.exp(-FORECAST_STEP_H / config.background_error_time_scale_h)
-    error = np.empty_like(innovations)
-    error[0] = innovations[0]
-    for k in range(1, FORECAST_FRAMES):
-        # Stationary AR(1): unit variance at every frame, correlation phi between consecutive frames.
-        error[k] = phi * error[k - 1] + math.sqrt(1.0 - phi**2) * innovations[k]
-    error *= config.background_error_std
-    background = truth[truth_index] + error
+    background = _degraded_twin(truth, wide, diurnal, truth_index, grid, model, rng_error, rng_displacement)
+    error = background - truth[truth_index]
 
     fields = ", ".join(f"{f.name}={getattr(config, f.name)!r}" for f in dataclasses.fields(config))
     scenario = Scenario(

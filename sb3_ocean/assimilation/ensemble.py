@@ -212,3 +212,166 @@ class EnsembleCovariance:
         """``B_e H^T z`` on the state, (T, P), without forming the columns."""
         coeff = (self.rho[:, s.reshape(-1)] @ (w.reshape(-1, 1) * np.repeat(z, 4)[:, None] * v.reshape(-1, v.shape[-1])))
         return np.einsum("tpn,pn->tp", self.x, coeff)
+
+
+class EnsembleSequentialAnalysis:
+    """The analysis of a growing set of samples under an ensemble or hybrid B, step by step.
+
+    The incremental counterpart of :class:`~sb3_ocean.assimilation.sequential.SequentialAnalysis` (which
+    is exact for the separable static B) for the rewards and greedy planners. The innovation system
+    ``S = H B H^T + R`` is exact; the error variance, whose drop rewards a sample, is summed over a
+    *verification lattice* of every ``config.lattice_stride``-th cell along each axis and frame and
+    scaled to the whole state (``lattice_stride=1``: exact, equal to the batch analysis), because the
+    columns of an ensemble B cannot be factored as the static ones are. The RMSE against a truth is
+    taken over the same lattice.
+
+    :param scenario: the survey window (its background interpolated onto the truth frames)
+    :param config: an ensemble or hybrid error model
+    :param ensemble: the :class:`EnsembleCovariance` to use; None draws it (:func:`scenario_ensemble`)
+    :param with_truth: also report each step's RMSE drop against the truth (the OSSE reward)
+    """
+
+    def __init__(self, scenario: Any, config: AssimilationConfig, ensemble: EnsembleCovariance | None = None,
+                 with_truth: bool = False) -> None:
+        from sb3_ocean.assimilation.covariance import time_correlation
+        from sb3_ocean.ocean.preprocessing import interpolate_frames
+
+        if not config.uses_ensemble:
+            raise ValueError("EnsembleSequentialAnalysis needs config.covariance 'ensemble' or 'hybrid'")
+        self.config = config
+        self.grid = scenario.grid
+        self.times_h = np.asarray(scenario.truth_times_h, dtype=np.float64)
+        self.ens = scenario_ensemble(scenario, config) if ensemble is None else ensemble
+        space = self.ens.space
+        self._space = space
+        self._ws, self._we = config.static_share, config.ensemble_weight
+        self._ct = self._ws * config.sigma_b**2 * time_correlation(self.times_h, config)  # (T, T), K^2
+        stride = config.lattice_stride
+        t, p = self.ens.x.shape[:2]
+        self._frames = np.arange(0, t, stride)
+        rows, cols = np.divmod(space.cells, space.grid.shape[1])
+        self._cells = np.flatnonzero((rows % stride == 0) & (cols % stride == 0))
+        self._scale = (t * p) / (self._frames.size * self._cells.size)
+        prior = self._we * self.ens.variance[np.ix_(self._frames, self._cells)] + self._ws * config.sigma_b**2
+        self.prior_trace = float(prior.sum() * self._scale)
+        self._reduced = 0.0
+        xb = interpolate_frames(scenario.background, scenario.background_times_h, scenario.truth_times_h)
+        self._xb = space.to_state(xb)  # (T, P)
+        self._xb_lat = self._xb[np.ix_(self._frames, self._cells)].reshape(-1)
+        self._truth_lat = None
+        if with_truth:
+            self._truth_lat = space.to_state(scenario.truth)[np.ix_(self._frames, self._cells)].reshape(-1)
+            self._rmse = float(np.sqrt(np.mean((self._xb_lat - self._truth_lat) ** 2)))
+        m0 = 0
+        n_lat = self._frames.size * self._cells.size
+        self._frame = np.zeros(m0, dtype=np.int64)
+        self._sidx = np.zeros((m0, 4), dtype=np.int64)
+        self._w = np.zeros((m0, 4))
+        self._v = np.zeros((m0, 4, self.ens.n_members))
+        self._hrows: list[Any] = []
+        self._C = np.zeros((n_lat, m0))  # lattice columns of B H^T, K^2
+        self._S = np.zeros((m0, m0))
+        self._d = np.zeros(m0)
+
+    @property
+    def n_obs(self) -> int:
+        """m, the samples assimilated so far."""
+        return int(self._frame.size)
+
+    @property
+    def posterior_trace(self) -> float:
+        """tr(Pa) after the samples so far (lattice estimate), K**2."""
+        return self.prior_trace - self._reduced
+
+    @property
+    def trace_ratio(self) -> float:
+        """tr(Pa) / tr(B)."""
+        return self.posterior_trace / self.prior_trace
+
+    @property
+    def analysis_rmse(self) -> float:
+        """RMSE of the analysis so far against the truth over the lattice, K; needs ``with_truth``."""
+        if self._truth_lat is None:
+            raise ValueError("with_truth=False: EnsembleSequentialAnalysis(..., with_truth=True) is needed for RMSE")
+        return self._rmse
+
+    def _blocks(self, obs: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Any]:
+        """``S12`` (m1, k), ``S22`` (k, k) incl. R, lattice columns (n_lat, k), stencil values, H rows."""
+        from sb3_ocean.assimilation import diagnostics
+        from sb3_ocean.assimilation.covariance import covariance_columns
+
+        ens, we, ws = self.ens, self._we, self._ws
+        v2 = ens.stencil_values(obs.frame, obs.state_index)
+        s2, w2 = obs.state_index, obs.weights
+        S22 = we * ens.hbh(v2, s2, w2, v2, s2, w2)
+        S12 = we * ens.hbh(self._v, self._sidx, self._w, v2, s2, w2)
+        a = ens.coefficients(v2, s2, w2, rows=self._cells)
+        cols = we * ens.columns(a, frames=self._frames, rows=self._cells)  # (F, P', k)
+        h2 = obs.matrix(self._space.n_cells)
+        if ws > 0:
+            G2 = diagnostics.dense(covariance_columns(self._space, obs.cells, obs.weights, self.config))  # (P, k)
+            S22 = S22 + self._ct[np.ix_(obs.frame, obs.frame)] * diagnostics.dense(h2 @ G2)
+            if self.n_obs:
+                h1 = _stack_rows(self._hrows)
+                S12 = S12 + self._ct[np.ix_(self._frame, obs.frame)] * diagnostics.dense(h1 @ G2)
+            cols = cols + self._ct[self._frames][:, obs.frame][:, None, :] * G2[self._cells][None]
+        S22 = 0.5 * (S22 + S22.T) + self.config.obs_error_std**2 * np.eye(obs.n_obs)
+        return S12, S22, cols.reshape(-1, obs.n_obs), v2, h2
+
+    def _posterior_columns(self, S12: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``Pa_before H2^T`` on the lattice (n_lat, k) and ``S11^-1 S12`` (m1, k)."""
+        import scipy.linalg as sla
+
+        if self.n_obs == 0:
+            return cols, np.zeros((0, cols.shape[1]))
+        x = sla.cho_solve(sla.cho_factor(self._S, lower=True), S12)
+        return cols - self._C @ x, x
+
+    def candidate_variance_drops(self, samples: np.ndarray) -> np.ndarray:
+        """The variance drop each candidate sample would bring on its own if added next, K**2, (k,)."""
+        from sb3_ocean.assimilation.oi import prepare_observations
+
+        obs = prepare_observations(samples, self.grid, self.times_h, self._space)
+        S12, S22, cols, _, _ = self._blocks(obs)
+        pa_h, x = self._posterior_columns(S12, cols)
+        e = np.diag(S22) - np.sum(S12 * x, axis=0)
+        return self._scale * np.sum(pa_h * pa_h, axis=0) / e
+
+    def add(self, samples: np.ndarray) -> dict[str, Any]:
+        """Assimilate new samples; returns ``variance_drop``, ``variance_drops`` (each sample's share in
+        the order passed) and, with a truth, ``rmse_drop`` (K), as
+        :meth:`SequentialAnalysis.add <sb3_ocean.assimilation.sequential.SequentialAnalysis.add>` does."""
+        import scipy.linalg as sla
+
+        from sb3_ocean.assimilation.oi import prepare_observations
+
+        obs = prepare_observations(samples, self.grid, self.times_h, self._space)
+        S12, S22, cols, v2, h2 = self._blocks(obs)
+        pa_h, x = self._posterior_columns(S12, cols)
+        E = S22 - S12.T @ x
+        L = sla.cholesky(0.5 * (E + E.T), lower=True)
+        white = sla.solve_triangular(L, pa_h.T, lower=True)  # (k, n_lat): sequential shares by row
+        drops = self._scale * np.sum(white * white, axis=1)
+        self._reduced += float(drops.sum())
+        m1 = self.n_obs
+        self._frame = np.concatenate([self._frame, obs.frame])
+        self._sidx = np.concatenate([self._sidx, obs.state_index])
+        self._w = np.concatenate([self._w, obs.weights])
+        self._v = np.concatenate([self._v, v2])
+        self._hrows.append(h2)
+        self._C = np.hstack([self._C, cols])
+        self._S = np.block([[self._S, S12], [S12.T, S22]]) if m1 else S22
+        self._d = np.concatenate([self._d, obs.value - obs.apply(self._xb)])
+        out: dict[str, Any] = {"variance_drop": float(drops.sum()), "variance_drops": drops}
+        if self._truth_lat is not None:
+            z = sla.cho_solve(sla.cho_factor(self._S, lower=True), self._d)
+            rmse = float(np.sqrt(np.mean((self._xb_lat + self._C @ z - self._truth_lat) ** 2)))
+            out["rmse_drop"] = self._rmse - rmse
+            self._rmse = rmse
+        return out
+
+
+def _stack_rows(rows: list[Any]) -> Any:
+    import scipy.sparse as sp
+
+    return sp.vstack(rows, format="csr") if len(rows) > 1 else rows[0]

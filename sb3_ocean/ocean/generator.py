@@ -202,10 +202,10 @@ _ERROR_FIELDS: dict[str, str] = {
 #: statistics of each are in ``docs/ocean.md`` (``benchmarks/calibrate_twin.py``).
 TWIN_PRESETS: dict[str, dict[str, ErrorModel]] = {
     "paper": {
-        "winter": _flow(10.0, 200.0, 0.19, 300.0),
-        "spring": _flow(12.0, 200.0, 0.19, 300.0),
-        "summer": _flow(18.0, 200.0, 0.19, 300.0),
-        "autumn": _flow(13.0, 200.0, 0.19, 300.0),
+        "winter": _flow(8.0, 200.0, 0.17, 300.0),
+        "spring": _flow(12.0, 200.0, 0.17, 300.0),
+        "summer": _flow(20.0, 200.0, 0.17, 300.0),
+        "autumn": _flow(11.0, 200.0, 0.17, 300.0),
     },
     "fronts": {season: _flow(20.0, 100.0, 0.0, 300.0) for season in SEASONS},
     "homogeneous": {season: _HOMOGENEOUS for season in SEASONS},

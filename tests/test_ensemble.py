@@ -1,0 +1,228 @@
+"""Ensemble and hybrid background covariances, the flow twin and its members (issue 8)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sb3_ocean.assimilation import AssimilationConfig, analysis, assimilate
+from sb3_ocean.assimilation.config import twin_assimilation_config
+from sb3_ocean.assimilation.covariance import StateSpace, chord_distance_km, spatial_correlation, time_correlation
+from sb3_ocean.assimilation.ensemble import (
+    EnsembleCovariance,
+    EnsembleSequentialAnalysis,
+    displacement_members,
+    scenario_ensemble,
+)
+from sb3_ocean.assimilation.localization import gaspari_cohn
+from sb3_ocean.ocean.generator import GeneratorConfig, generate_scenario, scenario_seed, simulate
+from sb3_ocean.ocean.grid import bilinear_weights
+from sb3_ocean.ocean.preprocessing import interpolate_frames
+from sb3_ocean.ocean.samples import empty_samples
+
+SMALL = GeneratorConfig(lon_min=124.0, lon_max=127.0, lat_min=16.0, lat_max=19.0, resolution=0.25)
+
+
+def _samples(scenario, xy_frames, rng):
+    grid = scenario.grid
+    out = empty_samples(len(xy_frames))
+    for i, (x, y, f) in enumerate(xy_frames):
+        lon, lat = grid.xy_to_lonlat(np.array([x]), np.array([y]))
+        cells, w = bilinear_weights(grid, np.array([x]), np.array([y]))
+        value = float((scenario.truth[f].reshape(-1)[cells] * w).sum()) + rng.normal(0, 0.1)
+        out[i] = (0, f, scenario.truth_times_h[f], lon[0], lat[0], x, y, value, 0.0)
+    return out
+
+
+def _dense_b(scenario, config, members):
+    """The hybrid B as a dense (T P, T P) matrix, straight from its definition."""
+    space = StateSpace(scenario.grid, scenario.sea)
+    xyz = space.xyz_km[space.cells]
+    d = chord_distance_km(xyz, xyz)
+    ct = time_correlation(scenario.truth_times_h, config)
+    b_static = config.sigma_b**2 * np.kron(ct, spatial_correlation(d, config))
+    assert space.sea.all()  # the generator's box is all sea: the state is every cell, frame-major
+    state = members.reshape(members.shape[0], -1)
+    x = state - state.mean(axis=0)
+    sample = x.T @ x / (members.shape[0] - 1)
+    rho = np.kron(np.ones_like(ct), gaspari_cohn(d, config.ensemble_localization_km))
+    return config.static_share * b_static + config.ensemble_weight * sample * rho
+
+
+@pytest.fixture(scope="module")
+def small_case():
+    scenario = generate_scenario("winter", scenario_seed("eval", "winter", 1), SMALL)
+    config = AssimilationConfig(covariance="hybrid", sigma_b=0.15, length_scale_km=120.0, n_members=12,
+                                ensemble_localization_km=300.0, static_weight=0.7, ensemble_weight=1.3,
+                                lattice_stride=1)
+    members = displacement_members(scenario.background, scenario.grid, config, seed=5)
+    on_truth = np.stack([interpolate_frames(m, scenario.background_times_h, scenario.truth_times_h)
+                         for m in members])
+    rng = np.random.default_rng(0)
+    samples = _samples(scenario, [(2.3, 3.1, 0), (5.5, 6.2, 4), (8.0, 2.7, 9), (3.3, 9.4, 15), (6.1, 6.0, 20)], rng)
+    return scenario, config, on_truth, samples
+
+
+def test_hybrid_analysis_equals_dense_formula(small_case):
+    scenario, config, members, samples = small_case
+    xb = interpolate_frames(scenario.background, scenario.background_times_h, scenario.truth_times_h)
+    got = analysis(xb, scenario.grid, scenario.truth_times_h, samples, config, ensemble=members)
+    B = _dense_b(scenario, config, members)
+    space = StateSpace(scenario.grid, scenario.sea)
+    T, P = xb.shape[0], space.n_cells
+    H = np.zeros((samples.size, T * P))
+    cells, w = bilinear_weights(scenario.grid, samples["x"], samples["y"])
+    for j in range(samples.size):
+        H[j, samples["frame"][j] * P + space.state_index[cells[j]]] += w[j]
+    S = H @ B @ H.T + config.obs_error_std**2 * np.eye(samples.size)
+    K = B @ H.T @ np.linalg.inv(S)
+    xa = xb.reshape(-1) + K @ (samples["value"] - H @ xb.reshape(-1))
+    Pa = B - K @ H @ B
+    np.testing.assert_allclose(got.mean.reshape(-1), xa, atol=1e-10)
+    np.testing.assert_allclose(got.variance.reshape(-1), np.diag(Pa), atol=1e-10)
+    assert got.prior_trace == pytest.approx(np.trace(B), rel=1e-12)
+    assert got.posterior_trace == pytest.approx(np.trace(Pa), rel=1e-10)
+
+
+def test_ensemble_only_equals_dense_formula(small_case):
+    scenario, config, members, samples = small_case
+    config = AssimilationConfig(covariance="ensemble", n_members=12, ensemble_localization_km=300.0,
+                                lattice_stride=1)
+    xb = interpolate_frames(scenario.background, scenario.background_times_h, scenario.truth_times_h)
+    got = analysis(xb, scenario.grid, scenario.truth_times_h, samples, config, ensemble=members)
+    B = _dense_b(scenario, config, members)
+    assert got.prior_trace == pytest.approx(np.trace(B), rel=1e-12)
+    static = analysis(xb, scenario.grid, scenario.truth_times_h, samples, AssimilationConfig())
+    assert not np.allclose(got.mean, static.mean)
+
+
+def test_sequential_exact_on_full_lattice(small_case):
+    scenario, config, members, samples = small_case
+    ens = EnsembleCovariance(StateSpace(scenario.grid, scenario.sea), members, config)
+    seq = EnsembleSequentialAnalysis(scenario, config, ensemble=ens, with_truth=True)
+    cand = seq.candidate_variance_drops(samples[:3])
+    drops = []
+    for j in range(samples.size):
+        if j < 3:
+            single = EnsembleSequentialAnalysis(scenario, config, ensemble=ens).add(samples[j : j + 1])
+            assert single["variance_drop"] == pytest.approx(cand[j], rel=1e-9)
+        drops.append(seq.add(samples[j : j + 1])["variance_drop"])
+    xb = interpolate_frames(scenario.background, scenario.background_times_h, scenario.truth_times_h)
+    full = analysis(xb, scenario.grid, scenario.truth_times_h, samples, config, ensemble=members)
+    assert seq.posterior_trace == pytest.approx(full.posterior_trace, rel=1e-9)
+    sea = scenario.sea
+    rmse = float(np.sqrt(np.mean((full.mean[:, sea] - scenario.truth[:, sea]) ** 2)))
+    assert seq.analysis_rmse == pytest.approx(rmse, rel=1e-9)
+    both = EnsembleSequentialAnalysis(scenario, config, ensemble=ens).add(samples)
+    assert both["variance_drop"] == pytest.approx(sum(drops), rel=1e-9)
+    np.testing.assert_allclose(both["variance_drops"], drops, rtol=1e-9)
+
+
+def test_members_come_from_the_background_not_the_truth():
+    config = twin_assimilation_config(SMALL, "winter")
+    a = generate_scenario("winter", 11, SMALL)
+    first = displacement_members(a.background, a.grid, config, seed=3)
+    again = displacement_members(a.background, a.grid, config, seed=3)
+    np.testing.assert_array_equal(first, again)
+    assert first.shape == (config.n_members, 11, *a.grid.shape)
+    # Another truth with the same background gives the same members: they never see the truth.
+    import dataclasses
+    b = dataclasses.replace(a, truth=a.truth + 1.0)
+    np.testing.assert_array_equal(displacement_members(b.background, b.grid, config, seed=3), first)
+    # The members' spread follows the forecast's gradients (flow-dependent), not a constant.
+    spread = first.std(axis=0).mean(axis=0)
+    gy, gx = np.gradient(a.background.mean(axis=0))
+    assert np.corrcoef(spread.ravel(), np.hypot(gx, gy).ravel())[0, 1] > 0.5
+
+
+def test_truth_is_the_same_for_every_twin_and_error_setting():
+    base = simulate("spring", 21, GeneratorConfig(twin="homogeneous")).scenario
+    for cfg in (GeneratorConfig(twin="paper"), GeneratorConfig(twin="fronts"),
+                GeneratorConfig(twin="paper", displacement_km=3.0, background_error_std=0.05)):
+        other = simulate("spring", 21, cfg).scenario
+        np.testing.assert_array_equal(other.truth, base.truth)
+        assert not np.array_equal(other.background, base.background)
+
+
+def test_flow_twin_errors_follow_the_gradients():
+    corr = []
+    for i in range(6):
+        s = generate_scenario("winter", scenario_seed("eval", "winter", i), GeneratorConfig(twin="fronts"))
+        err = np.abs(s.background - s.truth[::2])
+        gy, gx = np.gradient(s.background, axis=(1, 2))
+        corr.append(np.corrcoef(err.ravel(), np.hypot(gx, gy).ravel())[0, 1])
+    assert np.mean(corr) > 0.2
+    homo = generate_scenario("winter", scenario_seed("eval", "winter", 0), GeneratorConfig(twin="homogeneous"))
+    err = np.abs(homo.background - homo.truth[::2])
+    gy, gx = np.gradient(homo.background, axis=(1, 2))
+    assert abs(np.corrcoef(err.ravel(), np.hypot(gx, gy).ravel())[0, 1]) < 0.1
+
+
+def test_ensemble_b_beats_static_b_under_the_flow_twin():
+    gen = GeneratorConfig(twin="fronts")
+    hybrid = twin_assimilation_config(gen, "winter")
+    static = AssimilationConfig(sigma_b=0.2, length_scale_km=40.0)
+    rng = np.random.default_rng(1)
+    gains = []
+    for i in range(8):
+        s = generate_scenario("winter", scenario_seed("eval", "winter", i), gen)
+        pts = [(2 + (k * 7) % 46, 2 + (k * 11) % 46, k) for k in range(21)]
+        samples = _samples(s, pts, rng)
+        gains.append(assimilate(s, samples, static).analysis_rmse - assimilate(s, samples, hybrid).analysis_rmse)
+    # Paired over the same samples: the flow-dependent B wins on average and in most scenarios.
+    assert np.mean(gains) > 0 and sum(g > 0 for g in gains) >= 6, gains
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"covariance": "flowy"}, "covariance"),
+        ({"n_members": 1}, "n_members"),
+        ({"ensemble_localization_km": 0.0}, "ensemble_localization_km"),
+        ({"member_displacement_km": -1.0}, "member_displacement_km"),
+        ({"member_displacement_length_km": 0.0}, "member_displacement_length_km"),
+        ({"static_weight": -0.5}, "static_weight"),
+        ({"lattice_stride": 0}, "lattice_stride"),
+    ],
+)
+def test_bad_assimilation_config(kwargs, field):
+    with pytest.raises(ValueError, match=field):
+        AssimilationConfig(**kwargs)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"twin": "weird"}, "twin"),
+        ({"displacement_km": -1.0}, "displacement_km"),
+        ({"displacement_length_km": 0.0}, "displacement_length_km"),
+        ({"twin": "homogeneous", "displacement_km": 5.0}, "displacement_km"),
+    ],
+)
+def test_bad_generator_error_settings(kwargs, field):
+    with pytest.raises(ValueError, match=field):
+        GeneratorConfig(**kwargs)
+
+
+def test_bad_user_ensembles(small_case):
+    scenario, config, members, samples = small_case
+    xb = interpolate_frames(scenario.background, scenario.background_times_h, scenario.truth_times_h)
+    args = (xb, scenario.grid, scenario.truth_times_h, samples, config)
+    with pytest.raises(ValueError, match="at least 2 members"):
+        analysis(*args, ensemble=members[:1])
+    with pytest.raises(ValueError, match="shape"):
+        analysis(*args, ensemble=members[:, :5])
+    bad = members.copy()
+    bad[0, 3, 2, 2] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        analysis(*args, ensemble=bad)
+    with pytest.raises(ValueError, match="ensemble must be given"):
+        analysis(*args)
+    with pytest.raises(ValueError, match="static"):
+        assimilate(scenario, samples, AssimilationConfig(), ensemble=scenario.background[None].repeat(3, 0))
+
+
+def test_scenario_ensemble_is_cached():
+    s = generate_scenario("winter", 3, SMALL)
+    config = twin_assimilation_config(SMALL, "winter")
+    assert scenario_ensemble(s, config) is scenario_ensemble(s, config)

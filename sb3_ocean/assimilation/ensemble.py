@@ -273,6 +273,14 @@ class EnsembleSequentialAnalysis:
         self._S = np.zeros((m0, m0))
         self._d = np.zeros(m0)
 
+    def __deepcopy__(self, memo: dict[int, Any]) -> EnsembleSequentialAnalysis:
+        # Every array is replaced, never written in place, by add(): a copy may share them, and the
+        # ensemble (17 MB) is read-only. Only the list of observation rows needs its own copy.
+        new = object.__new__(EnsembleSequentialAnalysis)
+        new.__dict__.update(self.__dict__)
+        new._hrows = list(self._hrows)
+        return new
+
     @property
     def n_obs(self) -> int:
         """m, the samples assimilated so far."""
@@ -375,3 +383,21 @@ def _stack_rows(rows: list[Any]) -> Any:
     import scipy.sparse as sp
 
     return sp.vstack(rows, format="csr") if len(rows) > 1 else rows[0]
+
+
+def sequential_analysis(scenario: Any, config: AssimilationConfig | None = None, with_truth: bool = False) -> Any:
+    """The incremental analysis of a scenario for ``config``'s B: exact for static B
+    (:class:`~sb3_ocean.assimilation.sequential.SequentialAnalysis`), on the verification lattice for an
+    ensemble or hybrid one (:class:`EnsembleSequentialAnalysis`). Both offer ``add``,
+    ``candidate_variance_drops``, ``prior_trace``, ``posterior_trace`` and (with a truth) ``analysis_rmse``.
+
+    :param scenario: the survey window
+    :param config: the error model (default :class:`AssimilationConfig()`)
+    :param with_truth: score each step against the truth
+    """
+    from sb3_ocean.assimilation.sequential import SequentialAnalysis
+
+    config = AssimilationConfig() if config is None else config
+    if config.uses_ensemble:
+        return EnsembleSequentialAnalysis(scenario, config, with_truth=with_truth)
+    return SequentialAnalysis.from_scenario(scenario, config, with_truth=with_truth)

@@ -35,12 +35,12 @@ analysis of the frame-0 samples and ``Pa_T`` that of the whole track.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from sb3_ocean.assimilation.config import AssimilationConfig, twin_assimilation_config
-from sb3_ocean.assimilation.sequential import SequentialAnalysis
+from sb3_ocean.assimilation.ensemble import sequential_analysis
 from sb3_ocean.envs.rewards import PaperReward, StepOutcome, register_reward
 from sb3_ocean.ocean.samples import empty_samples
 
@@ -119,12 +119,12 @@ class AssimilationReward:
         self.assimilation = assimilation_config_for(config) if assimilation is None else assimilation
         self._penalties = PaperReward(config)
         self._terms: dict[str, np.ndarray] = {}
-        self._analysis: SequentialAnalysis | None = None
+        self._analysis: Any = None
         #: The reward's unit: the reference sample's variance drop (K^2) or expected-RMSE drop (K).
         self.norm = float("nan")
 
     @property
-    def analysis(self) -> SequentialAnalysis:
+    def analysis(self) -> Any:
         """The episode's analysis of every sample so far (read-only use)."""
         if self._analysis is None:
             raise RuntimeError("AssimilationReward used before reset")
@@ -139,25 +139,18 @@ class AssimilationReward:
         if data is None:
             raise RuntimeError("AssimilationReward.reset needs a survey after reset")
         scenario = data.scenario
-        truth = scenario.truth if self.metric == "rmse" else None
-        # The background on the truth frames is the preprocessed forecast (the same time interpolation
-        # that assimilate() applies), so the episode's analysis is the one the evaluation scores.
-        analysis = SequentialAnalysis(
-            scenario.grid,
-            scenario.truth_times_h,
-            data.pre.forecast,
-            config=self.assimilation,
-            truth=truth,
-            sea=scenario.sea,
-        )
+        # The background on the truth frames is the forecast interpolated in time (what assimilate()
+        # applies), and B is the configured one, so the episode's analysis is the one the evaluation
+        # scores (on the verification lattice for an ensemble or hybrid B).
+        analysis = sequential_analysis(scenario, self.assimilation, with_truth=self.metric == "rmse")
         # B depends only on the grid, sea, frames and error model, so the reference drop is the same for
         # every scenario on one grid without land; it is taken from the empty analysis, before any sample.
         v_ref = float(analysis.candidate_variance_drops(reference_sample(survey))[0])
         if self.metric == "variance":
             self.norm = v_ref
         else:
-            sigma_b2 = self.assimilation.sigma_b**2
-            n_state = analysis.prior_trace / sigma_b2
+            n_state = scenario.sea.sum() * scenario.truth.shape[0]
+            sigma_b2 = analysis.prior_trace / n_state  # the mean prior variance (sigma_b**2 for static B)
             self.norm = float(np.sqrt(sigma_b2) - np.sqrt(sigma_b2 - v_ref / n_state))
         analysis.add(survey.tracks)
         self._analysis = analysis

@@ -202,10 +202,10 @@ _ERROR_FIELDS: dict[str, str] = {
 #: statistics of each are in ``docs/ocean.md`` (``benchmarks/calibrate_twin.py``).
 TWIN_PRESETS: dict[str, dict[str, ErrorModel]] = {
     "paper": {
-        "winter": _flow(8.0, 200.0, 0.17, 300.0),
-        "spring": _flow(12.0, 200.0, 0.17, 300.0),
-        "summer": _flow(20.0, 200.0, 0.17, 300.0),
-        "autumn": _flow(11.0, 200.0, 0.17, 300.0),
+        "winter": _flow(14.0, 200.0, 0.16, 300.0),
+        "spring": _flow(17.0, 200.0, 0.13, 300.0),
+        "summer": _flow(24.0, 200.0, 0.15, 300.0),
+        "autumn": _flow(17.0, 200.0, 0.13, 300.0),
     },
     "fronts": {season: _flow(20.0, 100.0, 0.0, 300.0) for season in SEASONS},
     "homogeneous": {season: _HOMOGENEOUS for season in SEASONS},
@@ -213,7 +213,7 @@ TWIN_PRESETS: dict[str, dict[str, ErrorModel]] = {
 #: The names :class:`GeneratorConfig` accepts as ``twin``.
 TWINS: tuple[str, ...] = tuple(TWIN_PRESETS)
 #: The default twin (``docs/ocean.md`` says why).
-DEFAULT_TWIN = "paper"
+DEFAULT_TWIN = "homogeneous"
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,9 @@ if TYPE_CHECKING:
     from sb3_ocean.envs.survey import Survey
 
 #: The names :func:`make_planner` accepts.
-PLANNERS: tuple[str, ...] = ("random", "lawnmower", "greedy_eta", "greedy_variance", "genetic")
+PLANNERS: tuple[str, ...] = ("random", "lawnmower", "greedy_eta", "greedy_variance", "genetic", "oracle")
+#: Planners that read the truth (unattainable at sea): measured for headroom, never in default tables.
+TRUTH_AWARE_PLANNERS: tuple[str, ...] = ("oracle",)
 
 
 @runtime_checkable
@@ -152,7 +154,7 @@ def make_planner(name: str, env: Any, **kwargs: Any) -> BasePlanner:
     :param kwargs: the planner's own parameters (e.g. ``seed``, ``population``, ``spacing_cells``)
     """
     from sb3_ocean.planners.genetic import GeneticPlanner
-    from sb3_ocean.planners.greedy import GreedyEtaPlanner, GreedyVariancePlanner
+    from sb3_ocean.planners.greedy import GreedyEtaPlanner, GreedyVariancePlanner, OraclePlanner
     from sb3_ocean.planners.lawnmower import LawnmowerPlanner
     from sb3_ocean.planners.random_planner import RandomPlanner
 
@@ -162,6 +164,7 @@ def make_planner(name: str, env: Any, **kwargs: Any) -> BasePlanner:
         "greedy_eta": GreedyEtaPlanner,
         "greedy_variance": GreedyVariancePlanner,
         "genetic": GeneticPlanner,
+        "oracle": OraclePlanner,
     }
     if name not in classes:
         raise ValueError(f"planner name must be one of {list(PLANNERS)}, got {name!r}")

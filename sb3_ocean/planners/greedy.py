@@ -2,8 +2,11 @@
 
 - :class:`GreedyEtaPlanner` scores a move by the paper's eq. (10) reward of eta at its next sample;
 - :class:`GreedyVariancePlanner` by the drop in total analysis error variance tr(Pa) its sample brings
-  given every sample so far, from :meth:`SequentialAnalysis.candidate_variance_drops` (the
-  assimilation's own numerics).
+  given every sample so far, under the configured B (static, ensemble or hybrid: the flow-dependent B
+  of the flow twins), from the incremental analysis's ``candidate_variance_drops`` (the
+  assimilation's own numerics);
+- :class:`OraclePlanner` by the drop in analysis RMSE against the *truth* its (noise-free) sample
+  would bring: unattainable at sea, it measures how much a one-step planner could gain at most.
 
 Fleets choose vessel by vessel (vessel 0 first): a vessel keeps ``safety_distance_cells`` clear of
 where the earlier ones chose to go, and the variance planner counts their chosen samples as taken.
@@ -19,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from sb3_ocean.assimilation.config import AssimilationConfig
-from sb3_ocean.assimilation.sequential import SequentialAnalysis
+from sb3_ocean.assimilation.ensemble import sequential_analysis
 from sb3_ocean.envs.assimilation_reward import assimilation_config_for
 from sb3_ocean.envs.rewards import gradient_reward
 from sb3_ocean.planners.base import BasePlanner
@@ -59,7 +62,7 @@ class GreedyEtaPlanner(BasePlanner):
 class _Lookahead:
     """The episode's analysis plus this step's already chosen samples, copied on the first addition."""
 
-    def __init__(self, analysis: SequentialAnalysis) -> None:
+    def __init__(self, analysis: Any) -> None:
         self.analysis = analysis
         self.added = 0
         self._copied = False
@@ -95,10 +98,10 @@ class GreedyVariancePlanner(BasePlanner):
         default = assimilation_config_for(self.survey.config)
         self.assimilation = default if assimilation is None else assimilation
         self._probe = MoveProbe(self.survey)
-        self._analysis: SequentialAnalysis | None = None
+        self._analysis: Any = None
         self._seen = np.zeros(0)
 
-    def _synced_analysis(self) -> SequentialAnalysis:
+    def _synced_analysis(self) -> Any:
         """The analysis of the survey's tracks so far, rebuilt when a new episode started."""
         survey = self.survey
         tracks = survey.tracks
@@ -106,11 +109,7 @@ class GreedyVariancePlanner(BasePlanner):
         if self._analysis is None or tracks.size < seen or not np.array_equal(tracks[:seen], self._seen):
             data = survey.data
             assert data is not None
-            scenario = data.scenario
-            self._analysis = SequentialAnalysis(
-                scenario.grid, scenario.truth_times_h, data.pre.forecast, config=self.assimilation,
-                sea=scenario.sea,
-            )
+            self._analysis = sequential_analysis(data.scenario, self.assimilation)
             seen = 0
         if tracks.size > seen:
             self._analysis.add(tracks[seen:])
@@ -136,3 +135,68 @@ class GreedyVariancePlanner(BasePlanner):
             return work.analysis.candidate_variance_drops(samples_at(survey, moves.end[v], frame, v))
 
         return pick_moves(moves, preferred, score, survey.config.safety_distance_cells)
+
+
+class OraclePlanner(GreedyVariancePlanner):
+    """Truth-aware one-step oracle: each vessel takes the safe move whose sample, at its true value,
+    most lowers the analysis RMSE against the truth given every sample so far.
+
+    **Unattainable**: it reads the nature run, which no vessel has. It measures the headroom of
+    one-step adaptation (how much a planner that knew where the forecast is wrong could gain) and is
+    never part of the default tables.
+
+    :param env: the env it acts in
+    :param lookahead: steps for which a legal move must remain after the chosen one, >= 0
+    :param assimilation: the analysis error model (default: the env's)
+    """
+
+    def _synced_analysis(self) -> Any:
+        survey = self.survey
+        tracks = survey.tracks
+        seen = self._seen.size
+        if self._analysis is None or tracks.size < seen or not np.array_equal(tracks[:seen], self._seen):
+            data = survey.data
+            assert data is not None
+            self._analysis = sequential_analysis(data.scenario, self.assimilation, with_truth=True)
+            seen = 0
+        if tracks.size > seen:
+            self._analysis.add(tracks[seen:])
+        self._seen = tracks
+        return self._analysis
+
+    def act(self, n: int, deterministic: bool) -> np.ndarray:
+        """The oracle's actions, (n,).
+
+        :param n: vessels (the bound survey's)
+        :param deterministic: ignored: the planner is deterministic
+        """
+        survey = self.survey
+        analysis = self._synced_analysis()
+        moves, preferred = ranked_moves(self._probe, self.lookahead)
+        frame = survey.frame + 1
+        work = _Lookahead(analysis)
+        data = survey.data
+        assert data is not None
+        truth = data.scenario.truth
+
+        def true_samples(pos: np.ndarray, v: int) -> np.ndarray:
+            rows = samples_at(survey, pos, frame, v)
+            rows["value"] = _bilinear(truth[frame], survey, pos)
+            return rows
+
+        def score(v: int, chosen: np.ndarray) -> np.ndarray:
+            for u in range(work.added, v):
+                work.add(true_samples(moves.end[u, chosen[u]][None], u))
+            candidates = true_samples(moves.end[v], v)
+            return np.array([copy.deepcopy(work.analysis).add(candidates[j : j + 1])["rmse_drop"]
+                             for j in range(candidates.size)])
+
+        return pick_moves(moves, preferred, score, survey.config.safety_distance_cells)
+
+
+def _bilinear(field: np.ndarray, survey: Any, pos: np.ndarray) -> np.ndarray:
+    from sb3_ocean.ocean.grid import bilinear_weights
+
+    pos = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
+    index, weight = bilinear_weights(survey.grid, pos[:, 0], pos[:, 1])
+    return (field.reshape(-1)[index] * weight).sum(axis=1)

@@ -1,0 +1,118 @@
+"""How much is adapting the path to the forecast worth? Paired comparison of planners per twin.
+
+For each twin (the generator's error models), the same held-out scenarios, starts and sensor noise
+for every policy (one vessel, the paper's single barrier-free setting, the twin's own B in the
+assimilation: static for ``homogeneous``, hybrid ensemble + static for ``paper`` and ``fronts``).
+Prints, per twin and policy, the RMSE reduction and the paired difference of analysis RMSE against
+the lawnmower with its 95 % interval (mean +- 1.96 standard errors of the paired differences), and
+writes every per-scenario value as JSON::
+
+    {"twins": {twin: {"background_rmse": [...], "policies": {name: [analysis_rmse, ...]}}}, ...}
+
+with the same scenario order in every list. ``--models NAME=ALGO:PATH`` adds trained models (e.g.
+``d3rqn_s0=d3rqn:runs/d3rqn_fronts_0/best_model.zip``; a model is only meaningful on the twin,
+reward and observation it was trained for: ``--model-twin`` restricts it to one twin).
+
+    python benchmarks/value_of_adaptation.py --n-scenarios 150 --twins fronts paper homogeneous \\
+        --out docs/results/adaptation.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sb3_ocean.envs.config import default_config
+from sb3_ocean.experiments.evaluation import AssimilationEvaluator
+from sb3_ocean.ocean.generator import TWINS, GeneratorConfig
+from sb3_ocean.ocean.scenario import SEASONS
+
+CLASSICAL = ("random", "lawnmower", "greedy_eta", "greedy_variance", "genetic", "oracle")
+
+
+def paired(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """Mean of ``a - b`` and the half-width of its 95 % interval, in the units of the inputs."""
+    diff = np.asarray(a) - np.asarray(b)
+    half = 1.96 * float(np.std(diff, ddof=1)) / math.sqrt(diff.size) if diff.size > 1 else float("nan")
+    return float(diff.mean()), half
+
+
+def load_model(spec: str) -> tuple[str, object]:
+    name, _, target = spec.partition("=")
+    algo, _, path = target.partition(":")
+    if not name or not algo or not path:
+        raise SystemExit(f"--models: expected NAME=ALGO:PATH, got {spec!r}")
+    import sb3_ocean
+
+    classes = {"d3qn": sb3_ocean.D3QN, "drqn": sb3_ocean.DRQN, "d3rqn": sb3_ocean.D3RQN}
+    if algo.lower() not in classes:
+        raise SystemExit(f"--models: ALGO must be one of {sorted(classes)}, got {algo!r}")
+    return name, classes[algo.lower()].load(path, device="cpu")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--n-scenarios", type=int, default=150, help="held-out scenarios per twin (>= 2)")
+    parser.add_argument("--season", default="winter", choices=SEASONS)
+    parser.add_argument("--twins", nargs="+", default=["fronts", "paper", "homogeneous"], choices=TWINS)
+    parser.add_argument("--policies", nargs="+", default=list(CLASSICAL), choices=CLASSICAL)
+    parser.add_argument("--models", nargs="*", default=[], help="trained models, NAME=ALGO:PATH")
+    parser.add_argument("--model-twin", default=None, choices=TWINS, help="evaluate --models on this twin only")
+    parser.add_argument("--reward", default="paper", help="the env's reward for --models (their observation)")
+    parser.add_argument("--out", type=Path, default=None, help="write per-scenario values as JSON here")
+    args = parser.parse_args(argv)
+    if args.n_scenarios < 2:
+        parser.error("--n-scenarios must be >= 2 (a paired interval needs two scenarios)")
+    if args.out is not None and args.out.exists() and args.out.is_dir():
+        parser.error(f"--out {args.out} is a folder; give a file name")
+    models = [load_model(spec) for spec in args.models]
+
+    cpu = platform.processor() or platform.machine()
+    print(f"# value of adaptation: {args.n_scenarios} held-out {args.season} scenarios, one vessel; "
+          f"python {sys.version.split()[0]}, {os.cpu_count()} cores, {cpu}")
+    result: dict = {"season": args.season, "n_scenarios": args.n_scenarios, "twins": {}}
+    for twin in args.twins:
+        config = default_config(generator=GeneratorConfig(twin=twin), season=args.season, reward=args.reward)
+        evaluator = AssimilationEvaluator(config=config, n_scenarios=args.n_scenarios)
+        entry: dict = {"assimilation": repr(evaluator.assimilation), "policies": {}, "seconds": {}}
+        todo: list[tuple[str, object]] = [(p, p) for p in args.policies]
+        if args.model_twin in (None, twin):
+            todo += models
+        for name, policy in todo:
+            t0 = time.perf_counter()
+            rows = evaluator.evaluate(policy).rows
+            entry["policies"][name] = [r.analysis_rmse for r in rows]
+            entry["background_rmse"] = [r.background_rmse for r in rows]
+            entry["seconds"][name] = round(time.perf_counter() - t0, 1)
+        result["twins"][twin] = entry
+        background = np.array(entry["background_rmse"])
+        print(f"\n## twin {twin}: RMSE_raw {background.mean():.3f} K; B = {evaluator.assimilation.covariance}")
+        print("| policy | analysis RMSE K | reduction % | vs lawnmower mK (95 %) | s |")
+        print("|---|---|---|---|---|")
+        lawn = np.array(entry["policies"].get("lawnmower", []))
+        for name, values in entry["policies"].items():
+            a = np.array(values)
+            red = 100.0 * (background.mean() - a.mean()) / background.mean()
+            vs = "-"
+            if lawn.size and name != "lawnmower":
+                mean, half = paired(a, lawn)
+                vs = f"{1000 * mean:+.1f} +- {1000 * half:.1f}"
+            print(f"| {name} | {a.mean():.4f} | {red:.1f} | {vs} | {entry['seconds'][name]} |", flush=True)
+        if args.out is not None:  # after every twin: a long run keeps what it measured
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            tmp = args.out.with_suffix(args.out.suffix + ".tmp")
+            tmp.write_text(json.dumps(result, indent=1))
+            tmp.replace(args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

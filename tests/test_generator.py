@@ -57,7 +57,8 @@ def test_background_settings_leave_the_truth_unchanged() -> None:
     base = simulate("summer", 9)
     doubled = simulate("summer", 9, GeneratorConfig(background_error_std=0.44))
     assert doubled.scenario.truth.tobytes() == base.scenario.truth.tobytes()
-    np.testing.assert_allclose(doubled.background_error, 2.0 * base.background_error, rtol=1e-12, atol=0)
+    # background_error is background - truth: exact to the rounding of that difference.
+    np.testing.assert_allclose(doubled.background_error, 2.0 * base.background_error, rtol=1e-12, atol=1e-12)
 
 
 def test_scenario_seed_streams_are_disjoint() -> None:

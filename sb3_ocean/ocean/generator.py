@@ -197,7 +197,7 @@ _ERROR_FIELDS: dict[str, str] = {
 
 #: Named twins: the error model of each season. ``paper`` is calibrated so that the background RMSE is
 #: near the paper's 0.217 K in every season and random single-vessel paths remove 12-15 % of it (the
-#: paper's 13-15 %), with flow-dependent errors; ``fronts`` is displacement-dominated (where the choice
+#: paper's 13-15 %; measured 9.1 % in winter: short of it), with flow-dependent errors; ``fronts`` is displacement-dominated (where the choice
 #: of path matters most); ``homogeneous`` is 0.1.0's flow-blind twin, kept for comparison. The measured
 #: statistics of each are in ``docs/ocean.md`` (``benchmarks/calibrate_twin.py``).
 TWIN_PRESETS: dict[str, dict[str, ErrorModel]] = {
@@ -205,14 +205,14 @@ TWIN_PRESETS: dict[str, dict[str, ErrorModel]] = {
         "winter": _flow(14.0, 200.0, 0.16, 300.0),
         "spring": _flow(17.0, 200.0, 0.13, 300.0),
         "summer": _flow(24.0, 200.0, 0.15, 300.0),
-        "autumn": _flow(17.0, 200.0, 0.13, 300.0),
+        "autumn": _flow(20.0, 200.0, 0.13, 300.0),
     },
     "fronts": {season: _flow(20.0, 100.0, 0.0, 300.0) for season in SEASONS},
     "homogeneous": {season: _HOMOGENEOUS for season in SEASONS},
 }
 #: The names :class:`GeneratorConfig` accepts as ``twin``.
 TWINS: tuple[str, ...] = tuple(TWIN_PRESETS)
-#: The default twin (``docs/ocean.md`` says why).
+#: The default twin: 0.1.0's, kept while the suite and demo are re-baselined (``docs/ocean.md``).
 DEFAULT_TWIN = "homogeneous"
 
 

@@ -3,7 +3,9 @@
 1. The cue-memory task of tests/envs_pomdp.py, as long as a survey episode (cue at step 0, answer at
    step 20): DRQN and D3RQN reach >= 95% correct within 20k steps; SB3's DQN cannot beat 50% by
    construction and stays <= 60%.
-2. CartPole with the velocities masked (rl_zoo3's CartPoleNoVel-v1): the recurrent agents' best
+2. The constructor defaults, no hyperparameter arguments: a cue recalled 5 steps later (a 6-step
+   CueMemoryEnv) >= 95% correct after 5k steps, for DRQN and D3RQN.
+3. CartPole with the velocities masked (rl_zoo3's CartPoleNoVel-v1): the recurrent agents' best
    evaluation reaches >= 150 (SB3's DQN peaks near 47 there, notes/recurrent-q.md).
 """
 
@@ -29,6 +31,11 @@ pytestmark = pytest.mark.slow
 #: seed 0, best evaluation 179 by 30k steps with it, 153 by 45k without.
 ZOO_ENV_ID = "CartPoleNoVel-v1"
 
+#: Steps of the constructor-defaults test. In benchmarks/recurrent_defaults.py (learn(50_000), so epsilon
+#: decays over 5k steps) seeds 0 and 1 of both algorithms were at 100% at 2,000 and 4,000 steps; here
+#: epsilon decays over 500 steps, and seed 0 passes (DRQN 25 s, D3RQN 35 s on the 2-core machine).
+CUE6_STEPS = 5_000
+
 MEMORY_KWARGS = dict(
     learning_rate=1e-3,
     buffer_size=20_000,
@@ -41,9 +48,11 @@ MEMORY_KWARGS = dict(
 )
 
 
-def fraction_correct(model, seed: int, n_episodes: int = 200) -> float:
+def fraction_correct(model, seed: int, n_episodes: int = 200, episode_length: int = 21) -> float:
     """Deterministic evaluation on held-out episodes: reward +1 right, -1 wrong."""
-    env = make_vec_env(CueMemoryEnv, n_envs=1, seed=10_000 + seed)
+    env = make_vec_env(
+        CueMemoryEnv, n_envs=1, seed=10_000 + seed, env_kwargs=dict(episode_length=episode_length)
+    )
     mean, _ = evaluate_policy(model, env, n_eval_episodes=n_episodes, deterministic=True)
     return (mean + 1.0) / 2.0
 
@@ -70,6 +79,20 @@ def test_recurrent_agents_remember_the_cue(algo):
     # 8k steps: both seeds tried of each algorithm were at 100% by then (the target is 20k).
     model.learn(8_000)
     assert fraction_correct(model, seed=0) >= 0.95
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("algo", [DRQN, D3RQN])
+def test_constructor_defaults_remember_a_cue(algo):
+    """No hyperparameter arguments at all: the constructor defaults learn to recall a cue 5 steps later.
+
+    A policy of the current observation answers 50% right by construction; 95% needs the cue carried
+    through the LSTM. Measured in docs/drqn.md "Defaults".
+    """
+    env = make_vec_env(CueMemoryEnv, n_envs=1, seed=0, env_kwargs=dict(episode_length=6))
+    model = algo("MlpPolicy", env, seed=0)
+    model.learn(CUE6_STEPS)
+    assert fraction_correct(model, seed=0, episode_length=6) >= 0.95
 
 
 @pytest.mark.timeout(300)

@@ -19,6 +19,8 @@ class D3RQN(DRQN):
 
     The paper's setting (Table 1): ``batch_size=64, buffer_size=20_000, learning_starts=200,
     gamma=0.99, learning_rate=5e-4, exploration_initial_eps=1.0, exploration_final_eps=0.1, tau=0.003``.
+    The other defaults are DRQN's (``learning_rate=1e-3, buffer_size=100_000, learning_starts=1000,
+    batch_size=64, target_update_interval=1000``, the rest SB3's DQN values; see :class:`DRQN`).
 
     :param args: positional arguments of :class:`DRQN`
     :param kwargs: keyword arguments of :class:`DRQN`; ``double_q`` (the eq. 9 target) defaults to True

@@ -44,7 +44,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.n_scenarios < 2 or args.n_paths < 0:
         parser.error("--n-scenarios must be >= 2 and --n-paths >= 0")
-    print("| twin | season | RMSE_raw K | corr(\\|e\\|, \\|grad T_b\\|) | top-decile error ratio | random red. % | lawnmower red. % |")
+    print(
+        "| twin | season | RMSE_raw K | corr(\\|e\\|, \\|grad T_b\\|) | top-decile error ratio "
+        "| random red. % | lawnmower red. % |"
+    )
     print("|---|---|---|---|---|---|---|")
     for twin in args.twins:
         gen = GeneratorConfig(twin=twin)
@@ -52,13 +55,18 @@ def main(argv: list[str] | None = None) -> int:
             rmse, corr, top = error_statistics(eval_scenarios(season, args.n_scenarios, gen))
             red = {"random": "-", "lawnmower": "-"}
             if args.n_paths:
-                ev = AssimilationEvaluator(config=default_config(generator=gen, season=season), n_scenarios=args.n_paths)
+                ev = AssimilationEvaluator(
+                    config=default_config(generator=gen, season=season), n_scenarios=args.n_paths
+                )
                 for name in red:
                     rows = ev.evaluate(name).rows
                     b = np.mean([r.background_rmse for r in rows])
                     red[name] = f"{100 * (b - np.mean([r.analysis_rmse for r in rows])) / b:.1f}"
-            print(f"| {twin} | {season} | {rmse:.3f} | {corr:.2f} | {top:.2f} | {red['random']} | {red['lawnmower']} |",
-                  flush=True)
+            print(
+                f"| {twin} | {season} | {rmse:.3f} | {corr:.2f} | {top:.2f} "
+                f"| {red['random']} | {red['lawnmower']} |",
+                flush=True,
+            )
     return 0
 
 

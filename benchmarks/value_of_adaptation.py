@@ -65,7 +65,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--twins", nargs="+", default=["fronts", "paper", "homogeneous"], choices=TWINS)
     parser.add_argument("--policies", nargs="+", default=list(CLASSICAL), choices=CLASSICAL)
     parser.add_argument("--models", nargs="*", default=[], help="trained models, NAME=ALGO:PATH")
-    parser.add_argument("--model-twin", default=None, choices=TWINS, help="evaluate --models on this twin only")
+    parser.add_argument(
+        "--model-twin", default=None, choices=TWINS, help="evaluate --models on this twin only"
+    )
     parser.add_argument("--reward", default="paper", help="the env's reward for --models (their observation)")
     parser.add_argument("--out", type=Path, default=None, help="write per-scenario values as JSON here")
     args = parser.parse_args(argv)
@@ -76,8 +78,10 @@ def main(argv: list[str] | None = None) -> int:
     models = [load_model(spec) for spec in args.models]
 
     cpu = platform.processor() or platform.machine()
-    print(f"# value of adaptation: {args.n_scenarios} held-out {args.season} scenarios, one vessel; "
-          f"python {sys.version.split()[0]}, {os.cpu_count()} cores, {cpu}")
+    print(
+        f"# value of adaptation: {args.n_scenarios} held-out {args.season} scenarios, one vessel; "
+        f"python {sys.version.split()[0]}, {os.cpu_count()} cores, {cpu}"
+    )
     result: dict = {"season": args.season, "n_scenarios": args.n_scenarios, "twins": {}}
     for twin in args.twins:
         config = default_config(generator=GeneratorConfig(twin=twin), season=args.season, reward=args.reward)
@@ -94,7 +98,9 @@ def main(argv: list[str] | None = None) -> int:
             entry["seconds"][name] = round(time.perf_counter() - t0, 1)
         result["twins"][twin] = entry
         background = np.array(entry["background_rmse"])
-        print(f"\n## twin {twin}: RMSE_raw {background.mean():.3f} K; B = {evaluator.assimilation.covariance}")
+        print(
+            f"\n## twin {twin}: RMSE_raw {background.mean():.3f} K; B = {evaluator.assimilation.covariance}"
+        )
         print("| policy | analysis RMSE K | reduction % | vs lawnmower mK (95 %) | s |")
         print("|---|---|---|---|---|")
         lawn = np.array(entry["policies"].get("lawnmower", []))

@@ -7,7 +7,12 @@ import pytest
 
 from sb3_ocean.assimilation import AssimilationConfig, analysis, assimilate
 from sb3_ocean.assimilation.config import twin_assimilation_config
-from sb3_ocean.assimilation.covariance import StateSpace, chord_distance_km, spatial_correlation, time_correlation
+from sb3_ocean.assimilation.covariance import (
+    StateSpace,
+    chord_distance_km,
+    spatial_correlation,
+    time_correlation,
+)
 from sb3_ocean.assimilation.ensemble import (
     EnsembleCovariance,
     EnsembleSequentialAnalysis,
@@ -52,14 +57,24 @@ def _dense_b(scenario, config, members):
 @pytest.fixture(scope="module")
 def small_case():
     scenario = generate_scenario("winter", scenario_seed("eval", "winter", 1), SMALL)
-    config = AssimilationConfig(covariance="hybrid", sigma_b=0.15, length_scale_km=120.0, n_members=12,
-                                ensemble_localization_km=300.0, static_weight=0.7, ensemble_weight=1.3,
-                                lattice_stride=1)
+    config = AssimilationConfig(
+        covariance="hybrid",
+        sigma_b=0.15,
+        length_scale_km=120.0,
+        n_members=12,
+        ensemble_localization_km=300.0,
+        static_weight=0.7,
+        ensemble_weight=1.3,
+        lattice_stride=1,
+    )
     members = displacement_members(scenario.background, scenario.grid, config, seed=5)
-    on_truth = np.stack([interpolate_frames(m, scenario.background_times_h, scenario.truth_times_h)
-                         for m in members])
+    on_truth = np.stack(
+        [interpolate_frames(m, scenario.background_times_h, scenario.truth_times_h) for m in members]
+    )
     rng = np.random.default_rng(0)
-    samples = _samples(scenario, [(2.3, 3.1, 0), (5.5, 6.2, 4), (8.0, 2.7, 9), (3.3, 9.4, 15), (6.1, 6.0, 20)], rng)
+    samples = _samples(
+        scenario, [(2.3, 3.1, 0), (5.5, 6.2, 4), (8.0, 2.7, 9), (3.3, 9.4, 15), (6.1, 6.0, 20)], rng
+    )
     return scenario, config, on_truth, samples
 
 
@@ -86,8 +101,9 @@ def test_hybrid_analysis_equals_dense_formula(small_case):
 
 def test_ensemble_only_equals_dense_formula(small_case):
     scenario, config, members, samples = small_case
-    config = AssimilationConfig(covariance="ensemble", n_members=12, ensemble_localization_km=300.0,
-                                lattice_stride=1)
+    config = AssimilationConfig(
+        covariance="ensemble", n_members=12, ensemble_localization_km=300.0, lattice_stride=1
+    )
     xb = interpolate_frames(scenario.background, scenario.background_times_h, scenario.truth_times_h)
     got = analysis(xb, scenario.grid, scenario.truth_times_h, samples, config, ensemble=members)
     B = _dense_b(scenario, config, members)
@@ -127,6 +143,7 @@ def test_members_come_from_the_background_not_the_truth():
     assert first.shape == (config.n_members, 11, *a.grid.shape)
     # Another truth with the same background gives the same members: they never see the truth.
     import dataclasses
+
     b = dataclasses.replace(a, truth=a.truth + 1.0)
     np.testing.assert_array_equal(displacement_members(b.background, b.grid, config, seed=3), first)
     # The members' spread follows the forecast's gradients (flow-dependent), not a constant.
@@ -137,8 +154,11 @@ def test_members_come_from_the_background_not_the_truth():
 
 def test_truth_is_the_same_for_every_twin_and_error_setting():
     base = simulate("spring", 21, GeneratorConfig(twin="homogeneous")).scenario
-    for cfg in (GeneratorConfig(twin="paper"), GeneratorConfig(twin="fronts"),
-                GeneratorConfig(twin="paper", displacement_km=3.0, background_error_std=0.05)):
+    for cfg in (
+        GeneratorConfig(twin="paper"),
+        GeneratorConfig(twin="fronts"),
+        GeneratorConfig(twin="paper", displacement_km=3.0, background_error_std=0.05),
+    ):
         other = simulate("spring", 21, cfg).scenario
         np.testing.assert_array_equal(other.truth, base.truth)
         assert not np.array_equal(other.background, base.background)
@@ -152,7 +172,9 @@ def test_flow_twin_errors_follow_the_gradients():
         gy, gx = np.gradient(s.background, axis=(1, 2))
         corr.append(np.corrcoef(err.ravel(), np.hypot(gx, gy).ravel())[0, 1])
     assert np.mean(corr) > 0.2
-    homo = generate_scenario("winter", scenario_seed("eval", "winter", 0), GeneratorConfig(twin="homogeneous"))
+    homo = generate_scenario(
+        "winter", scenario_seed("eval", "winter", 0), GeneratorConfig(twin="homogeneous")
+    )
     err = np.abs(homo.background - homo.truth[::2])
     gy, gx = np.gradient(homo.background, axis=(1, 2))
     assert abs(np.corrcoef(err.ravel(), np.hypot(gx, gy).ravel())[0, 1]) < 0.1
@@ -168,7 +190,9 @@ def test_ensemble_b_beats_static_b_under_the_flow_twin():
         s = generate_scenario("winter", scenario_seed("eval", "winter", i), gen)
         pts = [(2 + (k * 7) % 46, 2 + (k * 11) % 46, k) for k in range(21)]
         samples = _samples(s, pts, rng)
-        gains.append(assimilate(s, samples, static).analysis_rmse - assimilate(s, samples, hybrid).analysis_rmse)
+        gains.append(
+            assimilate(s, samples, static).analysis_rmse - assimilate(s, samples, hybrid).analysis_rmse
+        )
     # Paired over the same samples: the flow-dependent B wins on average and in most scenarios.
     assert np.mean(gains) > 0 and sum(g > 0 for g in gains) >= 6, gains
 

@@ -136,13 +136,15 @@ def twin_assimilation_config(generator: Any = None, season: str = "winter",
     if not isinstance(generator, GeneratorConfig):
         raise ValueError(f"generator must be a GeneratorConfig or None, got {type(generator).__name__}")
     model = generator.error_model(season)
-    static = {"sigma_b": model.amplitude_std, "length_scale_km": model.amplitude_length_km,
+    static: dict[str, Any] = {"sigma_b": model.amplitude_std, "length_scale_km": model.amplitude_length_km,
               "time_scale_h": model.amplitude_time_scale_h, "obs_error_std": obs_error_std}
     if model.kind == "homogeneous" or model.displacement_km == 0:
         if model.amplitude_std == 0:
-            raise ValueError("the twin has no background error (amplitude 0, no displacement): nothing to analyse")
+            raise ValueError(
+                "the twin has no background error (amplitude 0, no displacement): nothing to analyse"
+            )
         return AssimilationConfig(**static)
-    members = {"member_displacement_km": model.displacement_km,
+    members: dict[str, Any] = {"member_displacement_km": model.displacement_km,
                "member_displacement_length_km": model.displacement_length_km,
                "member_displacement_time_scale_h": model.displacement_time_scale_h}
     if model.amplitude_std == 0:

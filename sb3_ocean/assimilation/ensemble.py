@@ -51,8 +51,12 @@ def _fill_land(field: np.ndarray, sea: np.ndarray) -> np.ndarray:
 
 
 def displacement_members(
-    background: np.ndarray, grid: Grid, config: AssimilationConfig, seed: int,
-    sea: np.ndarray | None = None, times_h: np.ndarray | None = None,
+    background: np.ndarray,
+    grid: Grid,
+    config: AssimilationConfig,
+    seed: int,
+    sea: np.ndarray | None = None,
+    times_h: np.ndarray | None = None,
 ) -> np.ndarray:
     """Ensemble members drawn from a background: each the background seen through a random displacement.
 
@@ -74,7 +78,9 @@ def displacement_members(
 
     background = np.asarray(background, dtype=np.float64)
     if background.ndim != 3 or background.shape[1:] != grid.shape:
-        raise ValueError(f"background must have shape (Tb, {grid.shape[0]}, {grid.shape[1]}), got {background.shape}")
+        raise ValueError(
+            f"background must have shape (Tb, {grid.shape[0]}, {grid.shape[1]}), got {background.shape}"
+        )
     sea = np.all(np.isfinite(background), axis=0) if sea is None else np.asarray(sea, dtype=bool)
     if not np.all(np.isfinite(background[:, sea])):
         raise ValueError("background has NaN or infinite values over sea cells")
@@ -84,10 +90,19 @@ def displacement_members(
         if steps.size == 0 or np.ptp(steps) > 1e-6 * max(steps.max(), 1.0):
             raise ValueError("times_h must be evenly spaced to draw AR(1) displacements")
         step_h = float(steps[0])
-    model = ErrorModel("flow", config.member_displacement_km, config.member_displacement_length_km,
-                       config.member_displacement_time_scale_h, 0.0, 1.0, 1.0)
+    model = ErrorModel(
+        "flow",
+        config.member_displacement_km,
+        config.member_displacement_length_km,
+        config.member_displacement_time_scale_h,
+        0.0,
+        1.0,
+        1.0,
+    )
     rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(0x6D656D,)))
-    d = displacement_fields(rng, background.shape[0], grid.shape, grid, model, n=config.n_members, step_h=step_h)
+    d = displacement_fields(
+        rng, background.shape[0], grid.shape, grid, model, n=config.n_members, step_h=step_h
+    )
     # Each frame's spline coefficients are computed once; one interpolation call warps every member.
     out = np.empty((config.n_members, *background.shape))
     for i, frame in enumerate(background):
@@ -109,15 +124,29 @@ def scenario_ensemble(scenario: Any, config: AssimilationConfig) -> EnsembleCova
     from sb3_ocean.ocean.preprocessing import interpolate_frames
 
     digest = hashlib.blake2b(np.ascontiguousarray(scenario.background).tobytes(), digest_size=16).hexdigest()
-    key = (digest, scenario.grid.shape, int(scenario.seed), config.n_members, config.member_displacement_km,
-           config.member_displacement_length_km, config.member_displacement_time_scale_h,
-           config.ensemble_localization_km)
+    key = (
+        digest,
+        scenario.grid.shape,
+        int(scenario.seed),
+        config.n_members,
+        config.member_displacement_km,
+        config.member_displacement_length_km,
+        config.member_displacement_time_scale_h,
+        config.ensemble_localization_km,
+    )
     ens = _member_cache.get(key)
     if ens is None:
-        members = displacement_members(scenario.background, scenario.grid, config, scenario.seed,
-                                       sea=scenario.sea, times_h=scenario.background_times_h)
-        members = np.stack([interpolate_frames(m, scenario.background_times_h, scenario.truth_times_h)
-                            for m in members])
+        members = displacement_members(
+            scenario.background,
+            scenario.grid,
+            config,
+            scenario.seed,
+            sea=scenario.sea,
+            times_h=scenario.background_times_h,
+        )
+        members = np.stack(
+            [interpolate_frames(m, scenario.background_times_h, scenario.truth_times_h) for m in members]
+        )
         ens = EnsembleCovariance(StateSpace(scenario.grid, scenario.sea), members, config)
         _member_cache[key] = ens
         while len(_member_cache) > MEMBER_CACHE_SIZE:
@@ -127,7 +156,9 @@ def scenario_ensemble(scenario: Any, config: AssimilationConfig) -> EnsembleCova
     return ens
 
 
-def check_members(members: np.ndarray, n_frames: int, grid: Grid, sea: np.ndarray, name: str = "ensemble") -> np.ndarray:
+def check_members(
+    members: np.ndarray, n_frames: int, grid: Grid, sea: np.ndarray, name: str = "ensemble"
+) -> np.ndarray:
     """Validate an ensemble: (N >= 2, n_frames, ny, nx), finite over sea; returns it as float64.
 
     :raises ValueError: naming ``name`` for fewer than 2 members, a wrong shape or grid, NaN over sea
@@ -149,8 +180,15 @@ def check_members(members: np.ndarray, n_frames: int, grid: Grid, sea: np.ndarra
 
 def taper_matrix(space: StateSpace, cutoff_km: float) -> np.ndarray:
     """Gaspari-Cohn taper between every pair of sea cells, (P, P), cached per grid, mask and cut-off."""
-    key = (space.grid.shape, float(space.grid.lon[0]), float(space.grid.lat[0]), float(space.grid.dlon),
-           float(space.grid.dlat), hashlib.blake2b(space.sea.tobytes(), digest_size=8).hexdigest(), cutoff_km)
+    key = (
+        space.grid.shape,
+        float(space.grid.lon[0]),
+        float(space.grid.lat[0]),
+        float(space.grid.dlon),
+        float(space.grid.dlat),
+        hashlib.blake2b(space.sea.tobytes(), digest_size=8).hexdigest(),
+        cutoff_km,
+    )
     rho = _taper_cache.get(key)
     if rho is None:
         xyz = space.xyz_km[space.cells]
@@ -190,27 +228,33 @@ class EnsembleCovariance:
         """Scaled anomalies at each sample's stencil, (m, 4, N)."""
         return self.x[frame[:, None], state_index]
 
-    def hbh(self, va: np.ndarray, sa: np.ndarray, wa: np.ndarray, vb: np.ndarray, sb: np.ndarray,
-            wb: np.ndarray) -> np.ndarray:
-        """``H_a B_e H_b^T``, K**2, (ma, mb), from stencil values (m, 4, N), indices (m, 4), weights (m, 4)."""
+    def hbh(
+        self, va: np.ndarray, sa: np.ndarray, wa: np.ndarray, vb: np.ndarray, sb: np.ndarray, wb: np.ndarray
+    ) -> np.ndarray:
+        """``H_a B_e H_b^T``, K**2, (ma, mb), from stencil values (m, 4, N), indices and weights (m, 4)."""
         corner = np.einsum("ian,jbn->iajb", va, vb) * self.rho[sa[:, :, None, None], sb[None, None, :, :]]
         return np.einsum("iajb,ia,jb->ij", corner, wa, wb)
 
-    def coefficients(self, v: np.ndarray, s: np.ndarray, w: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+    def coefficients(
+        self, v: np.ndarray, s: np.ndarray, w: np.ndarray, rows: np.ndarray | None = None
+    ) -> np.ndarray:
         """``A[p, j, :] = sum_c w_jc rho[p, s_jc] V[j, c, :]``, (P or len(rows), m, N)."""
         rho = self.rho if rows is None else self.rho[rows]
         weighted = rho[:, s] * w[None]  # (P, m, 4)
         return np.matmul(weighted.transpose(1, 0, 2), v).transpose(1, 0, 2)  # (m, P, 4) @ (m, 4, N)
 
-    def columns(self, a: np.ndarray, frames: np.ndarray | slice = slice(None),
-                rows: np.ndarray | slice = slice(None)) -> np.ndarray:
+    def columns(
+        self, a: np.ndarray, frames: np.ndarray | slice = slice(None), rows: np.ndarray | slice = slice(None)
+    ) -> np.ndarray:
         """Columns of ``B_e H^T`` at the chosen frames and cells from :meth:`coefficients`, (T', P', m)."""
         x = self.x[frames][:, rows]  # (T', P', N)
         return np.matmul(np.moveaxis(x, 0, 1), np.moveaxis(a, 1, 2)).transpose(1, 0, 2)
 
     def increment(self, v: np.ndarray, s: np.ndarray, w: np.ndarray, z: np.ndarray) -> np.ndarray:
         """``B_e H^T z`` on the state, (T, P), without forming the columns."""
-        coeff = (self.rho[:, s.reshape(-1)] @ (w.reshape(-1, 1) * np.repeat(z, 4)[:, None] * v.reshape(-1, v.shape[-1])))
+        coeff = self.rho[:, s.reshape(-1)] @ (
+            w.reshape(-1, 1) * np.repeat(z, 4)[:, None] * v.reshape(-1, v.shape[-1])
+        )
         return np.einsum("tpn,pn->tp", self.x, coeff)
 
 
@@ -231,8 +275,13 @@ class EnsembleSequentialAnalysis:
     :param with_truth: also report each step's RMSE drop against the truth (the OSSE reward)
     """
 
-    def __init__(self, scenario: Any, config: AssimilationConfig, ensemble: EnsembleCovariance | None = None,
-                 with_truth: bool = False) -> None:
+    def __init__(
+        self,
+        scenario: Any,
+        config: AssimilationConfig,
+        ensemble: EnsembleCovariance | None = None,
+        with_truth: bool = False,
+    ) -> None:
         from sb3_ocean.assimilation.covariance import time_correlation
         from sb3_ocean.ocean.preprocessing import interpolate_frames
 
@@ -300,7 +349,9 @@ class EnsembleSequentialAnalysis:
     def analysis_rmse(self) -> float:
         """RMSE of the analysis so far against the truth over the lattice, K; needs ``with_truth``."""
         if self._truth_lat is None:
-            raise ValueError("with_truth=False: EnsembleSequentialAnalysis(..., with_truth=True) is needed for RMSE")
+            raise ValueError(
+                "with_truth=False: EnsembleSequentialAnalysis(..., with_truth=True) is needed for RMSE"
+            )
         return self._rmse
 
     def _blocks(self, obs: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Any]:
@@ -317,7 +368,9 @@ class EnsembleSequentialAnalysis:
         cols = we * ens.columns(a, frames=self._frames, rows=self._cells)  # (F, P', k)
         h2 = obs.matrix(self._space.n_cells)
         if ws > 0:
-            G2 = diagnostics.dense(covariance_columns(self._space, obs.cells, obs.weights, self.config))  # (P, k)
+            G2 = diagnostics.dense(
+                covariance_columns(self._space, obs.cells, obs.weights, self.config)
+            )  # (P, k)
             S22 = S22 + self._ct[np.ix_(obs.frame, obs.frame)] * diagnostics.dense(h2 @ G2)
             if self.n_obs:
                 h1 = _stack_rows(self._hrows)
@@ -385,7 +438,9 @@ def _stack_rows(rows: list[Any]) -> Any:
     return sp.vstack(rows, format="csr") if len(rows) > 1 else rows[0]
 
 
-def sequential_analysis(scenario: Any, config: AssimilationConfig | None = None, with_truth: bool = False) -> Any:
+def sequential_analysis(
+    scenario: Any, config: AssimilationConfig | None = None, with_truth: bool = False
+) -> Any:
     """The incremental analysis of a scenario for ``config``'s B: exact for static B
     (:class:`~sb3_ocean.assimilation.sequential.SequentialAnalysis`), on the verification lattice for an
     ensemble or hybrid one (:class:`EnsembleSequentialAnalysis`). Both offer ``add``,

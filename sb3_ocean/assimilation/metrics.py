@@ -152,10 +152,13 @@ def analysis_members(scenario: Scenario, config: AssimilationConfig | None,
 
     if config is None or not config.uses_ensemble:
         if ensemble is not None:
-            raise ValueError("ensemble was given but config.covariance is 'static': use 'ensemble' or 'hybrid'")
+            raise ValueError(
+                "ensemble was given but config.covariance is 'static': use 'ensemble' or 'hybrid'"
+            )
         return None
     if ensemble is None:
         return scenario_ensemble(scenario, config)
     members = check_members(ensemble, scenario.background.shape[0], scenario.grid, scenario.sea)
-    members = np.stack([interpolate_frames(m, scenario.background_times_h, scenario.truth_times_h) for m in members])
+    times = (scenario.background_times_h, scenario.truth_times_h)
+    members = np.stack([interpolate_frames(m, *times) for m in members])
     return EnsembleCovariance(StateSpace(scenario.grid, scenario.sea), members, config)

@@ -251,7 +251,8 @@ def analysis(
         from sb3_ocean.assimilation.ensemble import EnsembleCovariance, check_members
 
         if isinstance(ensemble, EnsembleCovariance):
-            if ensemble.x.shape[:2] != xb_state.shape or not np.array_equal(ensemble.space.cells, space.cells):
+            same_cells = np.array_equal(ensemble.space.cells, space.cells)
+            if ensemble.x.shape[:2] != xb_state.shape or not same_cells:
                 raise ValueError("ensemble was built for another grid, sea mask or frame count than xb")
             ens = ensemble
         else:

@@ -13,7 +13,8 @@ class D3RQNPolicy(DRQNPolicy):
     """:class:`DRQNPolicy` with ``bidirectional=True`` and ``dueling=True`` as defaults.
 
     The BiLSTM reads the causal window o_{t-L+1..t}; the head gets the final state of both directions,
-    so Q_t never sees o_{>t} (notes/recurrent-q.md). All parameters are :class:`DRQNPolicy`'s.
+    so Q_t never sees o_{>t} (docs/d3rqn.md says why and how the tests check it). All parameters are
+    :class:`DRQNPolicy`'s.
 
     :param args: positional arguments of :class:`DRQNPolicy`
     :param kwargs: keyword arguments of :class:`DRQNPolicy`; ``bidirectional`` (BiLSTM over the window)

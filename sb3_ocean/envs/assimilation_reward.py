@@ -66,7 +66,8 @@ def assimilation_config_for(config: SurveyConfig) -> AssimilationConfig:
 
     :param config: the survey configuration
     """
-    obs_error_std = float(config.obs_error_std) if config.obs_error_std > 0 else AssimilationConfig().obs_error_std
+    sensor = float(config.obs_error_std)
+    obs_error_std = sensor if sensor > 0 else AssimilationConfig().obs_error_std
     return twin_assimilation_config(config.generator, config.season, obs_error_std)
 
 

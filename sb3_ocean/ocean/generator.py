@@ -39,7 +39,6 @@ differs by under 2 %, and this keeps the discrete current exactly divergence-fre
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from dataclasses import dataclass
 
@@ -48,6 +47,7 @@ from scipy import ndimage
 from scipy.special import ndtr
 
 from sb3_ocean.ocean.grid import Grid
+from sb3_ocean.ocean.random_fields import ar1_frames, gaussian_random_field, separable_random_field
 from sb3_ocean.ocean.scenario import (
     FORECAST_FRAMES,
     FORECAST_STEP_H,
@@ -57,31 +57,37 @@ from sb3_ocean.ocean.scenario import (
     Scenario,
     check_season,
 )
+from sb3_ocean.ocean.twins import (
+    DEFAULT_TWIN,
+    ERROR_MODELS,
+    MAX_DISPLACEMENT_CELLS,
+    TWIN_PRESETS,
+    TWINS,
+    WARP_MARGIN_CELLS,
+    ErrorModel,
+    check_finite,
+    displace,
+    displacement_fields,
+)
+
+__all__ = [  # the generator's API, with the random fields and twins it is built from
+    "DEFAULT_TWIN", "ERROR_MODELS", "GENERATOR_NAME", "MAX_DISPLACEMENT_CELLS", "SEASON_PRESETS", "SPLITS",
+    "TWINS", "TWIN_PRESETS", "WARP_MARGIN_CELLS", "ErrorModel", "GeneratorConfig", "SeasonPreset",
+    "Simulation", "ar1_frames", "displace", "displacement_fields", "gaussian_random_field",
+    "generate_scenario", "scenario_seed", "separable_random_field", "simulate",
+    "velocity_from_streamfunction",
+]
 
 GENERATOR_NAME = "sb3_ocean.ocean.generator/3"  #: in every provenance and cache key; bump when outputs change
 SPLITS: tuple[str, ...] = ("train", "eval")  #: the seed streams of :func:`scenario_seed`
 
 _SECONDS_PER_HOUR = 3600.0
-# A Gaussian kernel is truncated at this many standard deviations (scipy's default).
-_KERNEL_TRUNCATE = 4.0
 # Padding of the advection domain, in units of "rms speed x window". Water can only reach the box from
 # as far as the fastest current carries it; the fastest speed of these Gaussian currents is about
 # 2.5 x rms, so 4 x leaves room. Checked by advecting with NaN outside the padded domain: no NaN reached
 # the box in 160 scenarios (4 seasons x 40 seeds); with 3 x one did.
 _MARGIN_SPEED_FACTOR = 4.0
 _DIURNAL_PEAK_HOUR = 15.0  # local solar time of the warm layer's maximum, h
-#: A displacement component is clipped to this many cells, so a warp reads at most this far out.
-MAX_DISPLACEMENT_CELLS = 9.5
-#: The truth is advected on at least this many cells beyond the box on every side at every frame:
-#: the clipped displacement plus the cubic stencil (2 cells) and a cell of spline boundary.
-WARP_MARGIN_CELLS = 13
-#: Error models of the degraded twin (see :class:`ErrorModel`).
-ERROR_MODELS: tuple[str, ...] = ("homogeneous", "flow")
-
-
-def _check_finite(owner: str, name: str, value: float) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ValueError(f"{owner}.{name} must be a finite number, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -104,7 +110,7 @@ class SeasonPreset:
 
     def __post_init__(self) -> None:
         for name in ("mean_sst", "gradient_ns", "mesoscale_std", "diurnal_amplitude"):
-            _check_finite("SeasonPreset", name, getattr(self, name))
+            check_finite("SeasonPreset", name, getattr(self, name))
         if not -2.0 <= self.mean_sst <= 40.0:
             raise ValueError(
                 f"SeasonPreset.mean_sst must be a sea temperature in [-2, 40] degC, got {self.mean_sst}"
@@ -133,58 +139,6 @@ SEASON_PRESETS: dict[str, SeasonPreset] = {
 }
 
 
-@dataclass(frozen=True)
-class ErrorModel:
-    """The background (forecast) error of the degraded twin in one season, every value with its unit.
-
-    ``background = warp(truth, d) + a`` at the 11 forecast times, where ``d`` is a displacement field and
-    ``a`` an amplitude error, each a homogeneous Gaussian random field with Gaussian correlation in
-    space and AR(1) memory in time (correlation ``exp(-|dt| / tau)``). The ``homogeneous`` model has no
-    displacement (``background = truth + a``).
-
-    :param kind: one of :data:`ERROR_MODELS`
-    :param displacement_km: rms displacement per component (east, north), km, >= 0 (0 for ``homogeneous``)
-    :param displacement_length_km: correlation length of the displacement field, km, > 0
-    :param displacement_time_scale_h: e-folding time of the displacement's AR(1) memory, h, > 0
-    :param amplitude_std: standard deviation of the amplitude error, K, in [0, 5]
-    :param amplitude_length_km: correlation length of the amplitude error, km, > 0
-    :param amplitude_time_scale_h: e-folding time of the amplitude error's AR(1) memory, h, > 0
-    """
-
-    kind: str
-    displacement_km: float
-    displacement_length_km: float
-    displacement_time_scale_h: float
-    amplitude_std: float
-    amplitude_length_km: float
-    amplitude_time_scale_h: float
-
-    def __post_init__(self) -> None:
-        if self.kind not in ERROR_MODELS:
-            raise ValueError(f"ErrorModel.kind must be one of {list(ERROR_MODELS)}, got {self.kind!r}")
-        for f in dataclasses.fields(self):
-            if f.name != "kind":
-                _check_finite("ErrorModel", f.name, getattr(self, f.name))
-        if not 0.0 <= self.displacement_km <= 200.0:
-            raise ValueError(f"ErrorModel.displacement_km must lie in [0, 200] km, got {self.displacement_km}")
-        if self.kind == "homogeneous" and self.displacement_km != 0:
-            raise ValueError(
-                f"ErrorModel.displacement_km must be 0 for the homogeneous model, got {self.displacement_km}"
-            )
-        if not 0.0 <= self.amplitude_std <= 5.0:
-            raise ValueError(f"ErrorModel.amplitude_std must lie in [0, 5] K, got {self.amplitude_std}")
-        for name in ("displacement_length_km", "displacement_time_scale_h", "amplitude_length_km",
-                     "amplitude_time_scale_h"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"ErrorModel.{name} must be > 0, got {getattr(self, name)}")
-
-
-def _flow(displacement_km: float, length_km: float, amplitude_std: float, amplitude_length_km: float) -> ErrorModel:
-    return ErrorModel("flow", displacement_km, length_km, 120.0, amplitude_std, amplitude_length_km, 72.0)
-
-
-_HOMOGENEOUS = ErrorModel("homogeneous", 0.0, 100.0, 120.0, 0.22, 40.0, 72.0)
-
 #: GeneratorConfig field -> ErrorModel field, for the overrides of a twin's preset.
 _ERROR_FIELDS: dict[str, str] = {
     "background_error_std": "amplitude_std",
@@ -195,30 +149,9 @@ _ERROR_FIELDS: dict[str, str] = {
     "displacement_time_scale_h": "displacement_time_scale_h",
 }
 
-#: Named twins: the error model of each season. ``paper`` is calibrated so that the background RMSE is
-#: near the paper's 0.217 K in every season and random single-vessel paths remove 12-15 % of it (the
-#: paper's 13-15 %; measured 9.1 % in winter: short of it), with flow-dependent errors; ``fronts`` is displacement-dominated (where the choice
-#: of path matters most); ``homogeneous`` is 0.1.0's flow-blind twin, kept for comparison. The measured
-#: statistics of each are in ``docs/ocean.md`` (``benchmarks/calibrate_twin.py``).
-TWIN_PRESETS: dict[str, dict[str, ErrorModel]] = {
-    "paper": {
-        "winter": _flow(14.0, 200.0, 0.16, 300.0),
-        "spring": _flow(17.0, 200.0, 0.13, 300.0),
-        "summer": _flow(24.0, 200.0, 0.15, 300.0),
-        "autumn": _flow(20.0, 200.0, 0.13, 300.0),
-    },
-    "fronts": {season: _flow(20.0, 100.0, 0.0, 300.0) for season in SEASONS},
-    "homogeneous": {season: _HOMOGENEOUS for season in SEASONS},
-}
-#: The names :class:`GeneratorConfig` accepts as ``twin``.
-TWINS: tuple[str, ...] = tuple(TWIN_PRESETS)
-#: The default twin: 0.1.0's, kept while the suite and demo are re-baselined (``docs/ocean.md``).
-DEFAULT_TWIN = "homogeneous"
-
-
 @dataclass(frozen=True)
 class GeneratorConfig:
-    """Settings of the embedded generator; the defaults are the paper's box and ``notes/ocean-osse.md``.
+    """Settings of the embedded generator; the defaults are the paper's box and ``docs/ocean.md``'s recipe.
 
     :param lon_min: western edge of the box, degrees east
     :param lon_max: eastern edge, degrees east
@@ -269,8 +202,9 @@ class GeneratorConfig:
         if not isinstance(self.twin, str) or self.twin not in TWIN_PRESETS:
             raise ValueError(f"GeneratorConfig.twin must be one of {list(TWINS)}, got {self.twin!r}")
         for f in dataclasses.fields(self):
-            if f.name not in ("diurnal", "twin") and not (f.name in _ERROR_FIELDS and getattr(self, f.name) is None):
-                _check_finite("GeneratorConfig", f.name, getattr(self, f.name))
+            unset = f.name in _ERROR_FIELDS and getattr(self, f.name) is None  # None: the twin's value
+            if f.name not in ("diurnal", "twin") and not unset:
+                check_finite("GeneratorConfig", f.name, getattr(self, f.name))
         if not isinstance(self.diurnal, bool):
             raise ValueError(f"GeneratorConfig.diurnal must be True or False, got {self.diurnal!r}")
         if not -180.0 <= self.lon_min < self.lon_max <= 180.0:
@@ -316,10 +250,13 @@ class GeneratorConfig:
                 f"GeneratorConfig.background_error_std must lie in [0, 5] K, got {self.background_error_std}"
             )
         if self.displacement_km is not None and not 0.0 <= self.displacement_km <= 200.0:
-            raise ValueError(f"GeneratorConfig.displacement_km must lie in [0, 200] km, got {self.displacement_km}")
+            raise ValueError(
+                f"GeneratorConfig.displacement_km must lie in [0, 200] km, got {self.displacement_km}"
+            )
         if self.twin == "homogeneous" and self.displacement_km:
             raise ValueError(
-                "GeneratorConfig.displacement_km must be 0 or None with twin='homogeneous' (no displacement); "
+                "GeneratorConfig.displacement_km must be 0 or None with twin='homogeneous' "
+                "(no displacement); "
                 "use twin='paper' or 'fronts' for a displaced background"
             )
         for season in SEASONS:  # every season's resolved model must be valid
@@ -373,146 +310,6 @@ class Simulation:
             object.__setattr__(self, name, value)
 
 
-def _gaussian_kernel_norm(sigma_cells: float) -> float:
-    """Sum of squared weights of scipy's 1-D Gaussian kernel: the variance it gives unit white noise."""
-    radius = int(_KERNEL_TRUNCATE * sigma_cells + 0.5) + 1
-    delta = np.zeros(2 * radius + 1)
-    delta[radius] = 1.0
-    kernel = ndimage.gaussian_filter1d(delta, sigma_cells, mode="constant", truncate=_KERNEL_TRUNCATE)
-    return float(np.sum(kernel**2))
-
-
-def gaussian_random_field(
-    rng: np.random.Generator, shape: tuple[int, int], length_cells: tuple[float, float], n: int = 1
-) -> np.ndarray:
-    """Homogeneous Gaussian random fields with unit variance and Gaussian correlation.
-
-    The correlation between two points ``(dy, dx)`` cells apart is
-    ``exp(-(dx / Lx)**2 / 2 - (dy / Ly)**2 / 2)``: white noise smoothed by a Gaussian kernel of standard
-    deviation ``L / sqrt(2)``, drawn on a padded array so that no edge of the result is smoothed against
-    zeros.
-
-    :param rng: the random generator to draw from
-    :param shape: (ny, nx), cells
-    :param length_cells: correlation lengths (Ly, Lx), cells, each > 0
-    :param n: number of independent fields
-    :return: shape (n, ny, nx), dimensionless, each point N(0, 1)
-    """
-    ly, lx = length_cells
-    if ly <= 0 or lx <= 0:
-        raise ValueError(f"length_cells must be > 0, got {length_cells}")
-    sy, sx = ly / math.sqrt(2.0), lx / math.sqrt(2.0)
-    py, px = int(_KERNEL_TRUNCATE * sy) + 2, int(_KERNEL_TRUNCATE * sx) + 2
-    ny, nx = shape
-    noise = rng.standard_normal((n, ny + 2 * py, nx + 2 * px))
-    smooth = ndimage.gaussian_filter(noise, sigma=(0.0, sy, sx), mode="constant", truncate=_KERNEL_TRUNCATE)
-    std = math.sqrt(_gaussian_kernel_norm(sy) * _gaussian_kernel_norm(sx))
-    return smooth[:, py : py + ny, px : px + nx] / std
-
-
-@functools.lru_cache(maxsize=32)
-def _correlation_factor(n: int, length_cells: float) -> np.ndarray:
-    # F with F F^T = C, C[i, j] = exp(-(i - j)^2 / 2L^2) over n cells: eigenvectors times sqrt(eigenvalues),
-    # keeping the modes above 1e-12 of the largest (a smooth field has few).
-    i = np.arange(n, dtype=np.float64)
-    values, vectors = np.linalg.eigh(np.exp(-0.5 * ((i[:, None] - i[None, :]) / length_cells) ** 2))
-    keep = values > 1e-12 * values.max()
-    factor = vectors[:, keep] * np.sqrt(values[keep])
-    factor.setflags(write=False)
-    return factor
-
-
-def separable_random_field(
-    rng: np.random.Generator, shape: tuple[int, int], length_cells: tuple[float, float], n: int = 1
-) -> np.ndarray:
-    """Homogeneous Gaussian random fields with unit variance and Gaussian correlation, exactly.
-
-    The same statistics as :func:`gaussian_random_field` (correlation
-    ``exp(-(dx / Lx)**2 / 2 - (dy / Ly)**2 / 2)``), drawn as ``F_y W F_x^T`` with ``W`` white noise and
-    ``F F^T`` the 1-D correlation matrix along each axis: the Gaussian correlation is separable, so the
-    covariance is exactly ``C_y (x) C_x`` on the grid, with no padding and no edge effect. Its cost
-    falls as the length grows (fewer modes): use it for long, smooth fields (displacements, members),
-    where smoothing by convolution would cost seconds.
-
-    :param rng: the random generator to draw from
-    :param shape: (ny, nx), cells
-    :param length_cells: correlation lengths (Ly, Lx), cells, each > 0
-    :param n: number of independent fields
-    :return: shape (n, ny, nx), dimensionless, each point N(0, 1)
-    """
-    ly, lx = length_cells
-    if not (ly > 0 and lx > 0):
-        raise ValueError(f"length_cells must be > 0, got {length_cells}")
-    fy, fx = _correlation_factor(int(shape[0]), float(ly)), _correlation_factor(int(shape[1]), float(lx))
-    noise = rng.standard_normal((n, fy.shape[1], fx.shape[1]))
-    return np.matmul(np.matmul(fy, noise), fx.T)
-
-
-def ar1_frames(innovations: np.ndarray, step_h: float, time_scale_h: float) -> np.ndarray:
-    """A stationary AR(1) sequence of fields: unit variance, correlation ``exp(-|dt| / tau)``.
-
-    :param innovations: independent unit-variance fields, shape (T, ...)
-    :param step_h: time between consecutive frames, h
-    :param time_scale_h: e-folding time tau, h, > 0
-    :return: shape of ``innovations``
-    """
-    phi = math.exp(-step_h / time_scale_h)
-    out = np.empty_like(innovations)
-    out[0] = innovations[0]
-    for k in range(1, innovations.shape[0]):
-        out[k] = phi * out[k - 1] + math.sqrt(1.0 - phi**2) * innovations[k]
-    return out
-
-
-def displacement_fields(
-    rng: np.random.Generator, n_frames: int, shape: tuple[int, int], grid: Grid, model: ErrorModel,
-    n: int | None = None, step_h: float = FORECAST_STEP_H,
-) -> np.ndarray:
-    """Random displacement fields of an error model, in cells, clipped to :data:`MAX_DISPLACEMENT_CELLS`.
-
-    Each component (east, north) is an independent homogeneous Gaussian random field with rms
-    ``model.displacement_km`` and correlation length ``model.displacement_length_km``, AR(1) over the
-    frames with ``model.displacement_time_scale_h``.
-
-    :param rng: the random generator to draw from
-    :param n_frames: frames, ``step_h`` apart
-    :param shape: (ny, nx), cells
-    :param grid: gives the cell size in km
-    :param model: the error model
-    :param n: draw ``n`` independent sequences (members); None for one
-    :param step_h: time between frames, h
-    :return: shape (n_frames, 2, ny, nx) or (n, n_frames, 2, ny, nx): (dx, dy) in cells
-    """
-    count = 1 if n is None else n
-    dx_km, dy_km = grid.dx_km, grid.dy_km
-    length = (model.displacement_length_km / dy_km, model.displacement_length_km / dx_km)
-    raw = separable_random_field(rng, shape, length, n=count * n_frames * 2)
-    raw = raw.reshape(count, n_frames, 2, *shape).transpose(1, 0, 2, 3, 4)  # time first for the AR(1)
-    d = ar1_frames(raw, step_h, model.displacement_time_scale_h).transpose(1, 0, 2, 3, 4)
-    d[:, :, 0] *= model.displacement_km / dx_km
-    d[:, :, 1] *= model.displacement_km / dy_km
-    np.clip(d, -MAX_DISPLACEMENT_CELLS, MAX_DISPLACEMENT_CELLS, out=d)
-    return d[0] if n is None else d
-
-
-def displace(field: np.ndarray, d: np.ndarray, margin: int = 0, prefiltered: bool = False) -> np.ndarray:
-    """A field seen through a displacement: ``out(x) = field(x - d(x))``, cubic interpolation.
-
-    :param field: values, shape (ny + 2 margin, nx + 2 margin): the box with ``margin`` cells on every
-        side (reads beyond it take the nearest edge value)
-    :param d: displacement (dx, dy) in cells at each box cell, shape (2, ny, nx), or (n, 2, ny, nx) for
-        ``n`` displacements of the same field (ensemble members) in one call
-    :param margin: cells of ``field`` beyond the box on every side
-    :param prefiltered: ``field`` holds cubic spline coefficients
-        (``scipy.ndimage.spline_filter(field, order=3, mode="nearest")``), to warp one field many times
-    :return: shape (ny, nx), or (n, ny, nx)
-    """
-    ny, nx = d.shape[-2:]
-    rows, cols = np.mgrid[0:ny, 0:nx].astype(np.float64)
-    where = (rows + margin - d[..., 1, :, :], cols + margin - d[..., 0, :, :])
-    return ndimage.map_coordinates(field, where, order=3, mode="nearest", prefilter=not prefiltered)
-
-
 def velocity_from_streamfunction(psi: np.ndarray, dx_m: float, dy_m: float) -> tuple[np.ndarray, np.ndarray]:
     """The non-divergent current of a streamfunction, ``u = -dpsi/dy``, ``v = dpsi/dx``.
 
@@ -556,7 +353,8 @@ def _degraded_twin(
         # amplitude error of the flow twins is drawn in separable form, whose cost falls with the length.
         draw = gaussian_random_field if model.kind == "homogeneous" else separable_random_field
         innovations = draw(rng_error, (ny, nx), length, n=truth_index.size)
-        background += model.amplitude_std * ar1_frames(innovations, FORECAST_STEP_H, model.amplitude_time_scale_h)
+        memory = ar1_frames(innovations, FORECAST_STEP_H, model.amplitude_time_scale_h)
+        background += model.amplitude_std * memory
     return background
 
 

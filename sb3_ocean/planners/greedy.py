@@ -87,6 +87,8 @@ class GreedyVariancePlanner(BasePlanner):
         :func:`~sb3_ocean.envs.assimilation_reward.assimilation_config_for`); use the evaluation's
     """
 
+    _with_truth = False  # the oracle scores against the truth; this planner never sees it
+
     def __init__(self, env: Any, lookahead: int = 2, assimilation: AssimilationConfig | None = None) -> None:
         super().__init__(env)
         self.lookahead = _check_lookahead("GreedyVariancePlanner", lookahead)
@@ -109,7 +111,8 @@ class GreedyVariancePlanner(BasePlanner):
         if self._analysis is None or tracks.size < seen or not np.array_equal(tracks[:seen], self._seen):
             data = survey.data
             assert data is not None
-            self._analysis = sequential_analysis(data.scenario, self.assimilation)
+            truth = self._with_truth
+            self._analysis = sequential_analysis(data.scenario, self.assimilation, with_truth=truth)
             seen = 0
         if tracks.size > seen:
             self._analysis.add(tracks[seen:])
@@ -150,19 +153,7 @@ class OraclePlanner(GreedyVariancePlanner):
     :param assimilation: the analysis error model (default: the env's)
     """
 
-    def _synced_analysis(self) -> Any:
-        survey = self.survey
-        tracks = survey.tracks
-        seen = self._seen.size
-        if self._analysis is None or tracks.size < seen or not np.array_equal(tracks[:seen], self._seen):
-            data = survey.data
-            assert data is not None
-            self._analysis = sequential_analysis(data.scenario, self.assimilation, with_truth=True)
-            seen = 0
-        if tracks.size > seen:
-            self._analysis.add(tracks[seen:])
-        self._seen = tracks
-        return self._analysis
+    _with_truth = True
 
     def act(self, n: int, deterministic: bool) -> np.ndarray:
         """The oracle's actions, (n,).

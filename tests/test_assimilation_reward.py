@@ -14,7 +14,6 @@ import sb3_ocean.envs.assimilation_reward as ar
 from sb3_ocean.assimilation import SequentialAnalysis, analysis, assimilate
 from sb3_ocean.envs import USVFleetEnv, USVSamplingEnv, registered_rewards
 from sb3_ocean.envs.rewards import StepOutcome
-from sb3_ocean.planners.moves import samples_at
 
 
 def _outcome(samples: np.ndarray, refused: bool = False) -> StepOutcome:
@@ -103,7 +102,8 @@ def test_scale_is_order_one_and_reference_earns_one() -> None:
     # The same sample at the box corner removes less (half its neighbourhood is outside the box).
     corner = ar.AssimilationReward(env.config)
     corner.reset(env.survey)
-    assert corner(env.survey, _outcome(samples_at(env.survey, np.array([[49.0, 49.0]]), 10)))[0] < 0.5
+    far = env.survey.hypothetical_samples(np.array([[49.0, 49.0]]), 10)
+    assert corner(env.survey, _outcome(far))[0] < 0.5
 
 
 def test_repeated_sample_earns_less_than_a_fresh_one() -> None:
@@ -115,7 +115,7 @@ def test_repeated_sample_earns_less_than_a_fresh_one() -> None:
     for name, pos in {"repeat": (20.0, 25.0), "near": (22.0, 25.0), "far": (35.0, 25.0)}.items():
         reward = ar.AssimilationReward(env.config)
         reward.reset(survey)
-        gains[name] = reward(survey, _outcome(samples_at(survey, np.array([pos]), 1)))[0]
+        gains[name] = reward(survey, _outcome(survey.hypothetical_samples(np.array([pos]), 1)))[0]
     assert gains["repeat"] < gains["near"] < gains["far"]
     assert gains["repeat"] < 0.5 * gains["far"]
 
@@ -128,8 +128,9 @@ def test_two_vessels_at_one_point_share() -> None:
     point = np.array([[25.0, 25.0], [25.0, 25.0]])
     reward = ar.AssimilationReward(env.config)
     reward.reset(survey)
-    single = reward.analysis.candidate_variance_drops(samples_at(survey, point[:1], 1))[0] / reward.norm
-    both = reward(survey, _outcome(samples_at(survey, point, 1, np.arange(2))))
+    lone = survey.hypothetical_samples(point[:1], 1)
+    single = reward.analysis.candidate_variance_drops(lone)[0] / reward.norm
+    both = reward(survey, _outcome(survey.hypothetical_samples(point, 1, np.arange(2))))
     assert both.sum() < 2 * single
     # Frame 1 credits vessel 1 first (rotating order): it earns the solo drop, vessel 0 the remainder.
     assert both[1] == pytest.approx(single, rel=1e-9)

@@ -250,3 +250,29 @@ def test_scenario_ensemble_is_cached():
     s = generate_scenario("winter", 3, SMALL)
     config = twin_assimilation_config(SMALL, "winter")
     assert scenario_ensemble(s, config) is scenario_ensemble(s, config)
+
+
+@pytest.mark.parametrize("reward", ["paper", "assimilation"])
+def test_information_features_are_the_candidate_variance_drops(reward):
+    from sb3_ocean.assimilation.ensemble import sequential_analysis
+    from sb3_ocean.envs.assimilation_reward import assimilation_config_for, reference_sample
+    from sb3_ocean.envs.usv_env import USVSamplingEnv
+
+    env = USVSamplingEnv(
+        generator=GeneratorConfig(twin="fronts"), reward=reward, information=True, scenario_pool_size=1
+    )
+    plain = USVSamplingEnv(generator=GeneratorConfig(twin="fronts"), reward=reward, scenario_pool_size=1)
+    obs, _ = env.reset(seed=4)
+    other, _ = plain.reset(seed=4)
+    assert obs.shape == (other.shape[0] + 7,) and env.observation_space.contains(obs)
+    np.testing.assert_array_equal(obs[:-7], other)  # the paper's fields are unchanged, in place
+    survey = env.unwrapped.survey
+    seq = sequential_analysis(env.unwrapped.scenario, assimilation_config_for(env.unwrapped.config))
+    norm = seq.candidate_variance_drops(reference_sample(survey))[0]
+    seq.add(survey.tracks)
+    for _ in range(5):
+        drops = seq.candidate_variance_drops(survey.candidate_samples())
+        np.testing.assert_allclose(obs[-7:], np.clip(drops / norm, 0, 1), rtol=1e-6, atol=1e-6)
+        assert obs[-7:].max() > 0.05  # informative, not zeros
+        obs, *_ = env.step(int(np.argmax(obs[-7:])))
+        seq.add(survey.tracks[-1:])

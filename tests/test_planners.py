@@ -18,7 +18,7 @@ from sb3_ocean.planners import (
     RandomPlanner,
     make_planner,
 )
-from sb3_ocean.planners.moves import MoveProbe, current_moves, current_state, ranked_moves, samples_at
+from sb3_ocean.planners.moves import MoveProbe, current_moves, current_state, ranked_moves
 
 SMALL_GA = {"population": 8, "generations": 3, "parents": 4, "seed": 0}
 
@@ -219,7 +219,7 @@ def test_greedy_choices_are_the_best_legal_moves() -> None:
     for a in range(N_ACTIONS):  # independent check: add each candidate to a fresh analysis
         seq = SequentialAnalysis(sc.grid, sc.truth_times_h, env.survey.data.pre.forecast, sea=sc.sea)
         seq.add(env.tracks)
-        drops.append(seq.add(samples_at(env.survey, moves.end[0, a][None], 1))["variance_drop"])
+        drops.append(seq.add(env.survey.hypothetical_samples(moves.end[0, a][None], 1))["variance_drop"])
     assert drops[int(action)] == pytest.approx(max(drops), rel=1e-9)
 
 

@@ -218,6 +218,7 @@ class EnsembleCovariance:
         self.rho = taper_matrix(space, config.ensemble_localization_km)
         self.n_members = n
         self.space = space
+        self._lattices: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
 
     @property
     def variance(self) -> np.ndarray:
@@ -235,20 +236,35 @@ class EnsembleCovariance:
         corner = np.einsum("ian,jbn->iajb", va, vb) * self.rho[sa[:, :, None, None], sb[None, None, :, :]]
         return np.einsum("iajb,ia,jb->ij", corner, wa, wb)
 
+    def lattice(self, stride: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Every ``stride``-th frame and sea cell (along each grid axis), cached: ``(frames, cells,
+        rho[cells], x at them cell-major (P', T', N))``."""
+        cached = self._lattices.get(stride)
+        if cached is None:
+            t = self.x.shape[0]
+            frames = np.arange(0, t, stride)
+            rows, cols = np.divmod(self.space.cells, self.space.grid.shape[1])
+            cells = np.flatnonzero((rows % stride == 0) & (cols % stride == 0))
+            x_cells = np.ascontiguousarray(self.x[frames][:, cells].transpose(1, 0, 2))
+            cached = (frames, cells, np.ascontiguousarray(self.rho[cells]), x_cells)
+            for a in cached:
+                a.setflags(write=False)
+            self._lattices[stride] = cached
+        return cached
+
     def coefficients(
-        self, v: np.ndarray, s: np.ndarray, w: np.ndarray, rows: np.ndarray | None = None
+        self, v: np.ndarray, s: np.ndarray, w: np.ndarray, rho: np.ndarray | None = None
     ) -> np.ndarray:
-        """``A[p, j, :] = sum_c w_jc rho[p, s_jc] V[j, c, :]``, (P or len(rows), m, N)."""
-        rho = self.rho if rows is None else self.rho[rows]
+        """``A[p, j, :] = sum_c w_jc rho[p, s_jc] V[j, c, :]``, (P, m, N) (over the rows of ``rho``)."""
+        rho = self.rho if rho is None else rho
         weighted = rho[:, s] * w[None]  # (P, m, 4)
         return np.matmul(weighted.transpose(1, 0, 2), v).transpose(1, 0, 2)  # (m, P, 4) @ (m, 4, N)
 
-    def columns(
-        self, a: np.ndarray, frames: np.ndarray | slice = slice(None), rows: np.ndarray | slice = slice(None)
-    ) -> np.ndarray:
-        """Columns of ``B_e H^T`` at the chosen frames and cells from :meth:`coefficients`, (T', P', m)."""
-        x = self.x[frames][:, rows]  # (T', P', N)
-        return np.matmul(np.moveaxis(x, 0, 1), np.moveaxis(a, 1, 2)).transpose(1, 0, 2)
+    def columns(self, a: np.ndarray, x_cells: np.ndarray | None = None) -> np.ndarray:
+        """Columns of ``B_e H^T`` from :meth:`coefficients`, (T', P', m); over every cell and frame, or
+        over the cell-major anomalies ``x_cells`` (P', T', N) of a :meth:`lattice`."""
+        x = np.moveaxis(self.x, 0, 1) if x_cells is None else x_cells
+        return np.matmul(x, np.moveaxis(a, 1, 2)).transpose(1, 0, 2)
 
     def increment(self, v: np.ndarray, s: np.ndarray, w: np.ndarray, z: np.ndarray) -> np.ndarray:
         """``B_e H^T z`` on the state, (T, P), without forming the columns."""
@@ -295,11 +311,8 @@ class EnsembleSequentialAnalysis:
         self._space = space
         self._ws, self._we = config.static_share, config.ensemble_weight
         self._ct = self._ws * config.sigma_b**2 * time_correlation(self.times_h, config)  # (T, T), K^2
-        stride = config.lattice_stride
         t, p = self.ens.x.shape[:2]
-        self._frames = np.arange(0, t, stride)
-        rows, cols = np.divmod(space.cells, space.grid.shape[1])
-        self._cells = np.flatnonzero((rows % stride == 0) & (cols % stride == 0))
+        self._frames, self._cells, self._rho_lat, self._x_lat = self.ens.lattice(config.lattice_stride)
         self._scale = (t * p) / (self._frames.size * self._cells.size)
         prior = self._we * self.ens.variance[np.ix_(self._frames, self._cells)] + self._ws * config.sigma_b**2
         self.prior_trace = float(prior.sum() * self._scale)
@@ -364,8 +377,8 @@ class EnsembleSequentialAnalysis:
         s2, w2 = obs.state_index, obs.weights
         S22 = we * ens.hbh(v2, s2, w2, v2, s2, w2)
         S12 = we * ens.hbh(self._v, self._sidx, self._w, v2, s2, w2)
-        a = ens.coefficients(v2, s2, w2, rows=self._cells)
-        cols = we * ens.columns(a, frames=self._frames, rows=self._cells)  # (F, P', k)
+        a = ens.coefficients(v2, s2, w2, rho=self._rho_lat)
+        cols = we * ens.columns(a, self._x_lat)  # (F, P', k)
         h2 = obs.matrix(self._space.n_cells)
         if ws > 0:
             G2 = diagnostics.dense(

@@ -62,6 +62,10 @@ class SurveyConfig:
     :param patch_size: side of the local image patch of the dict observation, cells, odd
     :param innovation_scale_k: innovation (measured minus background) that maps to 1 in the
         observation, K
+    :param information: append to the vector observation, per action, the drop in analysis error
+        variance the sample of that move would bring given every sample so far (under the survey's B,
+        :func:`~sb3_ocean.envs.assimilation_reward.assimilation_config_for`), in units of the reward's
+        reference sample; off by default (the paper's observation)
     """
 
     n_vessels: int = 1  # vessels
@@ -82,6 +86,7 @@ class SurveyConfig:
     observation: str = "vector"
     patch_size: int = 37  # cells (>= 36, the smallest image SB3's CnnPolicy takes)
     innovation_scale_k: float = 1.0  # K
+    information: bool = False
 
     def __post_init__(self) -> None:
         _positive("n_vessels", self.n_vessels, integer=True)
@@ -165,6 +170,8 @@ class SurveyConfig:
                 f"SurveyConfig.patch_size must be odd (centred on the vessel), got {self.patch_size}"
             )
         _positive("innovation_scale_k", self.innovation_scale_k)
+        if not isinstance(self.information, bool):
+            raise ValueError(f"SurveyConfig.information must be True or False, got {self.information!r}")
 
     def replace(self, **changes: Any) -> SurveyConfig:
         """A copy with ``changes`` applied (validated again); unknown names are a ValueError.

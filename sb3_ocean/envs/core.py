@@ -62,6 +62,11 @@ class SurveyRuntime:
         self.pool = ScenarioPool(config, scenarios)
         self.survey = Survey(config, self.pool.grid)
         self.reward = make_reward(config)
+        self.information: Any = None
+        if config.information:
+            from sb3_ocean.envs.information import InformationFeatures
+
+            self.information = InformationFeatures(config)
         self.scenario_index = -1
         vector = spaces.Box(-1.0, 1.0, shape=(self.survey.obs_dim,), dtype=np.float32)
         if config.observation == "dict":
@@ -97,6 +102,8 @@ class SurveyRuntime:
             self.scenario_index, data = self.pool.draw(rng)
         samples = self.survey.reset(data, rng)
         self.reward.reset(self.survey)
+        if self.information is not None:
+            self.information.reset(self.survey, self.reward)
         return samples
 
     def step(self, actions: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, StepOutcome]:
@@ -107,11 +114,16 @@ class SurveyRuntime:
         :return: per-vessel rewards (n,) and the outcome
         """
         outcome = self.survey.step(actions, rng)
-        return np.asarray(self.reward(self.survey, outcome), dtype=np.float64), outcome
+        rewards = np.asarray(self.reward(self.survey, outcome), dtype=np.float64)
+        if self.information is not None:
+            self.information.step(outcome)
+        return rewards, outcome
 
     def observations(self) -> list[Any]:
         """Each vessel's observation, as the observation space says."""
         vectors = self.survey.observe()
+        if self.information is not None:
+            self.information.fill(vectors, self.survey)
         if self.config.observation == "dict":
             patches = self.survey.patches()
             return [{"vector": vectors[v], "patch": patches[v]} for v in range(self.survey.n)]

@@ -24,7 +24,7 @@ from sb3_ocean.envs.config import HEADING_STEP_DEG, SurveyConfig, paper_grid
 from sb3_ocean.envs.rewards import HEADING_CHANGES_DEG, SAMPLING_INTERVAL_H, StepOutcome
 from sb3_ocean.ocean.grid import Grid, bilinear_weights
 from sb3_ocean.ocean.preprocessing import N_QUALITY_CLASSES, Preprocessed
-from sb3_ocean.ocean.samples import SAMPLE_DTYPE
+from sb3_ocean.ocean.samples import SAMPLE_DTYPE, empty_samples
 from sb3_ocean.ocean.scenario import TRUTH_FRAMES, TRUTH_STEP_H, Scenario
 
 N_HEADINGS = round(360.0 / HEADING_STEP_DEG)  # 24 headings on the 15-degree lattice
@@ -42,11 +42,12 @@ SEGMENT_POINTS_PER_CELL = 8
 _NO_CLASS = N_QUALITY_CLASSES
 
 
-def obs_layout(n_frames: int, n_vessels: int) -> dict[str, slice]:
+def obs_layout(n_frames: int, n_vessels: int, information: bool = False) -> dict[str, slice]:
     """Where each field lies in a vessel's observation vector.
 
     :param n_frames: sampling frames T (21)
     :param n_vessels: vessels in the fleet
+    :param information: with the per-action variance drops at the end (``SurveyConfig.information``)
     :return: field name -> slice
     """
     sizes = {
@@ -59,6 +60,8 @@ def obs_layout(n_frames: int, n_vessels: int) -> dict[str, slice]:
         "innovation": 1,
         "others": 2 * (n_vessels - 1),
     }
+    if information:
+        sizes["variance_drop"] = N_ACTIONS
     layout, start = {}, 0
     for name, size in sizes.items():
         layout[name] = slice(start, start + size)
@@ -310,8 +313,8 @@ class Survey:
             float(config.sensor_radius_cells),
             self.width,
         )
-        self.layout = obs_layout(TRUTH_FRAMES, self.n)
-        self.obs_dim = self.layout["others"].stop
+        self.layout = obs_layout(TRUTH_FRAMES, self.n, config.information)
+        self.obs_dim = max(s.stop for s in self.layout.values())
         self._xy_scale = np.array([2.0 / (nx - 1), 2.0 / (ny - 1)])
         self._hull = np.array([nx - 1.0, ny - 1.0])  # bilinear needs x in [0, nx - 1], y in [0, ny - 1]
         self._segment_shifted = self._segment + (self.pad + 0.5)
@@ -424,6 +427,47 @@ class Survey:
     def tracks(self) -> np.ndarray:
         """All samples so far, SAMPLE_DTYPE rows ordered by frame then vessel, shape ((frame + 1) n,)."""
         return self._samples[: (self.frame + 1) * self.n].copy()
+
+    def hypothetical_samples(
+        self, pos: np.ndarray, frame: np.ndarray | int, vessel: np.ndarray | int = 0
+    ) -> np.ndarray:
+        """SAMPLE_DTYPE rows for samples that could be taken (their ``value`` is the background there).
+
+        The posterior variance does not depend on the measured values, so a look-ahead (planners, the
+        information features) needs only position and frame.
+
+        :param pos: sample positions, cell coordinates (x, y), (k, 2), inside the grid
+        :param frame: frame of each sample, scalar or (k,)
+        :param vessel: vessel of each sample, scalar or (k,)
+        :return: (k,) SAMPLE_DTYPE
+        """
+        data = self.data
+        if data is None:
+            raise RuntimeError("hypothetical_samples needs a survey after reset")
+        pos = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
+        k = pos.shape[0]
+        frames = np.broadcast_to(np.asarray(frame, dtype=np.int64), (k,))
+        index, weight = bilinear_weights(self.grid, pos[:, 0], pos[:, 1])
+        rows = empty_samples(k)
+        lon, lat = self.grid.xy_to_lonlat(pos[:, 0], pos[:, 1])
+        rows["vessel"] = vessel
+        rows["frame"] = frames
+        rows["time_h"] = data.scenario.truth_times_h[frames]
+        rows["lon"], rows["lat"], rows["x"], rows["y"] = lon, lat, pos[:, 0], pos[:, 1]
+        value = (data.forecast[frames[:, None], index] * weight).sum(axis=1)
+        rows["value"] = rows["background"] = value
+        return rows
+
+    def candidate_samples(self) -> np.ndarray:
+        """The sample each vessel's 7 moves would take at the next frame (where it stays if refused).
+
+        :return: (n * 7,) SAMPLE_DTYPE, vessel-major, values the background's
+        """
+        if self.data is None:
+            raise RuntimeError("candidate_samples needs a survey after reset")
+        pts = np.where(self._legal[..., None], self._cand_end, self.pos[:, None, :]).reshape(-1, 2)
+        frame = min(self.frame + 1, TRUTH_FRAMES - 1)
+        return self.hypothetical_samples(pts, frame, np.repeat(self._rows, N_ACTIONS))
 
     # -- internals ---------------------------------------------------------------------------------
 

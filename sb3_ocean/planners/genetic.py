@@ -32,7 +32,7 @@ from sb3_ocean.envs.assimilation_reward import assimilation_config_for
 from sb3_ocean.envs.survey import N_ACTIONS
 from sb3_ocean.ocean.scenario import TRUTH_FRAMES
 from sb3_ocean.planners.base import BasePlanner
-from sb3_ocean.planners.moves import FleetState, MoveProbe, advance, current_state, samples_at
+from sb3_ocean.planners.moves import FleetState, MoveProbe, advance, current_state
 
 #: Plans kept per planner, keyed by geometry (see ``GeneticPlanner._geometry_key``).
 PLAN_CACHE_SIZE = 64
@@ -181,7 +181,7 @@ class GeneticPlanner(BasePlanner):
         vessels = np.tile(np.arange(n), steps)
         out = np.empty(n_sol)
         for b in range(n_sol):
-            path = samples_at(survey, pos[b].reshape(-1, 2), frames, vessels)
+            path = survey.hypothetical_samples(pos[b].reshape(-1, 2), frames, vessels)
             result = analysis(
                 data.pre.forecast, scenario.grid, scenario.truth_times_h, np.concatenate([taken, path]),
                 self.assimilation, sea=scenario.sea, compute_variance=False,

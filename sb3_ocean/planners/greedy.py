@@ -26,7 +26,7 @@ from sb3_ocean.assimilation.ensemble import sequential_analysis
 from sb3_ocean.envs.assimilation_reward import assimilation_config_for
 from sb3_ocean.envs.rewards import gradient_reward
 from sb3_ocean.planners.base import BasePlanner
-from sb3_ocean.planners.moves import MoveProbe, pick_moves, ranked_moves, samples_at
+from sb3_ocean.planners.moves import MoveProbe, pick_moves, ranked_moves
 
 
 def _check_lookahead(name: str, lookahead: Any) -> int:
@@ -134,8 +134,8 @@ class GreedyVariancePlanner(BasePlanner):
         def score(v: int, chosen: np.ndarray) -> np.ndarray:
             # The earlier vessels' chosen samples count as taken: add them to a copy, one vessel at a time.
             for u in range(work.added, v):
-                work.add(samples_at(survey, moves.end[u, chosen[u]][None], frame, u))
-            return work.analysis.candidate_variance_drops(samples_at(survey, moves.end[v], frame, v))
+                work.add(survey.hypothetical_samples(moves.end[u, chosen[u]][None], frame, u))
+            return work.analysis.candidate_variance_drops(survey.hypothetical_samples(moves.end[v], frame, v))
 
         return pick_moves(moves, preferred, score, survey.config.safety_distance_cells)
 
@@ -171,7 +171,7 @@ class OraclePlanner(GreedyVariancePlanner):
         truth = data.scenario.truth
 
         def true_samples(pos: np.ndarray, v: int) -> np.ndarray:
-            rows = samples_at(survey, pos, frame, v)
+            rows = survey.hypothetical_samples(pos, frame, v)
             rows["value"] = _bilinear(truth[frame], survey, pos)
             return rows
 

@@ -19,7 +19,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from sb3_ocean.envs.survey import N_ACTIONS, Survey, SurveyData
-from sb3_ocean.ocean.samples import empty_samples
 from sb3_ocean.ocean.scenario import TRUTH_FRAMES
 
 #: Action that keeps the heading (0 degrees of turn).
@@ -232,40 +231,6 @@ class MoveProbe:
         child, _ = advance(parent, expanded, actions)
         child_moves = self.moves(child)
         return self.safe(child, child_moves, depth - 1).any(axis=1).reshape(b, N_ACTIONS)
-
-
-def samples_at(
-    survey: Survey, pos: np.ndarray, frame: np.ndarray | int, vessel: np.ndarray | int = 0
-) -> np.ndarray:
-    """SAMPLE_DTYPE rows for hypothetical samples (their ``value`` is the background there).
-
-    The posterior variance does not depend on the measured values, so a planner's look-ahead samples
-    carry the background value: only position and frame matter.
-
-    :param survey: a survey after reset (its scenario gives grid, times and background)
-    :param pos: sample positions, cell coordinates (x, y), (k, 2)
-    :param frame: frame of each sample, scalar or (k,)
-    :param vessel: vessel of each sample, scalar or (k,)
-    :return: (k,) SAMPLE_DTYPE
-    """
-    data = survey.data
-    if data is None:
-        raise RuntimeError("samples_at needs a survey after reset")
-    from sb3_ocean.ocean.grid import bilinear_weights
-
-    pos = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
-    k = pos.shape[0]
-    frames = np.broadcast_to(np.asarray(frame, dtype=np.int64), (k,))
-    index, weight = bilinear_weights(survey.grid, pos[:, 0], pos[:, 1])
-    rows = empty_samples(k)
-    lon, lat = survey.grid.xy_to_lonlat(pos[:, 0], pos[:, 1])
-    rows["vessel"] = vessel
-    rows["frame"] = frames
-    rows["time_h"] = data.scenario.truth_times_h[frames]
-    rows["lon"], rows["lat"], rows["x"], rows["y"] = lon, lat, pos[:, 0], pos[:, 1]
-    value = (data.forecast[frames[:, None], index] * weight).sum(axis=1)
-    rows["value"] = rows["background"] = value
-    return rows
 
 
 def pick_moves(

@@ -1,0 +1,75 @@
+"""Information features of the observation: what each move's sample would add to the analysis.
+
+With ``SurveyConfig(information=True)`` each vessel's vector observation ends with, per action, the drop
+in total analysis error variance tr(Pa) that the sample of that move would bring given every sample so
+far (the look-ahead of the greedy-variance planner), under the survey's B
+(:func:`~sb3_ocean.envs.assimilation_reward.assimilation_config_for`: the flow-dependent ensemble B of
+the flow twins). Units: the reward's reference sample (a fresh sample in open water is about 1),
+clipped to [0, 1]. A vessel then sees where the forecast is uncertain, which the eta field of the paper
+does not tell it. The drops are computed vessel by vessel against the samples taken so far (not the
+other vessels' choices of the same step).
+
+When the reward is the variance assimilation reward with the same B, its analysis of the episode is
+read, not rebuilt.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from sb3_ocean.assimilation.ensemble import sequential_analysis
+from sb3_ocean.envs.assimilation_reward import AssimilationReward, assimilation_config_for, reference_sample
+
+if TYPE_CHECKING:
+    from sb3_ocean.envs.config import SurveyConfig
+    from sb3_ocean.envs.rewards import StepOutcome
+    from sb3_ocean.envs.survey import Survey
+
+
+class InformationFeatures:
+    """The per-action variance drops of a survey's episode.
+
+    :param config: the survey configuration
+    """
+
+    def __init__(self, config: SurveyConfig) -> None:
+        self.assimilation = assimilation_config_for(config)
+        self._analysis: Any = None
+        self._own = True
+        self.norm = float("nan")
+
+    def reset(self, survey: Survey, reward: Any) -> None:
+        """Start the episode's analysis (or share the reward's) from the frame-0 samples."""
+        data = survey.data
+        if data is None:
+            raise RuntimeError("InformationFeatures.reset needs a survey after reset")
+        shared = (
+            isinstance(reward, AssimilationReward)
+            and reward.metric == "variance"
+            and reward.assimilation == self.assimilation
+        )
+        if shared:
+            self._analysis, self._own = reward.analysis, False
+        else:
+            self._analysis, self._own = sequential_analysis(data.scenario, self.assimilation), True
+        if self._own:
+            self.norm = float(self._analysis.candidate_variance_drops(reference_sample(survey))[0])
+            self._analysis.add(survey.tracks)
+        else:
+            self.norm = reward.norm
+
+    def step(self, outcome: StepOutcome) -> None:
+        """Assimilate the step's samples (the reward's analysis already has them)."""
+        if self._own:
+            self._analysis.add(outcome.samples)
+
+    def fill(self, vectors: np.ndarray, survey: Survey) -> None:
+        """Write the drops into the observation vectors (n, obs_dim) in place; zeros once done."""
+        where = survey.layout["variance_drop"]
+        if survey.done:
+            vectors[:, where] = 0.0
+            return
+        drops = self._analysis.candidate_variance_drops(survey.candidate_samples()) / self.norm
+        vectors[:, where] = np.clip(drops.reshape(survey.n, -1), 0.0, 1.0)

@@ -52,6 +52,9 @@ class USVSamplingEnv(SurveyViews, gym.Env):
     47       innovation           last sample's measured minus background / ``innovation_scale_k``,
                                   clipped
     48-      others               fleet only: each other vessel's (dx / (nx - 1), dy / (ny - 1))
+    last 7   variance drop        ``information=True`` only: per action, the drop in analysis error
+                                  variance its sample would bring / the reward's reference drop,
+                                  clipped to [0, 1] (:mod:`sb3_ocean.envs.information`)
     =======  ===================  ===============================================================
 
     ## Rewards

@@ -1,0 +1,69 @@
+"""Train a learned planner on a twin where sampling choices matter (issue 8's recipe), and save it.
+
+The recipe: the assimilation reward (the drop in analysis error variance under the twin's B) and the
+information observation (each move's variance drop, ``SurveyConfig(information=True)``), random starts,
+a training pool of ``--pool`` scenarios from the ``"train"`` seed stream (disjoint from the held-out
+``"eval"`` scenarios the benchmark scores on), the algorithms' constructor defaults otherwise.
+
+    python benchmarks/train_adaptive.py --algo d3rqn --twin fronts --timesteps 50000 --seed 0 \\
+        --out runs/adaptive/d3rqn_fronts_0.zip
+
+Then score it against the classical planners on the held-out scenarios:
+
+    python benchmarks/value_of_adaptation.py --twins fronts --reward assimilation --information \\
+        --models d3rqn_s0=d3rqn:runs/adaptive/d3rqn_fronts_0.zip --model-twin fronts
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import torch
+
+from sb3_ocean.envs.usv_env import USVSamplingEnv
+from sb3_ocean.ocean.generator import TWINS, GeneratorConfig
+from sb3_ocean.ocean.scenario import SEASONS
+
+ALGOS = ("d3rqn", "drqn", "d3qn")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--algo", default="d3rqn", choices=ALGOS)
+    parser.add_argument("--twin", default="fronts", choices=TWINS)
+    parser.add_argument("--season", default="winter", choices=SEASONS)
+    parser.add_argument("--timesteps", type=int, default=50_000, help="env steps (> 0; 20 per episode)")
+    parser.add_argument("--pool", type=int, default=64, help="training scenarios (> 0)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, required=True, help="model .zip to write")
+    args = parser.parse_args(argv)
+    if args.timesteps <= 0 or args.pool <= 0 or args.seed < 0:
+        parser.error("--timesteps and --pool must be > 0 and --seed >= 0")
+    if args.out.exists():
+        parser.error(f"--out {args.out} exists: choose a new file")
+    import sb3_ocean
+
+    torch.set_num_threads(1)
+    env = USVSamplingEnv(
+        generator=GeneratorConfig(twin=args.twin), season=args.season, reward="assimilation",
+        information=True, scenario_pool_size=args.pool, split="train",
+    )
+    cls = {"d3rqn": sb3_ocean.D3RQN, "drqn": sb3_ocean.DRQN, "d3qn": sb3_ocean.D3QN}[args.algo]
+    model = cls("MlpPolicy", env, seed=args.seed, verbose=0)
+    start = time.perf_counter()
+    model.learn(args.timesteps)
+    seconds = time.perf_counter() - start
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    model.save(args.out)
+    info = {"algo": args.algo, "twin": args.twin, "season": args.season, "timesteps": args.timesteps,
+            "pool": args.pool, "seed": args.seed, "seconds": round(seconds, 1)}
+    args.out.with_suffix(".json").write_text(json.dumps(info, indent=1))
+    print(json.dumps(info))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

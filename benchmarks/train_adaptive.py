@@ -39,8 +39,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--timesteps", type=int, default=50_000, help="env steps (> 0; 20 per episode)")
     parser.add_argument("--pool", type=int, default=64, help="training scenarios (> 0)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--window-length", type=int, default=None, help="recurrent window, steps (default: the algo's)")
-    parser.add_argument("--checkpoint-every", type=int, default=5000, help="save a checkpoint every this many steps")
+    parser.add_argument(
+        "--window-length", type=int, default=None, help="recurrent window, steps (default: the algo's)"
+    )
+    parser.add_argument(
+        "--checkpoint-every", type=int, default=5000, help="save a checkpoint every this many steps"
+    )
     parser.add_argument("--out", type=Path, required=True, help="model .zip to write")
     args = parser.parse_args(argv)
     if args.timesteps <= 0 or args.pool <= 0 or args.seed < 0:
@@ -51,11 +55,17 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(1)
     env = USVSamplingEnv(
-        generator=GeneratorConfig(twin=args.twin), season=args.season, reward="assimilation",
-        information=True, scenario_pool_size=args.pool, split="train",
+        generator=GeneratorConfig(twin=args.twin),
+        season=args.season,
+        reward="assimilation",
+        information=True,
+        scenario_pool_size=args.pool,
+        split="train",
     )
     cls = {"d3rqn": sb3_ocean.D3RQN, "drqn": sb3_ocean.DRQN, "d3qn": sb3_ocean.D3QN}[args.algo]
-    kwargs = {} if args.window_length is None or args.algo == "d3qn" else {"window_length": args.window_length}
+    kwargs = (
+        {} if args.window_length is None or args.algo == "d3qn" else {"window_length": args.window_length}
+    )
     model = cls("MlpPolicy", env, seed=args.seed, verbose=0, **kwargs)
     checkpoints = CheckpointCallback(args.checkpoint_every, str(args.out.with_suffix("")) + "_checkpoints")
     start = time.perf_counter()
@@ -63,9 +73,16 @@ def main(argv: list[str] | None = None) -> int:
     seconds = time.perf_counter() - start
     args.out.parent.mkdir(parents=True, exist_ok=True)
     model.save(args.out)
-    info = {"algo": args.algo, "twin": args.twin, "season": args.season, "timesteps": args.timesteps,
-            "pool": args.pool, "seed": args.seed, "window_length": args.window_length,
-            "seconds": round(seconds, 1)}
+    info = {
+        "algo": args.algo,
+        "twin": args.twin,
+        "season": args.season,
+        "timesteps": args.timesteps,
+        "pool": args.pool,
+        "seed": args.seed,
+        "window_length": args.window_length,
+        "seconds": round(seconds, 1),
+    }
     args.out.with_suffix(".json").write_text(json.dumps(info, indent=1))
     print(json.dumps(info))
     return 0

@@ -68,8 +68,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--model-twin", default=None, choices=TWINS, help="evaluate --models on this twin only"
     )
-    parser.add_argument("--reward", default="paper", help="the env's reward (what --models were trained with)")
-    parser.add_argument("--information", action="store_true", help="the information observation (for --models)")
+    parser.add_argument(
+        "--reward", default="paper", help="the env's reward (what --models were trained with)"
+    )
+    parser.add_argument(
+        "--information", action="store_true", help="the information observation (for --models)"
+    )
     parser.add_argument("--out", type=Path, default=None, help="write per-scenario values as JSON here")
     args = parser.parse_args(argv)
     if args.n_scenarios < 2:
@@ -86,7 +90,9 @@ def main(argv: list[str] | None = None) -> int:
     result: dict = {"season": args.season, "n_scenarios": args.n_scenarios, "twins": {}}
     for twin in args.twins:
         config = default_config(
-            generator=GeneratorConfig(twin=twin), season=args.season, reward=args.reward,
+            generator=GeneratorConfig(twin=twin),
+            season=args.season,
+            reward=args.reward,
             information=args.information,
         )
         evaluator = AssimilationEvaluator(config=config, n_scenarios=args.n_scenarios)

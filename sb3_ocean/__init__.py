@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from sb3_ocean import envs as _envs  # noqa: F401  (registers the env ids)
+from sb3_ocean.registry import ALGORITHMS
 
 if TYPE_CHECKING:
     from sb3_ocean.d3qn import D3QN
@@ -21,7 +22,7 @@ if TYPE_CHECKING:
 
 __version__ = (Path(__file__).parent / "version.txt").read_text(encoding="utf-8").strip()
 
-_ALGORITHMS = {"D3QN": "sb3_ocean.d3qn", "DRQN": "sb3_ocean.drqn", "D3RQN": "sb3_ocean.d3rqn"}
+_ALGORITHMS = {spec.class_name: spec.module for spec in ALGORITHMS.values() if spec.ours}
 
 __all__ = ["D3QN", "D3RQN", "DRQN", "__version__"]
 

@@ -377,10 +377,6 @@ def _add_enjoy(parser: argparse.ArgumentParser) -> None:
 def _check_algo(algo: str) -> None:
     from rl_zoo3.utils import ALGOS
 
-    from sb3_ocean import zoo
-
-    if algo in zoo.UNAVAILABLE_ALGORITHMS:
-        raise UsageError(f"algorithm {algo!r} is not available: {zoo.UNAVAILABLE_ALGORITHMS[algo]}")
     if algo not in ALGOS:
         close = difflib.get_close_matches(algo, list(ALGOS), n=1)
         hint = f" (did you mean {close[0]!r}?)" if close else ""

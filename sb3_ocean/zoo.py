@@ -23,7 +23,6 @@ from __future__ import annotations
 import contextlib
 import difflib
 import functools
-import importlib
 import inspect
 import json
 import os
@@ -35,7 +34,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
-import gymnasium as gym
 import numpy as np
 import optuna
 from rl_zoo3.exp_manager import ExperimentManager
@@ -53,6 +51,7 @@ from sb3_ocean.common.callbacks import (
     load_checkpoint,
 )
 from sb3_ocean.common.utils import atomic_write
+from sb3_ocean.registry import ALGORITHMS, PaperSetting, algorithm_class, fleet_settings
 
 # ---------------------------------------------------------------------------------------------------
 # Algorithms and their Optuna search spaces
@@ -60,13 +59,8 @@ from sb3_ocean.common.utils import atomic_write
 
 #: rl_zoo3 name -> (module, class) of this package's algorithms, imported lazily.
 OCEAN_ALGORITHMS: dict[str, tuple[str, str]] = {
-    "d3qn": ("sb3_ocean.d3qn", "D3QN"),
-    "drqn": ("sb3_ocean.drqn", "DRQN"),
-    "d3rqn": ("sb3_ocean.d3rqn", "D3RQN"),
+    name: (spec.module, spec.class_name) for name, spec in ALGORITHMS.items() if spec.ours
 }
-
-#: rl_zoo3 name -> why it could not be imported (filled by :func:`register_algorithms`).
-UNAVAILABLE_ALGORITHMS: dict[str, str] = {}
 
 
 def sample_d3qn_params(
@@ -162,19 +156,11 @@ _SAMPLERS: dict[str, tuple[Callable[..., dict[str, Any]], Callable[[dict[str, An
 def register_algorithms() -> dict[str, type[BaseAlgorithm]]:
     """Put this package's algorithms and their samplers into rl_zoo3's registries (idempotent).
 
-    An algorithm whose module fails to import is left out and the reason recorded in
-    :data:`UNAVAILABLE_ALGORITHMS`, so the others (and SB3's) still work.
-
     :return: rl_zoo3 name -> class of the algorithms registered
     """
     registered: dict[str, type[BaseAlgorithm]] = {}
-    for name, (module_name, class_name) in OCEAN_ALGORITHMS.items():
-        try:
-            algorithm = getattr(importlib.import_module(module_name), class_name)
-        except (ImportError, AttributeError) as error:
-            UNAVAILABLE_ALGORITHMS[name] = f"{module_name}.{class_name} cannot be imported ({error})"
-            continue
-        UNAVAILABLE_ALGORITHMS.pop(name, None)
+    for name in OCEAN_ALGORITHMS:
+        algorithm = algorithm_class(name)
         ALGOS[name] = algorithm
         sampler, converter = _SAMPLERS[name]
         HYPERPARAMS_SAMPLER[name] = sampler
@@ -325,58 +311,10 @@ def check_hyperparameter_names(algo: str, hyperparams: dict[str, Any], source: s
 # ---------------------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class FleetSetting:
-    """A fleet setting trained through rl_zoo3: ``n_vessels`` vessels sharing one policy.
-
-    :param env_id: the id rl_zoo3 is given (``--env``), registered by :func:`register_fleet_ids`
-    :param n_vessels: vessels in the fleet (>= 2; one VecEnv slot each)
-    :param setting: the env's scenario setting (a YAML of the top-level ``envs/`` folder)
-    """
-
-    env_id: str
-    n_vessels: int
-    setting: str
-
-    def __post_init__(self) -> None:
-        if self.n_vessels < 2:
-            raise ValueError(
-                f"n_vessels must be >= 2 for a fleet setting (one vessel is the plain env), "
-                f"got {self.n_vessels}"
-            )
-        if not self.env_id.startswith("sb3_ocean/"):
-            raise ValueError(f"env_id must be in the sb3_ocean namespace, got {self.env_id!r}")
-        if not self.setting:
-            raise ValueError("setting must name a scenario setting, got an empty string")
-
-
-#: The paper's dual and five-vessel settings, barrier-free and with barrier (Sec. 4.1). The single-vessel
-#: settings are the gymnasium ids ``sb3_ocean/USVSampling-v0`` and ``sb3_ocean/USVSamplingBarrier-v0``.
-FLEET_SETTINGS: dict[str, FleetSetting] = {
-    setting.env_id: setting
-    for setting in (
-        FleetSetting("sb3_ocean/USVFleet2-v0", 2, "dual_barrier_free"),
-        FleetSetting("sb3_ocean/USVFleet2Barrier-v0", 2, "dual_barrier"),
-        FleetSetting("sb3_ocean/USVFleet5-v0", 5, "five_barrier_free"),
-        FleetSetting("sb3_ocean/USVFleet5Barrier-v0", 5, "five_barrier"),
-    )
-}
-
-
-def _fleet_is_not_a_gym_env(**kwargs: Any) -> gym.Env:
-    # A fleet id exists in gymnasium's registry only so that rl_zoo3 accepts it as --env; the fleet is
-    # a PettingZoo ParallelEnv, which gymnasium.make cannot return.
-    raise ValueError(
-        "this id names a fleet setting (several vessels): it is not a single gymnasium env. Train it with "
-        "`sb3-ocean train --env <id>`, or build its VecEnv with sb3_ocean.zoo.make_fleet_env(<id>)"
-    )
-
-
-def register_fleet_ids() -> None:
-    """Register :data:`FLEET_SETTINGS` ids in gymnasium's registry (idempotent), for rl_zoo3's id check."""
-    for env_id in FLEET_SETTINGS:
-        if env_id not in gym.registry:
-            gym.register(env_id, entry_point=_fleet_is_not_a_gym_env)
+#: The paper's dual and five-vessel settings (Sec. 4.1), env id -> setting, from
+#: :data:`sb3_ocean.registry.PAPER_SETTINGS`. Their ids are registered with gymnasium by
+#: :func:`sb3_ocean.envs.register_envs` (so that rl_zoo3 accepts them as ``--env``).
+FLEET_SETTINGS: dict[str, PaperSetting] = fleet_settings()
 
 
 def make_fleet_env(env_id: str, n_envs: int = 1, seed: int | None = None, **env_kwargs: Any) -> VecEnv:
@@ -725,13 +663,13 @@ def _argv(argv: Sequence[str]) -> Iterator[None]:
 
 
 def prepare_zoo() -> None:
-    """Register algorithms, samplers and fleet ids, and import rl_zoo3's own extra envs."""
+    """Register algorithms and samplers, and import rl_zoo3's own extra envs.
+
+    The survey env ids (fleet ids included) are registered when ``sb3_ocean`` is imported.
+    """
     import rl_zoo3.import_envs  # noqa: F401  # registers CartPoleNoVel-v1 and the other POMDP ids
 
     register_algorithms()
-    register_fleet_ids()
-    with contextlib.suppress(ImportError):
-        importlib.import_module("sb3_ocean.envs")
 
 
 def run_train(zoo_argv: Sequence[str], options: OceanOptions | None = None) -> None:

@@ -84,6 +84,12 @@ def test_the_package_has_modules_in_every_layer():
     assert {"ocean", "assimilation", "envs"} <= layers
 
 
+def test_the_registry_imports_only_the_standard_library():
+    # Every layer reads sb3_ocean/registry.py, so it sits below them all.
+    roots = imported_roots((PACKAGE / "registry.py").read_text(encoding="utf-8"))
+    assert roots <= set(sys.stdlib_module_names) | {"__future__"}, roots
+
+
 @pytest.mark.parametrize("path", modules(), ids=lambda p: str(p.relative_to(PACKAGE)))
 def test_layer_rule(path):
     relative = path.relative_to(PACKAGE).as_posix()

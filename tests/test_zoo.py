@@ -114,19 +114,11 @@ def test_our_algorithms_are_registered_in_rl_zoo3() -> None:
     registered = zoo.register_algorithms()
     assert zoo.register_algorithms().keys() == registered.keys()  # idempotent
     for name in ("d3qn", "drqn", "d3rqn"):
-        assert name in registered, zoo.UNAVAILABLE_ALGORITHMS.get(name)
+        assert name in registered
         assert ALGOS[name] is registered[name]
         assert ALGOS[name].__name__ == CLASS_NAMES[name]
         assert HYPERPARAMS_SAMPLER[name] is zoo._SAMPLERS[name][0]
         assert HYPERPARAMS_CONVERTER[name] is zoo._SAMPLERS[name][1]
-
-
-def test_unimportable_algorithm_is_reported_not_registered(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setitem(zoo.OCEAN_ALGORITHMS, "nope", ("sb3_ocean.no_such_module", "Nope"))
-    monkeypatch.setitem(zoo._SAMPLERS, "nope", zoo._SAMPLERS["d3qn"])
-    registered = zoo.register_algorithms()
-    assert "nope" not in registered and "nope" not in ALGOS
-    assert "sb3_ocean.no_such_module" in zoo.UNAVAILABLE_ALGORITHMS.pop("nope")
 
 
 D3QN_TRIAL = {
@@ -189,8 +181,6 @@ def test_fleet_ids_are_registered_and_refuse_gym_make() -> None:
             gym.make(env_id)
     with pytest.raises(ValueError, match="fleet settings"):
         zoo.make_fleet_env("CartPole-v1")
-    with pytest.raises(ValueError, match="n_vessels must be >= 2"):
-        zoo.FleetSetting("sb3_ocean/X-v0", 1, "single_barrier_free")
 
 
 @pytest.mark.parametrize(

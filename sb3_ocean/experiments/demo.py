@@ -45,12 +45,10 @@ from sb3_ocean.experiments.evaluation import (
     eval_scenarios,
 )
 from sb3_ocean.experiments.tables import COLUMN_LABELS, PaperTable, TableEntry, build_tables
+from sb3_ocean.registry import PAPER_SETTINGS
 
 #: Single-vessel env ids the demo trains on, and the paper's table row each one is.
-DEMO_ENVS: dict[str, str] = {
-    "sb3_ocean/USVSampling-v0": "single",
-    "sb3_ocean/USVSamplingBarrier-v0": "single_obs",
-}
+DEMO_ENVS: dict[str, str] = {s.env_id: s.row for s in PAPER_SETTINGS if not s.is_fleet}
 #: Rewards the demo can train with: the paper's eq. (10)-(12) and the truth-free variance drop.
 DEMO_REWARDS: tuple[str, ...] = ("paper", "assimilation")
 #: The demo's reward: see docs/demo.md for the measurements behind the choice.

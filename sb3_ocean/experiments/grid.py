@@ -33,14 +33,8 @@ from typing import Any
 from sb3_ocean.experiments.evaluation import METRICS, MetricSummary, evaluate_assimilation
 from sb3_ocean.experiments.tables import PAPER_ROWS, TABLE_SEASONS, PaperTable, TableEntry, build_tables
 from sb3_ocean.ocean.scenario import SEASONS
+from sb3_ocean.registry import ALGORITHMS, algorithm_class
 
-#: Algorithm names a cell may load a model for, and the class that loads it (module, class name).
-ALGORITHMS: dict[str, tuple[str, str]] = {
-    "dqn": ("stable_baselines3", "DQN"),
-    "d3qn": ("sb3_ocean.d3qn", "D3QN"),
-    "drqn": ("sb3_ocean.drqn", "DRQN"),
-    "d3rqn": ("sb3_ocean.d3rqn", "D3RQN"),
-}
 BACKENDS: tuple[str, ...] = ("local", "ray")
 RESULT_FORMAT = "sb3_ocean.experiments.grid/1"  #: recorded in every cell file
 RAY_EXTRA_HINT = "pip install sb3-ocean[ray]"
@@ -164,14 +158,11 @@ def load_model(algorithm: str, path: str) -> Any:
     :param algorithm: a key of :data:`ALGORITHMS`
     :param path: the ``.zip`` file
     """
-    import importlib
-
     if algorithm not in ALGORITHMS:
         raise ValueError(f"algorithm must be one of {list(ALGORITHMS)}, got {algorithm!r}")
     if not Path(path).is_file():
         raise ValueError(f"model_path {path!r} is not a file")
-    module, name = ALGORITHMS[algorithm]
-    cls = getattr(importlib.import_module(module), name)
+    cls = algorithm_class(algorithm)
     # buffer_size=1: loading re-runs _setup_model, which would otherwise allocate the full buffer.
     return cls.load(path, device="cpu", buffer_size=1)
 

@@ -19,29 +19,21 @@ from pathlib import Path
 
 from sb3_ocean.experiments.evaluation import METRICS, MetricSummary
 from sb3_ocean.ocean.scenario import SEASONS
+from sb3_ocean.registry import ALGORITHMS, PAPER_ALGORITHMS, PAPER_SETTINGS
 
 #: The paper's table rows and the setting (``envs/*.yaml``) each is run on.
-PAPER_ROWS: dict[str, str] = {
-    "single": "single_barrier_free",
-    "single_obs": "single_barrier",
-    "dual": "dual_barrier_free",
-    "dual_obs": "dual_barrier",
-    "five": "five_barrier_free",
-    "five_obs": "five_barrier",
-}
+PAPER_ROWS: dict[str, str] = {s.row: s.setting for s in PAPER_SETTINGS}
 #: The paper's columns, in its order.
-PAPER_COLUMNS: tuple[str, ...] = ("d3rqn", "drqn", "d3qn", "dqn", "random")
+PAPER_COLUMNS: tuple[str, ...] = (*PAPER_ALGORITHMS, "random")
 #: Column headings; names not listed are shown as given.
 COLUMN_LABELS: dict[str, str] = {
-    "d3rqn": "D3RQN",
-    "drqn": "DRQN",
-    "d3qn": "D3QN",
-    "dqn": "DQN",
+    **{name: spec.label for name, spec in ALGORITHMS.items()},
     "random": "Random",
     "lawnmower": "Lawnmower",
     "greedy_eta": "Greedy (eta)",
     "greedy_variance": "Greedy (variance)",
     "genetic": "GA",
+    "oracle": "Oracle (truth-aware)",
 }
 #: The paper's table number of each season.
 PAPER_TABLE_NUMBERS: dict[str, int] = {"spring": 3, "summer": 4, "autumn": 5, "winter": 6}

@@ -19,6 +19,7 @@ Command line (the paper's Tables 3-6 for the given policies)::
 from __future__ import annotations
 
 import argparse
+import functools
 import hashlib
 import json
 import os
@@ -28,8 +29,9 @@ import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
+from sb3_ocean.envs.settings import load_setting
 from sb3_ocean.experiments.evaluation import METRICS, MetricSummary, evaluate_assimilation
 from sb3_ocean.experiments.tables import PAPER_ROWS, TABLE_SEASONS, PaperTable, TableEntry, build_tables
 from sb3_ocean.ocean.scenario import SEASONS
@@ -38,6 +40,11 @@ from sb3_ocean.registry import ALGORITHMS, algorithm_class
 BACKENDS: tuple[str, ...] = ("local", "ray")
 RESULT_FORMAT = "sb3_ocean.experiments.grid/1"  #: recorded in every cell file
 RAY_EXTRA_HINT = "pip install sb3-ocean[ray]"
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+_LATER_FIELDS = frozenset({"label", "twin", "reward", "information"})
 
 
 @dataclass(frozen=True)
@@ -54,6 +61,14 @@ class GridCell:
     :param seed: evaluation seed, >= 0
     :param setting: setting name or YAML path; default ``PAPER_ROWS[row]``
     :param deterministic: deterministic actions
+    :param label: the table column, default ``policy``; lets two models of one algorithm (training
+        seeds, ablations) be cells of one grid
+    :param twin: the generator's error model (:data:`~sb3_ocean.ocean.generator.TWINS`), default the
+        setting's
+    :param reward: the env's reward (``"paper"`` or ``"assimilation"``), default the setting's; it
+        changes the logged return, not the observation
+    :param information: append each move's variance drop to the observation (``SurveyConfig.information``);
+        a model trained with it needs it; default the setting's
     """
 
     row: str
@@ -64,6 +79,10 @@ class GridCell:
     seed: int = 0
     setting: str | None = None
     deterministic: bool = True
+    label: str | None = None
+    twin: str | None = None
+    reward: str | None = None
+    information: bool | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.row, str) or not self.row:
@@ -90,6 +109,24 @@ class GridCell:
                 raise ValueError(f"GridCell.{name} must be an integer >= {low}, got {value!r}")
 
     @property
+    def column(self) -> str:
+        """The table column of the cell."""
+        return self.label if self.label is not None else self.policy
+
+    def survey_overrides(self) -> dict[str, Any]:
+        """The SurveyConfig fields the cell changes from its setting."""
+        overrides: dict[str, Any] = {}
+        if self.twin is not None:
+            from sb3_ocean.ocean.generator import GeneratorConfig
+
+            overrides["generator"] = GeneratorConfig(twin=self.twin)
+        if self.reward is not None:
+            overrides["reward"] = self.reward
+        if self.information is not None:
+            overrides["information"] = self.information
+        return overrides
+
+    @property
     def setting_name(self) -> str:
         """The setting the cell runs on."""
         return self.setting if self.setting is not None else PAPER_ROWS[self.row]
@@ -97,7 +134,10 @@ class GridCell:
     @property
     def key(self) -> str:
         """A file-name-safe identifier, unique per cell specification."""
-        spec = json.dumps(asdict(self), sort_keys=True)
+        # Fields added after the first release enter the digest only when set, so the files of a grid
+        # written before them keep their names.
+        spec = json.dumps({k: v for k, v in asdict(self).items() if v is not None or k not in _LATER_FIELDS},
+                          sort_keys=True)
         digest = hashlib.sha1(spec.encode()).hexdigest()[:10]
         stem = re.sub(r"[^A-Za-z0-9_.-]+", "-", f"{self.row}__{self.season}__{self.policy}")
         return f"{stem}__{digest}"
@@ -120,7 +160,7 @@ class CellResult:
 
     def table_entry(self) -> TableEntry:
         """This cell as a table entry (row, season, policy column)."""
-        return TableEntry(row=self.cell.row, season=self.cell.season, column=self.cell.policy,
+        return TableEntry(row=self.cell.row, season=self.cell.season, column=self.cell.column,
                           summary=self.summary)
 
     def to_json(self) -> dict[str, Any]:
@@ -181,9 +221,11 @@ def evaluate_cell(cell: GridCell, scenario_cache: str | Path | None = None) -> C
         # Workers share the machine's cores; one intra-op thread each avoids oversubscription.
         torch.set_num_threads(1)
         policy = load_model(cell.policy, cell.model_path)
+    overrides = cell.survey_overrides()
     result = evaluate_assimilation(
         policy,
-        setting=cell.setting_name,
+        setting=None if overrides else cell.setting_name,
+        config=load_setting(cell.setting_name, **overrides) if overrides else None,
         season=cell.season,
         n_scenarios=cell.n_scenarios,
         seed=cell.seed,
@@ -248,6 +290,92 @@ def _evaluate_and_write(cell: GridCell, out_dir: str, scenario_cache: str | None
     return result
 
 
+def check_workers(n_workers: int | None) -> int:
+    """The number of parallel workers: ``n_workers``, or the machine's cores when None."""
+    workers = (os.cpu_count() or 1) if n_workers is None else n_workers
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"n_workers must be an integer >= 1, got {n_workers!r}")
+    return workers
+
+
+def run_parallel(
+    function: Callable[[T], R],
+    items: Sequence[T],
+    *,
+    backend: str = "local",
+    n_workers: int | None = None,
+    on_result: Callable[[R], None] | None = None,
+    ray_address: str | None = None,
+) -> list[R]:
+    """``[function(item) for item in items]`` on a process pool or on Ray, results in item order.
+
+    The one place that runs grid work in parallel (evaluation cells, training runs). ``function``
+    and the items must pickle (a module-level function, or a ``functools.partial`` of one).
+
+    :param function: the work of one item
+    :param items: the items
+    :param backend: ``"local"`` (a process pool; one worker runs in this process) or ``"ray"`` (one
+        Ray task per item, one CPU each)
+    :param n_workers: local: processes; ray: CPUs of a Ray started here (ignored with an address);
+        default the machine's cores
+    :param on_result: called with each result in completion order (local backend; Ray: in item order
+        once all are done)
+    :param ray_address: address of a running Ray cluster (``ray.init(address=...)``), None to start
+        a local Ray
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
+    workers = check_workers(n_workers)
+    if not items:
+        return []
+    if backend == "ray":
+        results = _run_ray(function, items, workers, ray_address)
+        if on_result is not None:
+            for r in results:
+                on_result(r)
+        return results
+    if workers == 1 or len(items) == 1:
+        out = []
+        for item in items:
+            out.append(function(item))
+            if on_result is not None:
+                on_result(out[-1])
+        return out
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    # spawn, not fork: a forked child of a process that has started torch's thread pool can hang.
+    context = multiprocessing.get_context("spawn")
+    done: dict[int, R] = {}
+    with ProcessPoolExecutor(max_workers=min(workers, len(items)), mp_context=context) as pool:
+        futures = {pool.submit(function, item): i for i, item in enumerate(items)}
+        for future in as_completed(futures):
+            done[futures[future]] = future.result()
+            if on_result is not None:
+                on_result(done[futures[future]])
+    return [done[i] for i in range(len(items))]
+
+
+def _run_ray(function: Callable[[T], R], items: Sequence[T], workers: int, address: str | None) -> list[R]:
+    try:
+        import ray
+    except ImportError as err:
+        raise ImportError(f"backend='ray' needs Ray, which is not installed: {RAY_EXTRA_HINT}") from err
+    started = False
+    if not ray.is_initialized():
+        if address is not None:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        started = True
+    try:
+        task = ray.remote(num_cpus=1)(function)
+        return list(ray.get([task.remote(item) for item in items]))
+    finally:
+        if started:
+            ray.shutdown()
+
+
 def run_grid(
     cells: Iterable[GridCell],
     out_dir: str | Path,
@@ -257,6 +385,7 @@ def run_grid(
     resume: bool = True,
     on_result: Callable[[CellResult], None] | None = None,
     scenario_cache: bool = True,
+    ray_address: str | None = None,
 ) -> list[CellResult]:
     """Evaluate every cell, writing each result as soon as it is done; returns results in cell order.
 
@@ -269,6 +398,7 @@ def run_grid(
     :param on_result: called with each newly evaluated result, in completion order (local backend)
     :param scenario_cache: keep the generated scenarios in ``<out_dir>/scenarios`` (about 1.1 MB
         each), so that the 30 cells of a season, every worker and a resumed run generate them once
+    :param ray_address: a running Ray cluster's address, None to start a local Ray
     :raises ValueError: an unknown backend, no cells, duplicate cells, or ``n_workers`` < 1
     :raises ImportError: ``backend="ray"`` without Ray installed
     """
@@ -282,9 +412,7 @@ def run_grid(
             raise ValueError(f"cells[{i}] must be a GridCell, got {type(c).__name__}")
     if len(set(cells)) != len(cells):
         raise ValueError("cells holds the same cell more than once")
-    workers = (os.cpu_count() or 1) if n_workers is None else n_workers
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"n_workers must be an integer >= 1, got {n_workers!r}")
+    check_workers(n_workers)
     out = str(out_dir)
     cache = str(Path(out_dir) / "scenarios") if scenario_cache else None
     done: dict[GridCell, CellResult] = {}
@@ -294,61 +422,11 @@ def run_grid(
             if stored is not None:
                 done[c] = stored
     todo = [c for c in cells if c not in done]
-    if todo:
-        if backend == "ray":
-            done.update(_run_ray(todo, out, workers, cache))
-        else:
-            done.update(_run_local(todo, out, workers, on_result, cache))
+    work = functools.partial(_evaluate_and_write, out_dir=out, scenario_cache=cache)
+    results = run_parallel(work, todo, backend=backend, n_workers=n_workers, on_result=on_result,
+                           ray_address=ray_address)
+    done.update(zip(todo, results, strict=True))
     return [done[c] for c in cells]
-
-
-def _run_local(
-    cells: list[GridCell],
-    out_dir: str,
-    workers: int,
-    on_result: Callable[[CellResult], None] | None,
-    cache: str | None,
-) -> dict[GridCell, CellResult]:
-    results: dict[GridCell, CellResult] = {}
-    if workers == 1 or len(cells) == 1:
-        for c in cells:
-            results[c] = _evaluate_and_write(c, out_dir, cache)
-            if on_result is not None:
-                on_result(results[c])
-        return results
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    # spawn, not fork: a forked child of a process that has started torch's thread pool can hang.
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(workers, len(cells)), mp_context=context) as pool:
-        futures = {pool.submit(_evaluate_and_write, c, out_dir, cache): c for c in cells}
-        for future in as_completed(futures):
-            result = future.result()
-            results[futures[future]] = result
-            if on_result is not None:
-                on_result(result)
-    return results
-
-
-def _run_ray(
-    cells: list[GridCell], out_dir: str, workers: int, cache: str | None
-) -> dict[GridCell, CellResult]:
-    try:
-        import ray
-    except ImportError as err:
-        raise ImportError(f"backend='ray' needs Ray, which is not installed: {RAY_EXTRA_HINT}") from err
-    started = False
-    if not ray.is_initialized():
-        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-        started = True
-    try:
-        task = ray.remote(num_cpus=1)(_evaluate_and_write)
-        refs = [task.remote(c, out_dir, cache) for c in cells]
-        return dict(zip(cells, ray.get(refs), strict=True))
-    finally:
-        if started:
-            ray.shutdown()
 
 
 def experiment_grid(

@@ -1,0 +1,365 @@
+"""The reproduction's report: tables per season, one tidy file, figures and the verdict on each claim.
+
+Seeds are combined per scenario: a column's value on scenario i is the mean over its training seeds of
+the analysis RMSE there, so every comparison stays paired by scenario (every cell of a season is
+evaluated on the same held-out scenarios with the same sensor noise). Intervals are 95 % Student-t
+intervals over the paired scenarios.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from collections import defaultdict
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from sb3_ocean.common.utils import atomic_write
+from sb3_ocean.experiments.evaluation import METRICS, MetricSummary
+from sb3_ocean.experiments.grid import CellResult
+from sb3_ocean.experiments.tables import COLUMN_LABELS, TableEntry, build_tables
+from sb3_ocean.registry import setting_of_row
+
+#: Two-sided level of the intervals.
+LEVEL = 0.95
+
+
+def _write_text(path: Path, text: str) -> Path:
+    payload = text.encode("utf-8")
+
+    def write(f: IO[bytes]) -> None:
+        f.write(payload)
+
+    return atomic_write(path, write)
+
+
+def _save_figure(fig: Any, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=110)
+    plt.close(fig)
+    data = buf.getvalue()
+
+    def write(f: IO[bytes]) -> None:
+        f.write(data)
+
+    return atomic_write(path, write)
+
+
+def t_interval(values: np.ndarray) -> tuple[float, float, float]:
+    """Mean and 95 % Student-t interval of ``values`` (n >= 2), as (mean, low, high)."""
+    from scipy import stats
+
+    n = values.size
+    mean = float(values.mean())
+    if n < 2:
+        return mean, -math.inf, math.inf
+    half = float(stats.t.ppf(0.5 + LEVEL / 2, n - 1) * values.std(ddof=1) / math.sqrt(n))
+    return mean, mean - half, mean + half
+
+
+@dataclass(frozen=True)
+class ColumnValues:
+    """One (reward, row, season, column): a metric per scenario, averaged over the training seeds.
+
+    :param values: metric name -> values, shape (n_scenarios,), in scenario order
+    :param scenarios: the scenario indices
+    :param n_seeds: seeds averaged (1 for a planner)
+    """
+
+    values: Mapping[str, np.ndarray]
+    scenarios: tuple[int, ...]
+    n_seeds: int
+
+
+def combine_seeds(results: Sequence[CellResult]) -> dict[tuple[str, str, str, str], ColumnValues]:
+    """(reward, row, season, column) -> per-scenario values averaged over the cells' seeds.
+
+    A planner cell (no reward) belongs to every reward present.
+    """
+    groups: dict[tuple[str | None, str, str, str], list[CellResult]] = defaultdict(list)
+    for r in results:
+        groups[(r.cell.reward, r.cell.row, r.cell.season, r.cell.column)].append(r)
+    rewards = sorted({key[0] for key in groups if key[0] is not None}) or ["paper"]
+    combined: dict[tuple[str, str, str, str], ColumnValues] = {}
+    for (reward, row, season, column), cells in groups.items():
+        scenarios = tuple(int(s["scenario_index"]) for s in cells[0].rows)
+        for c in cells[1:]:
+            if tuple(int(s["scenario_index"]) for s in c.rows) != scenarios:
+                raise ValueError(f"cells of {row}/{season}/{column} were evaluated on different scenarios")
+        values = {m: np.mean([[float(s[m]) for s in c.rows] for c in cells], axis=0) for m in METRICS}
+        for target in [reward] if reward is not None else rewards:
+            combined[(target, row, season, column)] = ColumnValues(values, scenarios, len(cells))
+    return combined
+
+
+def tables_by_reward(combined: Mapping[tuple[str, str, str, str], ColumnValues]) -> dict[str, dict[str, Any]]:
+    """reward -> season -> :class:`~sb3_ocean.experiments.tables.PaperTable` (analysis RMSE)."""
+    by_reward: dict[str, list[TableEntry]] = defaultdict(list)
+    for (reward, row, season, column), cv in combined.items():
+        summary = {m: MetricSummary.of(v) for m, v in cv.values.items()}
+        by_reward[reward].append(TableEntry(row=row, season=season, column=column, summary=summary))
+    return {reward: build_tables(entries) for reward, entries in by_reward.items()}
+
+
+def tidy_rows(results: Sequence[CellResult]) -> list[dict[str, Any]]:
+    """One row per (cell, scenario): the cell's fields, then the scenario's scores."""
+    rows = []
+    for r in results:
+        cell = {f"cell_{k}": v for k, v in asdict(r.cell).items()}
+        cell["column"] = r.cell.column
+        for s in r.rows:
+            rows.append({**cell, **s})
+    return rows
+
+
+def write_tidy(results: Sequence[CellResult], out: Path) -> Path:
+    """Every cell and scenario in one file: Parquet where pyarrow is installed, CSV otherwise."""
+    rows = tidy_rows(results)
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+        return _write_text(out / "cells.csv", buf.getvalue())
+    table = pa.Table.from_pylist(rows)
+    return atomic_write(out / "cells.parquet", lambda f: pq.write_table(table, f))
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """A paired difference ``a - b`` of analysis RMSE over every (row, season, scenario) both have.
+
+    :param a: the column expected lower
+    :param b: the column expected higher
+    :param mean: mean difference, K
+    :param low: lower end of the 95 % interval, K
+    :param high: upper end, K
+    :param n: paired scenarios
+    """
+
+    a: str
+    b: str
+    mean: float
+    low: float
+    high: float
+    n: int
+
+    @property
+    def verdict(self) -> str:
+        """``holds`` (a is lower, resolved), ``reversed`` (a is higher, resolved) or ``not resolved``."""
+        if self.high < 0:
+            return "holds"
+        if self.low > 0:
+            return "reversed"
+        return "not resolved"
+
+    def line(self) -> str:
+        """The comparison as a Markdown list line."""
+        la, lb = COLUMN_LABELS.get(self.a, self.a), COLUMN_LABELS.get(self.b, self.b)
+        return (
+            f"- {la} < {lb}: difference {self.mean * 1000:+.2f} mK, 95 % interval "
+            f"[{self.low * 1000:+.2f}, {self.high * 1000:+.2f}] mK over {self.n} paired scenarios: "
+            f"**{self.verdict}**"
+        )
+
+
+def paired(
+    combined: Mapping[tuple[str, str, str, str], ColumnValues],
+    reward: str,
+    a: str,
+    b: str,
+    rows: Sequence[str] | None = None,
+) -> Comparison | None:
+    """The pooled paired comparison of columns ``a`` and ``b`` (``"background"`` is the forecast)."""
+    diffs = []
+    for (rew, row, season, column), cv in combined.items():
+        if rew != reward or column != a or (rows is not None and row not in rows):
+            continue
+        if b == "background":
+            diffs.append(cv.values["analysis_rmse"] - cv.values["background_rmse"])
+            continue
+        other = combined.get((reward, row, season, b))
+        if other is not None:
+            diffs.append(cv.values["analysis_rmse"] - other.values["analysis_rmse"])
+    if not diffs:
+        return None
+    values = np.concatenate(diffs)
+    mean, low, high = t_interval(values)
+    return Comparison(a, b, mean, low, high, int(values.size))
+
+
+def platforms_comparison(
+    combined: Mapping[tuple[str, str, str, str], ColumnValues], reward: str, column: str
+) -> Comparison | None:
+    """Five vessels against two, paired by (barrier, season, scenario), for one column."""
+    diffs = []
+    for five, dual in (("five", "dual"), ("five_obs", "dual_obs")):
+        for (rew, row, season, col), cv in combined.items():
+            if rew == reward and row == five and col == column:
+                other = combined.get((reward, dual, season, column))
+                if other is not None:
+                    diffs.append(cv.values["analysis_rmse"] - other.values["analysis_rmse"])
+    if not diffs:
+        return None
+    values = np.concatenate(diffs)
+    mean, low, high = t_interval(values)
+    return Comparison(f"{column} (5 USVs)", f"{column} (2 USVs)", mean, low, high, int(values.size))
+
+
+def claims_markdown(combined: Mapping[tuple[str, str, str, str], ColumnValues]) -> str:
+    """``claims.md``: each of the paper's claims, judged from the numbers, per reward."""
+    rewards = sorted({key[0] for key in combined})
+    columns = {key[3] for key in combined}
+    lines = [
+        "# The paper's claims, judged from this reproduction",
+        "",
+        "Each line is a paired difference of analysis RMSE (seeds averaged per scenario, pooled over",
+        "the rows and seasons both columns have), with its 95 % Student-t interval. **holds**: the",
+        "interval lies below zero; **reversed**: above; **not resolved**: it contains zero (more",
+        "scenarios or seeds needed).",
+        "",
+    ]
+    for reward in rewards:
+        lines += [f"## Reward `{reward}`", "", "(a) D3RQN < DRQN < D3QN, and DQN < random < background:", ""]
+        for a, b in (("d3rqn", "drqn"), ("drqn", "d3qn"), ("dqn", "random"), ("random", "background")):
+            if a in columns and (b in columns or b == "background"):
+                c = paired(combined, reward, a, b)
+                if c is not None:
+                    lines.append(c.line())
+        lines += [
+            "",
+            "(b) the bidirectional layer helps (D3RQN against the same network one-directional):",
+            "",
+        ]
+        uni = "d3rqn_uni" if "d3rqn_uni" in columns else None
+        c = paired(combined, reward, "d3rqn", uni) if uni and "d3rqn" in columns else None
+        lines.append(c.line() if c is not None else "- not run (needs the `d3rqn` and `d3rqn_uni` columns)")
+        lines += [
+            "",
+            "(c) more than 2 platforms do not help (holds when 5 USVs are not resolved better):",
+            "",
+        ]
+        any_c = False
+        for column in sorted(columns):
+            c = platforms_comparison(combined, reward, column)
+            if c is None:
+                continue
+            any_c = True
+            verdict = "contradicted (5 USVs better)" if c.high < 0 else "holds (5 USVs not better)"
+            lines.append(c.line().rsplit("**", 2)[0] + f"**{verdict}**")
+        if not any_c:
+            lines.append("- not run (needs the `dual` and `five` rows)")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _monitor_returns(folder: Path) -> np.ndarray:
+    """Episode returns of a run's monitor files, in order (one file per attempt)."""
+    returns: list[float] = []
+    for path in sorted(folder.glob("attempt*.monitor.csv"), key=lambda p: int(p.name[7:].split(".")[0])):
+        with path.open(encoding="utf-8") as f:
+            f.readline()  # the JSON header
+            returns += [float(row["r"]) for row in csv.DictReader(f)]
+    return np.asarray(returns)
+
+
+def plot_training(config: Any, runs: Sequence[Any], out: Path) -> list[Path]:
+    """Figures 5-7 in spirit: mean episode return (over seeds, 5 % moving average) against episodes,
+    one panel per row, a line per algorithm; one figure per (reward, season)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    by_figure: dict[tuple[str, str], list[Any]] = defaultdict(list)
+    for run in runs:
+        by_figure[(run.reward, run.season)].append(run)
+    for (reward, season), group in by_figure.items():
+        rows = list(dict.fromkeys(r.row for r in group))
+        fig, axes = plt.subplots(1, len(rows), figsize=(4 * len(rows), 3.2), squeeze=False)
+        for ax, row in zip(axes[0], rows, strict=True):
+            for algo in dict.fromkeys(r.algo for r in group if r.row == row):
+                curves = [
+                    _monitor_returns(r.folder(config.out)) for r in group if r.row == row and r.algo == algo
+                ]
+                n = min((c.size for c in curves), default=0)
+                if n == 0:
+                    continue
+                mean = np.mean([c[:n] for c in curves], axis=0)
+                k = max(1, n // 20)
+                smooth = np.convolve(mean, np.ones(k) / k, mode="valid")
+                ax.plot(np.arange(smooth.size) + k, smooth, label=COLUMN_LABELS.get(algo, algo))
+            ax.set_title(f"{row} ({setting_of_row(row).n_vessels} USV)")
+            ax.set_xlabel("episode")
+        axes[0][0].set_ylabel(f"episode return ({reward} reward)")
+        axes[0][-1].legend(fontsize=7)
+        fig.suptitle(f"Training, {season}")
+        fig.tight_layout()
+        path = out / f"training_{reward}_{season}.png"
+        written.append(_save_figure(fig, path))
+    return written
+
+
+def plot_rmse(combined: Mapping[tuple[str, str, str, str], ColumnValues], out: Path) -> list[Path]:
+    """Figure 9 in spirit: analysis RMSE by season and platform count, a line per column."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    for reward in sorted({k[0] for k in combined}):
+        rows = list(dict.fromkeys(k[1] for k in combined if k[0] == reward))
+        seasons = list(dict.fromkeys(k[2] for k in combined if k[0] == reward))
+        columns = list(dict.fromkeys(k[3] for k in combined if k[0] == reward))
+        fig, axes = plt.subplots(1, len(seasons), figsize=(4 * len(seasons), 3.2), squeeze=False)
+        for ax, season in zip(axes[0], seasons, strict=True):
+            for column in columns:
+                xs, ys = [], []
+                for i, row in enumerate(rows):
+                    cv = combined.get((reward, row, season, column))
+                    if cv is not None:
+                        xs.append(i)
+                        ys.append(float(cv.values["analysis_rmse"].mean()))
+                ax.plot(xs, ys, marker="o", label=COLUMN_LABELS.get(column, column))
+            ax.set_xticks(range(len(rows)), rows, rotation=30, fontsize=7)
+            ax.set_title(season)
+        axes[0][0].set_ylabel("analysis RMSE (K)")
+        axes[0][-1].legend(fontsize=7)
+        fig.tight_layout()
+        written.append(_save_figure(fig, out / f"rmse_{reward}.png"))
+    return written
+
+
+def write_report(config: Any, runs: Sequence[Any], results: Sequence[CellResult]) -> list[Path]:
+    """Write the tables, the tidy file, the figures and ``claims.md`` under ``config.out``.
+
+    :param config: the :class:`~sb3_ocean.experiments.reproduce.ReproduceConfig`
+    :param runs: its training runs
+    :param results: its evaluation results
+    :return: the files written
+    """
+    out = Path(config.out)
+    combined = combine_seeds(results)
+    written: list[Path] = []
+    for reward, tables in tables_by_reward(combined).items():
+        for table in tables.values():
+            folder = out / "tables" / reward
+            written.append(_write_text(folder / f"{table.season}.md", table.to_markdown()))
+            written.append(_write_text(folder / f"{table.season}.csv", table.to_csv()))
+    written.append(write_tidy(results, out))
+    written.append(_write_text(out / "claims.md", claims_markdown(combined)))
+    written += plot_training(config, runs, out / "figures")
+    written += plot_rmse(combined, out / "figures")
+    return written

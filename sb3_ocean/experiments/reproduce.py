@@ -1,0 +1,575 @@
+"""Reproduce the paper's experiment: train every (row, season, algorithm, seed), evaluate, tabulate, judge.
+
+The paper (Tables 3-6) trains DQN, D3QN, DRQN and D3RQN for each of its six rows (1, 2 and 5 vessels,
+barrier-free and with barrier) and four seasons, and scores their paths, beside random ones, by the
+analysis RMSE of assimilating their samples. :func:`reproduce` does all of it from one
+:class:`ReproduceConfig`:
+
+1. **train** (:class:`TrainRun`, :func:`train_run`): one run per (row, season, algorithm, seed), with
+   resumable checkpoints (a killed run continues from its last one; a finished run is skipped), a
+   monitor file for the training curves and TensorBoard logs in ``<out>/tb/<row>_<season>/<ALGO>_<seed>``;
+2. **evaluate** (:class:`~sb3_ocean.experiments.grid.GridCell`): every trained model and every
+   planner on the same held-out scenarios of each season;
+3. **report** (:mod:`sb3_ocean.experiments.report`): tables per season, one tidy file of every
+   cell, figures, and ``claims.md``, a verdict with intervals for each of the paper's claims.
+
+Work runs through :func:`~sb3_ocean.experiments.grid.run_parallel`, on a local process pool or Ray.
+Profiles size the whole: ``smoke`` (the test suite's, minutes), ``quick`` (an hour on 2 cores),
+``paper`` (the paper's grid; :func:`estimate_cost` gives its price before it starts).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from sb3_ocean.common.utils import atomic_write, atomic_write_json
+from sb3_ocean.experiments.grid import (
+    BACKENDS,
+    CellResult,
+    GridCell,
+    check_workers,
+    run_grid,
+    run_parallel,
+)
+from sb3_ocean.experiments.tables import PAPER_ROWS, TABLE_SEASONS
+from sb3_ocean.ocean.generator import TWINS
+from sb3_ocean.planners import PLANNERS
+from sb3_ocean.registry import ALGORITHMS, PAPER_ALGORITHMS, setting_of_row
+
+#: Steps of one survey episode (21 samples, the first at reset).
+EPISODE_STEPS = 20
+REWARDS: tuple[str, ...] = ("paper", "assimilation")
+#: Algorithm variants beside the registry's algorithms: name -> (algorithm, constructor overrides).
+#: ``d3rqn_uni`` is D3RQN with a one-directional LSTM, i.e. DRQN with the dueling head and the
+#: double-Q target, the ablation that isolates the bidirectional layer (claim b).
+VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
+    "d3rqn_uni": ("d3rqn", {"policy_kwargs": {"bidirectional": False}}),
+}
+RUN_FORMAT = "sb3_ocean.experiments.reproduce/1"  #: recorded in every finished run's ``run.json``
+CONFIG_FILE = "reproduce.json"
+
+#: Measured CPU seconds per environment step (summed over vessel slots) of training, with the paper's
+#: reward, on one core of the 2-core x86_64 machine of docs/reproduce.md (``benchmarks/
+#: bench_reproduce.py`` prints them). The assimilation reward adds about 10 ms per step.
+TRAIN_STEP_COST_S: dict[str, float] = {"dqn": 0.0025, "d3qn": 0.0027, "drqn": 0.0115, "d3rqn": 0.0130}
+ASSIMILATION_REWARD_STEP_COST_S = 0.010
+#: Measured CPU seconds to evaluate one scenario (survey, assimilation and scoring), per vessel.
+EVAL_SCENARIO_COST_S: dict[str, float] = {"learned": 0.25, "genetic": 6.0, "other": 0.15}
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A named size of the reproduction.
+
+    :param rows: table rows (keys of :data:`~sb3_ocean.experiments.tables.PAPER_ROWS`)
+    :param seasons: seasons
+    :param algos: algorithms (registry names or :data:`VARIANTS`)
+    :param planners: planner columns
+    :param seeds: training seeds
+    :param episodes: training episodes per run (20 steps each; a fleet step counts once per vessel)
+    :param n_scenarios: held-out scenarios per (row, season) cell
+    """
+
+    rows: tuple[str, ...]
+    seasons: tuple[str, ...]
+    algos: tuple[str, ...]
+    planners: tuple[str, ...]
+    seeds: tuple[int, ...]
+    episodes: int
+    n_scenarios: int
+
+
+PROFILES: dict[str, Profile] = {
+    # The paper: 4 algorithms x 6 rows x 4 seasons x 3 seeds, 10,000 episodes each (Sec. 4.2), and the
+    # ablation for claim (b); 100 held-out scenarios ("groups") per season.
+    "paper": Profile(
+        tuple(PAPER_ROWS),
+        TABLE_SEASONS,
+        (*PAPER_ALGORITHMS, "d3rqn_uni"),
+        ("random", "lawnmower", "greedy_variance", "genetic"),
+        (0, 1, 2),
+        10_000,
+        100,
+    ),
+    # About an hour on 2 cores: the single-vessel rows of one season, 3 seeds, 500 episodes.
+    "quick": Profile(
+        ("single", "single_obs"),
+        ("winter",),
+        (*PAPER_ALGORITHMS, "d3rqn_uni"),
+        ("random", "lawnmower", "greedy_variance"),
+        (0, 1, 2),
+        500,
+        30,
+    ),
+    # The test suite's: every stage on the smallest grid that still has each kind of cell.
+    "smoke": Profile(("single", "dual"), ("winter",), ("d3qn", "d3rqn"), ("random", "lawnmower"), (0,), 6, 3),
+}
+
+
+def _tuple_of(name: str, values: Any, allowed: Sequence[str] | None) -> tuple[Any, ...]:
+    items = tuple(values)
+    if not items:
+        raise ValueError(f"ReproduceConfig.{name} must not be empty")
+    if len(set(items)) != len(items):
+        raise ValueError(f"ReproduceConfig.{name} names an entry twice: {list(items)}")
+    if allowed is not None:
+        for item in items:
+            if item not in allowed:
+                raise ValueError(f"ReproduceConfig.{name}: unknown entry {item!r}; allowed: {list(allowed)}")
+    return items
+
+
+@dataclass(frozen=True)
+class ReproduceConfig:
+    """What to reproduce and where; the fields left None come from the profile.
+
+    :param out: the results folder
+    :param profile: a key of :data:`PROFILES`
+    :param rows: table rows
+    :param seasons: seasons
+    :param algos: algorithms (``dqn``, ``d3qn``, ``drqn``, ``d3rqn``, ``d3rqn_uni``)
+    :param planners: planners evaluated beside the models (empty: none)
+    :param seeds: training seeds (>= 0)
+    :param episodes: training episodes per run (>= 1)
+    :param n_scenarios: held-out scenarios per cell (>= 1)
+    :param rewards: training rewards, ``"paper"`` (eq. 10-12) and/or ``"assimilation"``
+    :param twin: the generator's error model, None for the settings' (``homogeneous``)
+    :param eval_seed: evaluation seed (>= 0), the same for every cell so that they are paired
+    :param checkpoint_every: steps between training checkpoints (>= 1)
+    """
+
+    out: str
+    profile: str = "quick"
+    rows: tuple[str, ...] | None = None
+    seasons: tuple[str, ...] | None = None
+    algos: tuple[str, ...] | None = None
+    planners: tuple[str, ...] | None = None
+    seeds: tuple[int, ...] | None = None
+    episodes: int | None = None
+    n_scenarios: int | None = None
+    rewards: tuple[str, ...] = ("paper",)
+    twin: str | None = None
+    eval_seed: int = 0
+    checkpoint_every: int = 10_000
+    resolved: Profile = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.profile not in PROFILES:
+            raise ValueError(f"ReproduceConfig.profile must be one of {list(PROFILES)}, got {self.profile!r}")
+        base = PROFILES[self.profile]
+        planners = base.planners if self.planners is None else tuple(self.planners)
+        if planners:
+            _tuple_of("planners", planners, [p for p in PLANNERS if p != "oracle"])
+        seeds = _tuple_of("seeds", base.seeds if self.seeds is None else self.seeds, None)
+        for s in seeds:
+            if isinstance(s, bool) or not isinstance(s, int) or s < 0:
+                raise ValueError(f"ReproduceConfig.seeds must be integers >= 0, got {s!r}")
+        resolved = Profile(
+            rows=_tuple_of("rows", base.rows if self.rows is None else self.rows, list(PAPER_ROWS)),
+            seasons=_tuple_of(
+                "seasons", base.seasons if self.seasons is None else self.seasons, TABLE_SEASONS
+            ),
+            algos=_tuple_of(
+                "algos", base.algos if self.algos is None else self.algos, [*ALGORITHMS, *VARIANTS]
+            ),
+            planners=planners,
+            seeds=seeds,
+            episodes=base.episodes if self.episodes is None else self.episodes,
+            n_scenarios=base.n_scenarios if self.n_scenarios is None else self.n_scenarios,
+        )
+        for name in ("episodes", "n_scenarios", "checkpoint_every"):
+            value = getattr(resolved, name) if name != "checkpoint_every" else self.checkpoint_every
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"ReproduceConfig.{name} must be an integer >= 1, got {value!r}")
+        _tuple_of("rewards", self.rewards, REWARDS)
+        if self.twin is not None and self.twin not in TWINS:
+            raise ValueError(f"ReproduceConfig.twin must be one of {list(TWINS)} or None, got {self.twin!r}")
+        if isinstance(self.eval_seed, bool) or not isinstance(self.eval_seed, int) or self.eval_seed < 0:
+            raise ValueError(f"ReproduceConfig.eval_seed must be an integer >= 0, got {self.eval_seed!r}")
+        if Path(self.out).exists() and not Path(self.out).is_dir():
+            raise ValueError(f"ReproduceConfig.out {self.out!r} is a file, not a folder")
+        object.__setattr__(self, "resolved", resolved)
+
+    def fingerprint(self) -> dict[str, Any]:
+        """What a results folder was made with; a folder is only resumed with the same."""
+        p = self.resolved
+        return {
+            "format": RUN_FORMAT,
+            "episodes": p.episodes,
+            "n_scenarios": p.n_scenarios,
+            "twin": self.twin,
+            "eval_seed": self.eval_seed,
+        }
+
+
+@dataclass(frozen=True)
+class TrainRun:
+    """One training run of the grid.
+
+    :param row: the table row
+    :param season: the season of the training scenarios
+    :param algo: a registry algorithm or a :data:`VARIANTS` name
+    :param seed: the training seed
+    :param episodes: training episodes (each 20 steps of every vessel)
+    :param reward: the training reward
+    :param twin: the generator's error model, None for the setting's
+    :param hyperparameters: constructor arguments as JSON (from the algorithm's zoo config); the
+        variant's overrides are applied on top
+    :param checkpoint_every: steps between checkpoints
+    """
+
+    row: str
+    season: str
+    algo: str
+    seed: int
+    episodes: int
+    reward: str = "paper"
+    twin: str | None = None
+    hyperparameters: str = "{}"
+    checkpoint_every: int = 10_000
+
+    @property
+    def base_algo(self) -> str:
+        """The registry algorithm that trains and loads the run."""
+        return VARIANTS[self.algo][0] if self.algo in VARIANTS else self.algo
+
+    @property
+    def total_timesteps(self) -> int:
+        """Environment steps summed over vessel slots, as SB3 counts them."""
+        return self.episodes * EPISODE_STEPS * setting_of_row(self.row).n_vessels
+
+    @property
+    def group(self) -> str:
+        """``<row>_<season>``, with the reward and twin when they are not the paper's."""
+        parts = [self.row, self.season]
+        if self.reward != "paper":
+            parts.append(self.reward)
+        if self.twin is not None:
+            parts.append(self.twin)
+        return "_".join(parts)
+
+    @property
+    def name(self) -> str:
+        """``<ALGO>_<seed>``, the TensorBoard run name (the variant name for a variant)."""
+        label = ALGORITHMS[self.algo].class_name if self.algo in ALGORITHMS else self.algo
+        return f"{label}_{self.seed}"
+
+    def folder(self, out: str | Path) -> Path:
+        """Where the run keeps its model, checkpoints and monitor files: one folder per specification,
+        so a run with other episodes or hyperparameters never resumes this one's checkpoints."""
+        digest = hashlib.sha1(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:8]
+        return Path(out) / "models" / self.group / f"{self.name}__{digest}"
+
+    def model_path(self, out: str | Path) -> Path:
+        """The finished run's model."""
+        return self.folder(out) / "final_model.zip"
+
+    def constructor_kwargs(self) -> dict[str, Any]:
+        """The algorithm's constructor arguments: the zoo config's, then the variant's overrides."""
+        kwargs = json.loads(self.hyperparameters)
+        for key, value in (VARIANTS[self.algo][1] if self.algo in VARIANTS else {}).items():
+            if isinstance(value, dict):
+                kwargs[key] = {**kwargs.get(key, {}), **value}
+            else:
+                kwargs[key] = value
+        return kwargs
+
+    def env_overrides(self) -> dict[str, Any]:
+        """The SurveyConfig fields the run changes from its setting (training scenarios)."""
+        return {
+            "season": self.season,
+            "split": "train",
+            **GridCell(
+                self.row, self.season, "random", twin=self.twin, reward=self.reward
+            ).survey_overrides(),
+        }
+
+
+def _train_env(run: TrainRun, monitor_file: Path) -> Any:
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
+
+    from sb3_ocean.common.vec_env import make_fleet_vec_env
+    from sb3_ocean.envs.usv_env import USVSamplingEnv
+
+    setting = setting_of_row(run.row)
+    overrides = run.env_overrides()
+    if setting.is_fleet:
+        venv = make_fleet_vec_env(setting.n_vessels, setting=setting.setting, seed=run.seed, **overrides)
+    else:
+        venv = DummyVecEnv([functools.partial(USVSamplingEnv, setting=setting.setting, **overrides)])
+        venv.seed(run.seed)
+    return VecMonitor(venv, str(monitor_file))
+
+
+def finished_run(run: TrainRun, out: str | Path) -> dict[str, Any] | None:
+    """The record of a finished run, None if it has not finished (or was made with other settings)."""
+    path = run.folder(out) / "run.json"
+    if not path.is_file() or not run.model_path(out).is_file():
+        return None
+    record = json.loads(path.read_text(encoding="utf-8"))
+    return record if record.get("run") == asdict(run) else None
+
+
+def train_run(run: TrainRun, out: str) -> dict[str, Any]:
+    """Train one run to its end, resuming from its newest checkpoint; a finished run is skipped.
+
+    Files in ``run.folder(out)``: ``checkpoints/`` (every ``checkpoint_every`` steps, crash-safe),
+    ``attempt<k>.monitor.csv`` (one per start; the episodes of a killed attempt stay), then
+    ``final_model.zip`` and ``run.json`` (written last: a run is finished when it is there).
+    TensorBoard: ``<out>/tb/<group>/<name>``.
+
+    :param run: the run
+    :param out: the results folder
+    :return: the run's record (``run.json``): the run, steps, CPU seconds, attempts
+    """
+    record = finished_run(run, out)
+    if record is not None:
+        return record
+    import torch
+    from stable_baselines3.common.logger import configure
+
+    from sb3_ocean.common.callbacks import Checkpoint, ResumableCheckpointCallback, load_checkpoint
+    from sb3_ocean.registry import algorithm_class
+
+    torch.set_num_threads(1)  # the workers give the parallelism
+    folder = run.folder(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    attempt = len(list(folder.glob("attempt*.monitor.csv")))
+    env = _train_env(run, folder / f"attempt{attempt}")
+    cls = algorithm_class(run.base_algo)
+    checkpoint = Checkpoint.latest(folder / "checkpoints")
+    start = time.process_time()
+    if checkpoint is not None:
+        model = load_checkpoint(cls, checkpoint, env, device="cpu")
+        remaining, reset = checkpoint.remaining_timesteps, False
+    else:
+        model = cls("MlpPolicy", env, seed=run.seed, device="cpu", verbose=0, **run.constructor_kwargs())
+        remaining, reset = run.total_timesteps, True
+    model.set_logger(configure(str(Path(out) / "tb" / run.group / run.name), ["tensorboard", "csv"]))
+    callback = ResumableCheckpointCallback(folder / "checkpoints", run.checkpoint_every, keep_last=1)
+    if remaining > 0:
+        model.learn(remaining, callback=callback, reset_num_timesteps=reset)
+    atomic_write(run.model_path(out), lambda f: model.save(f))  # type: ignore[arg-type]
+    record = {
+        "format": RUN_FORMAT,
+        "run": asdict(run),
+        "num_timesteps": int(model.num_timesteps),
+        "resumed_from": None if checkpoint is None else checkpoint.num_timesteps,
+        "cpu_seconds_last_attempt": time.process_time() - start,
+        "attempts": attempt + 1,
+    }
+    atomic_write_json(folder / "run.json", record)
+    env.close()
+    return record
+
+
+def train_runs(
+    config: ReproduceConfig, hyperparameters: Callable[[str, str], Mapping[str, Any]] | None = None
+) -> list[TrainRun]:
+    """The training runs of ``config``, in (reward, season, row, algo, seed) order.
+
+    :param config: the reproduction
+    :param hyperparameters: ``(algo, env_id) -> constructor kwargs`` (the CLI passes the zoo configs'),
+        None for the algorithms' defaults
+    """
+    p = config.resolved
+    runs = []
+    for reward in config.rewards:
+        for season in p.seasons:
+            for row in p.rows:
+                for algo in p.algos:
+                    base = VARIANTS[algo][0] if algo in VARIANTS else algo
+                    kwargs = (
+                        {}
+                        if hyperparameters is None
+                        else dict(hyperparameters(base, setting_of_row(row).env_id))
+                    )
+                    for seed in p.seeds:
+                        runs.append(
+                            TrainRun(
+                                row,
+                                season,
+                                algo,
+                                seed,
+                                p.episodes,
+                                reward,
+                                config.twin,
+                                json.dumps(kwargs, sort_keys=True),
+                                config.checkpoint_every,
+                            )
+                        )
+    return runs
+
+
+def eval_cells(config: ReproduceConfig, runs: Sequence[TrainRun]) -> list[GridCell]:
+    """The evaluation cells: each trained model and each planner, per (row, season), all paired."""
+    p = config.resolved
+    cells = []
+    for run in runs:
+        cells.append(
+            GridCell(
+                run.row,
+                run.season,
+                run.base_algo,
+                model_path=str(run.model_path(config.out)),
+                n_scenarios=p.n_scenarios,
+                seed=config.eval_seed,
+                label=run.algo,
+                twin=config.twin,
+                reward=run.reward,
+            )
+        )
+    for season in p.seasons:
+        for row in p.rows:
+            for planner in p.planners:
+                cells.append(
+                    GridCell(
+                        row,
+                        season,
+                        planner,
+                        n_scenarios=p.n_scenarios,
+                        seed=config.eval_seed,
+                        twin=config.twin,
+                    )
+                )
+    return list(dict.fromkeys(cells))
+
+
+def estimate_cost(config: ReproduceConfig) -> dict[str, float]:
+    """CPU hours of the reproduction, from the measured per-step and per-scenario costs.
+
+    :return: ``train_cpu_h``, ``eval_cpu_h``, ``total_cpu_h``
+    """
+    runs = train_runs(config)
+    train = sum(
+        run.total_timesteps
+        * (
+            TRAIN_STEP_COST_S[run.base_algo]
+            + (ASSIMILATION_REWARD_STEP_COST_S if run.reward == "assimilation" else 0.0)
+        )
+        for run in runs
+    )
+    evaluation = 0.0
+    for cell in eval_cells(config, runs):
+        vessels = setting_of_row(cell.row).n_vessels
+        kind = "learned" if cell.model_path else ("genetic" if cell.policy == "genetic" else "other")
+        evaluation += cell.n_scenarios * vessels * EVAL_SCENARIO_COST_S[kind]
+    return {
+        "train_cpu_h": train / 3600,
+        "eval_cpu_h": evaluation / 3600,
+        "total_cpu_h": (train + evaluation) / 3600,
+    }
+
+
+def _check_folder(config: ReproduceConfig, force: bool) -> None:
+    out = Path(config.out)
+    marker = out / CONFIG_FILE
+    if marker.is_file():
+        stored = json.loads(marker.read_text(encoding="utf-8"))
+        if stored != config.fingerprint() and not force:
+            raise ValueError(
+                f"ReproduceConfig.out {config.out!r} holds a reproduction made with {stored}, not "
+                f"{config.fingerprint()}: choose another folder or pass force=True (--force) to mix them"
+            )
+    elif out.is_dir() and any(out.iterdir()) and not force:
+        raise ValueError(
+            f"ReproduceConfig.out {config.out!r} is a non-empty folder that is not a reproduction: "
+            "choose another folder or pass force=True (--force)"
+        )
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(marker, config.fingerprint())
+
+
+def reproduce(
+    config: ReproduceConfig,
+    *,
+    hyperparameters: Callable[[str, str], Mapping[str, Any]] | None = None,
+    backend: str = "local",
+    n_workers: int | None = None,
+    ray_address: str | None = None,
+    force: bool = False,
+    say: Callable[[str], None] = print,
+) -> list[CellResult]:
+    """Train, evaluate and report the reproduction; resumable at both levels.
+
+    :param config: what to reproduce
+    :param hyperparameters: ``(algo, env_id) -> constructor kwargs``, None for the defaults
+    :param backend: ``"local"`` or ``"ray"``
+    :param n_workers: parallel workers, default the machine's cores
+    :param ray_address: a running Ray cluster, None to start a local Ray
+    :param force: reuse a folder made with other settings
+    :param say: progress lines
+    :return: the evaluation results, in cell order
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
+    check_workers(n_workers)
+    runs = train_runs(config, hyperparameters)
+    _check_folder(config, force)
+    todo = [run for run in runs if finished_run(run, config.out) is None]
+    say(f"training: {len(runs)} runs, {len(runs) - len(todo)} already finished")
+
+    def trained(record: Mapping[str, Any]) -> None:
+        r = record["run"]
+        say(
+            f"  trained {r['row']}_{r['season']} {r['algo']} seed {r['seed']}: "
+            f"{record['num_timesteps']} steps, {record['cpu_seconds_last_attempt']:.0f} CPU s"
+        )
+
+    run_parallel(
+        functools.partial(train_run, out=config.out),
+        todo,
+        backend=backend,
+        n_workers=n_workers,
+        on_result=trained,
+        ray_address=ray_address,
+    )
+    cells = eval_cells(config, runs)
+    say(f"evaluating: {len(cells)} cells of {config.resolved.n_scenarios} scenarios")
+
+    def evaluated(result: CellResult) -> None:
+        s = result.summary["analysis_rmse"]
+        say(
+            f"  {result.cell.season} {result.cell.row} {result.cell.column}: analysis RMSE {s.mean:.5f} K "
+            f"({result.elapsed_s:.0f} s)"
+        )
+
+    results = run_grid(
+        cells,
+        Path(config.out) / "cells",
+        backend=backend,
+        n_workers=n_workers,
+        on_result=evaluated,
+        ray_address=ray_address,
+    )
+    from sb3_ocean.experiments.report import write_report
+
+    written = write_report(config, runs, results)
+    say("wrote " + ", ".join(str(p) for p in written))
+    return results
+
+
+def profile_summary(config: ReproduceConfig) -> str:
+    """A one-paragraph description of the grid and its estimated cost."""
+    p = config.resolved
+    runs = train_runs(config)
+    cost = estimate_cost(config)
+    steps = sum(r.total_timesteps for r in runs)
+    lines = [
+        f"profile {config.profile}: rows {','.join(p.rows)}; seasons {','.join(p.seasons)}",
+        f"algos {','.join(p.algos)}; planners {','.join(p.planners) or '-'}; "
+        f"seeds {','.join(map(str, p.seeds))}; rewards {','.join(config.rewards)}",
+        f"{p.episodes} episodes per run; {p.n_scenarios} scenarios per cell; {len(runs)} training runs "
+        f"({steps:,} env steps); {len(eval_cells(config, runs))} evaluation cells",
+        f"estimated cost: {cost['train_cpu_h']:.1f} CPU-h training + {cost['eval_cpu_h']:.1f} CPU-h "
+        f"evaluation = {cost['total_cpu_h']:.1f} CPU-h ({math.ceil(cost['total_cpu_h'] * 60)} CPU-min)",
+    ]
+    return "\n".join(lines)

@@ -1,0 +1,141 @@
+"""`sb3_ocean.experiments.reproduce`: the paper's grid trained, evaluated and judged by one call."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from stable_baselines3.common.vec_env import VecEnvWrapper
+
+from sb3_ocean.experiments import reproduce as rp
+from sb3_ocean.experiments.report import Comparison, t_interval
+
+
+def _smoke(out: Path, **kw) -> rp.ReproduceConfig:
+    return rp.ReproduceConfig(out=str(out), **{"profile": "smoke", **kw})
+
+
+def test_smoke_profile_trains_evaluates_reports_and_resumes(tmp_path: Path) -> None:
+    config = _smoke(tmp_path / "r")
+    lines: list[str] = []
+    results = rp.reproduce(config, n_workers=1, say=lines.append)
+    runs = rp.train_runs(config)
+    assert len(runs) == 4 and len(results) == 8
+    for run in runs:
+        record = json.loads((run.folder(config.out) / "run.json").read_text())
+        assert record["num_timesteps"] == run.total_timesteps == 6 * 20 * (2 if run.row == "dual" else 1)
+        assert (tmp_path / "r" / "tb" / run.group / run.name).is_dir()
+    table = (tmp_path / "r" / "tables" / "paper" / "winter.md").read_text()
+    assert "| D3RQN | D3QN | Random | Lawnmower |" in table
+    assert "| single |" in table and "| dual |" in table
+    claims = (tmp_path / "r" / "claims.md").read_text()
+    assert "Random < background" in claims and "(c) more than 2 platforms" in claims
+    tidy = (tmp_path / "r" / "cells.csv").read_text().splitlines()
+    assert len(tidy) == 1 + 8 * 3  # a header, then every (cell, scenario)
+    for name in ("training_paper_winter.png", "rmse_paper.png"):
+        assert (tmp_path / "r" / "figures" / name).stat().st_size > 1000
+    # Everything done is skipped on a second call, and gives the same numbers.
+    stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "r" / "cells").glob("*.json")}
+    lines.clear()
+    again = rp.reproduce(config, n_workers=1, say=lines.append)
+    assert "training: 4 runs, 4 already finished" in lines
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
+    assert [r.summary for r in again] == [r.summary for r in results]
+
+
+class _Crash(VecEnvWrapper):
+    """Raises after ``after`` steps, as a kill would stop the run."""
+
+    def __init__(self, venv, after: int) -> None:
+        super().__init__(venv)
+        self.steps, self.after = 0, after
+
+    def reset(self):
+        return self.venv.reset()
+
+    def step_wait(self):
+        self.steps += 1
+        if self.steps > self.after:
+            raise KeyboardInterrupt("killed")
+        return self.venv.step_wait()
+
+
+def test_a_killed_training_resumes_from_its_checkpoint(tmp_path: Path, monkeypatch) -> None:
+    run = rp.TrainRun("single", "winter", "d3qn", 0, episodes=6, checkpoint_every=40)
+    real = rp._train_env
+    monkeypatch.setattr(rp, "_train_env", lambda r, m: _Crash(real(r, m), after=70))
+    with pytest.raises(KeyboardInterrupt):
+        rp.train_run(run, str(tmp_path))
+    assert rp.finished_run(run, tmp_path) is None
+    monkeypatch.setattr(rp, "_train_env", real)
+    record = rp.train_run(run, str(tmp_path))
+    assert record["attempts"] == 2 and record["num_timesteps"] == 120
+    assert 40 <= record["resumed_from"] < 70
+    assert len(list(run.folder(tmp_path).glob("attempt*.monitor.csv"))) == 2
+    # A run with other settings never picks up this one's checkpoints.
+    other = rp.TrainRun("single", "winter", "d3qn", 0, episodes=7, checkpoint_every=40)
+    assert other.folder(tmp_path) != run.folder(tmp_path)
+
+
+def test_bad_configurations_are_refused_with_the_field_named(tmp_path: Path) -> None:
+    cases = [
+        ({"profile": "huge"}, "profile must be one of"),
+        ({"rows": ("triple",)}, r"rows: unknown entry 'triple'"),
+        ({"seasons": ("monsoon",)}, r"seasons: unknown entry 'monsoon'"),
+        ({"algos": ("ppo",)}, r"algos: unknown entry 'ppo'"),
+        ({"planners": ("oracle",)}, r"planners: unknown entry 'oracle'"),
+        ({"seeds": (-1,)}, "seeds must be integers >= 0"),
+        ({"seeds": ()}, "seeds must not be empty"),
+        ({"episodes": 0}, "episodes must be an integer >= 1"),
+        ({"n_scenarios": 0}, "n_scenarios must be an integer >= 1"),
+        ({"rewards": ("money",)}, r"rewards: unknown entry 'money'"),
+        ({"twin": "nope"}, "twin must be one of"),
+        ({"rows": ("single", "single")}, "names an entry twice"),
+    ]
+    for kwargs, message in cases:
+        with pytest.raises(ValueError, match=message):
+            _smoke(tmp_path / "x", **kwargs)
+    a_file = tmp_path / "file"
+    a_file.write_text("x")
+    with pytest.raises(ValueError, match="is a file"):
+        _smoke(a_file)
+    with pytest.raises(ValueError, match="n_workers must be an integer >= 1"):
+        rp.reproduce(_smoke(tmp_path / "w"), n_workers=0)
+    with pytest.raises(ValueError, match="backend must be one of"):
+        rp.reproduce(_smoke(tmp_path / "w"), backend="dask")
+    assert not (tmp_path / "w").exists()  # refused before any work
+
+
+def test_a_folder_of_another_configuration_is_not_mixed(tmp_path: Path) -> None:
+    (tmp_path / "r").mkdir()
+    (tmp_path / "r" / rp.CONFIG_FILE).write_text(json.dumps(_smoke(tmp_path / "r").fingerprint()))
+    with pytest.raises(ValueError, match="holds a reproduction made with"):
+        rp._check_folder(_smoke(tmp_path / "r", episodes=7), force=False)
+    rp._check_folder(_smoke(tmp_path / "r"), force=False)  # the same configuration resumes
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="non-empty folder that is not a reproduction"):
+        rp._check_folder(_smoke(tmp_path / "other"), force=False)
+
+
+def test_the_cost_estimate_adds_the_measured_costs() -> None:
+    config = rp.ReproduceConfig(out="unused", profile="paper")
+    runs = rp.train_runs(config)
+    assert len(runs) == 5 * 6 * 4 * 3  # 4 algorithms and the ablation, 6 rows, 4 seasons, 3 seeds
+    steps = {algo: sum(r.total_timesteps for r in runs if r.algo == algo) for algo in config.resolved.algos}
+    assert steps["d3rqn"] == 10_000 * 20 * (1 + 1 + 2 + 2 + 5 + 5) * 4 * 3
+    expected = sum(steps[a] * rp.TRAIN_STEP_COST_S[rp.VARIANTS.get(a, (a,))[0]] for a in steps) / 3600
+    assert rp.estimate_cost(config)["train_cpu_h"] == pytest.approx(expected)
+    assert "estimated cost" in rp.profile_summary(config)
+
+
+def test_paired_comparison_verdicts_and_interval() -> None:
+    values = np.array([1.0, 2.0, 3.0, 4.0])
+    mean, low, high = t_interval(values)
+    # t_{0.975, 3} = 3.182446; sd = 1.290994; half = 3.182446 * 1.290994 / 2
+    assert mean == 2.5 and high - mean == pytest.approx(3.182446 * 1.290994 / 2, rel=1e-6)
+    assert Comparison("a", "b", -1.0, -2.0, -0.5, 10).verdict == "holds"
+    assert Comparison("a", "b", 1.0, 0.5, 2.0, 10).verdict == "reversed"
+    assert Comparison("a", "b", 0.1, -0.5, 0.7, 10).verdict == "not resolved"

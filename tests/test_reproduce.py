@@ -126,8 +126,15 @@ def test_the_cost_estimate_adds_the_measured_costs() -> None:
     assert len(runs) == 5 * 6 * 4 * 3  # 4 algorithms and the ablation, 6 rows, 4 seasons, 3 seeds
     steps = {algo: sum(r.total_timesteps for r in runs if r.algo == algo) for algo in config.resolved.algos}
     assert steps["d3rqn"] == 10_000 * 20 * (1 + 1 + 2 + 2 + 5 + 5) * 4 * 3
-    expected = sum(steps[a] * rp.TRAIN_STEP_COST_S[rp.VARIANTS.get(a, (a,))[0]] for a in steps) / 3600
-    assert rp.estimate_cost(config)["train_cpu_h"] == pytest.approx(expected)
+    expected = sum(
+        r.total_timesteps * rp.train_step_cost(r.base_algo, rp.setting_of_row(r.row).n_vessels) for r in runs
+    )
+    assert rp.estimate_cost(config)["train_cpu_h"] == pytest.approx(expected / 3600)
+    # The fit goes through both measured points.
+    for algo, (single, dual) in rp.TRAIN_STEP_COST_S.items():
+        assert rp.train_step_cost(algo, 1) == pytest.approx(single)
+        if 2 * dual >= single:
+            assert rp.train_step_cost(algo, 2) == pytest.approx(dual)
     assert "estimated cost" in rp.profile_summary(config)
 
 
@@ -136,6 +143,26 @@ def test_paired_comparison_verdicts_and_interval() -> None:
     mean, low, high = t_interval(values)
     # t_{0.975, 3} = 3.182446; sd = 1.290994; half = 3.182446 * 1.290994 / 2
     assert mean == 2.5 and high - mean == pytest.approx(3.182446 * 1.290994 / 2, rel=1e-6)
+    assert mean - low == pytest.approx(high - mean)
     assert Comparison("a", "b", -1.0, -2.0, -0.5, 10).verdict == "holds"
     assert Comparison("a", "b", 1.0, 0.5, 2.0, 10).verdict == "reversed"
     assert Comparison("a", "b", 0.1, -0.5, 0.7, 10).verdict == "not resolved"
+
+
+def test_runs_take_the_zoo_configs_with_table_1s_exploration_in_episodes() -> None:
+    def table1(algo: str, env_id: str) -> dict:
+        return {"learning_rate": 5e-4, "exploration_fraction": 0.018, "policy_kwargs": {"net_arch": [64]}}
+
+    config = rp.ReproduceConfig(out="unused", profile="smoke", algos=("d3rqn", "d3rqn_uni"), episodes=360)
+    runs = rp.train_runs(config, table1)
+    for run in runs:
+        kwargs = run.constructor_kwargs()
+        # 0.018 of 10,000 episodes is 180 episodes: half of a 360-episode run.
+        assert kwargs["exploration_fraction"] == pytest.approx(0.5)
+        assert kwargs["learning_rate"] == 5e-4
+        if run.algo == "d3rqn_uni":
+            assert kwargs["policy_kwargs"] == {"net_arch": [64], "bidirectional": False}
+        else:
+            assert kwargs["policy_kwargs"] == {"net_arch": [64]}
+    # The variant's overrides never leak into the stored hyperparameters.
+    assert dict(runs[0].hyperparameters)["policy_kwargs"] == {"net_arch": [64]}

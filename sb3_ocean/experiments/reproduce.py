@@ -20,6 +20,7 @@ Profiles size the whole: ``smoke`` (the test suite's, minutes), ``quick`` (an ho
 
 from __future__ import annotations
 
+import copy
 import functools
 import hashlib
 import json
@@ -46,6 +47,8 @@ from sb3_ocean.registry import ALGORITHMS, PAPER_ALGORITHMS, setting_of_row
 
 #: Steps of one survey episode (21 samples, the first at reset).
 EPISODE_STEPS = 20
+#: Training episodes of each of the paper's runs (Table 1).
+PAPER_EPISODES = 10_000
 REWARDS: tuple[str, ...] = ("paper", "assimilation")
 #: Algorithm variants beside the registry's algorithms: name -> (algorithm, constructor overrides).
 #: ``d3rqn_uni`` is D3RQN with a one-directional LSTM, i.e. DRQN with the dueling head and the
@@ -56,13 +59,36 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
 RUN_FORMAT = "sb3_ocean.experiments.reproduce/1"  #: recorded in every finished run's ``run.json``
 CONFIG_FILE = "reproduce.json"
 
-#: Measured CPU seconds per environment step (summed over vessel slots) of training, with the paper's
-#: reward, on one core of the 2-core x86_64 machine of docs/reproduce.md (``benchmarks/
-#: bench_reproduce.py`` prints them). The assimilation reward adds about 10 ms per step.
-TRAIN_STEP_COST_S: dict[str, float] = {"dqn": 0.0025, "d3qn": 0.0027, "drqn": 0.0115, "d3rqn": 0.0130}
+#: Measured CPU seconds per environment step (summed over vessel slots) of training with the zoo
+#: configs and the paper's reward, on the single-vessel and the two-vessel setting:
+#: ``benchmarks/bench_reproduce.py`` on the 2-core x86_64 machine of docs/reproduce.md, under load
+#: (so upper bounds). A VecEnv call steps every vessel and ``train_freq`` counts calls, so the update
+#: cost per slot falls as 1/n: :func:`train_step_cost` fits ``a + b / n`` through the two points.
+TRAIN_STEP_COST_S: dict[str, tuple[float, float]] = {
+    "dqn": (0.00345, 0.00228),
+    "d3qn": (0.00456, 0.00240),
+    "drqn": (0.00997, 0.00543),
+    "d3rqn": (0.02208, 0.01062),
+}
+#: Extra CPU seconds per slot step of the assimilation reward (the sequential analysis).
 ASSIMILATION_REWARD_STEP_COST_S = 0.010
-#: Measured CPU seconds to evaluate one scenario (survey, assimilation and scoring), per vessel.
-EVAL_SCENARIO_COST_S: dict[str, float] = {"learned": 0.25, "genetic": 6.0, "other": 0.15}
+#: Measured CPU seconds to evaluate one scenario per vessel (survey, assimilation, scoring).
+EVAL_SCENARIO_COST_S: dict[str, float] = {
+    "learned": 0.40,
+    "random": 0.25,
+    "lawnmower": 0.19,
+    "greedy_eta": 0.25,
+    "greedy_variance": 0.34,
+    "genetic": 6.0,
+}
+
+
+def train_step_cost(algo: str, n_vessels: int) -> float:
+    """Estimated CPU seconds per slot step of training ``algo`` with ``n_vessels`` vessels."""
+    single, dual = TRAIN_STEP_COST_S[algo]
+    b = 2 * (single - dual)
+    a = max(single - b, 0.0)
+    return a + (single - a) / n_vessels
 
 
 @dataclass(frozen=True)
@@ -96,7 +122,7 @@ PROFILES: dict[str, Profile] = {
         (*PAPER_ALGORITHMS, "d3rqn_uni"),
         ("random", "lawnmower", "greedy_variance", "genetic"),
         (0, 1, 2),
-        10_000,
+        PAPER_EPISODES,
         100,
     ),
     # About an hour on 2 cores: the single-vessel rows of one season, 3 seeds, 500 episodes.
@@ -221,8 +247,8 @@ class TrainRun:
     :param episodes: training episodes (each 20 steps of every vessel)
     :param reward: the training reward
     :param twin: the generator's error model, None for the setting's
-    :param hyperparameters: constructor arguments as JSON (from the algorithm's zoo config); the
-        variant's overrides are applied on top
+    :param hyperparameters: constructor arguments as sorted (name, value) pairs (from the algorithm's
+        zoo config; values may be classes, e.g. an optimizer); the variant's overrides are applied on top
     :param checkpoint_every: steps between checkpoints
     """
 
@@ -233,7 +259,7 @@ class TrainRun:
     episodes: int
     reward: str = "paper"
     twin: str | None = None
-    hyperparameters: str = "{}"
+    hyperparameters: tuple[tuple[str, Any], ...] = ()
     checkpoint_every: int = 10_000
 
     @property
@@ -265,16 +291,20 @@ class TrainRun:
     def folder(self, out: str | Path) -> Path:
         """Where the run keeps its model, checkpoints and monitor files: one folder per specification,
         so a run with other episodes or hyperparameters never resumes this one's checkpoints."""
-        digest = hashlib.sha1(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:8]
+        digest = hashlib.sha1(json.dumps(self.record(), sort_keys=True).encode()).hexdigest()[:8]
         return Path(out) / "models" / self.group / f"{self.name}__{digest}"
 
     def model_path(self, out: str | Path) -> Path:
         """The finished run's model."""
         return self.folder(out) / "final_model.zip"
 
+    def record(self) -> dict[str, Any]:
+        """The run as JSON-ready data (classes by their import path), as ``run.json`` stores it."""
+        return json.loads(json.dumps(asdict(self), default=_import_path))
+
     def constructor_kwargs(self) -> dict[str, Any]:
         """The algorithm's constructor arguments: the zoo config's, then the variant's overrides."""
-        kwargs = json.loads(self.hyperparameters)
+        kwargs = copy.deepcopy(dict(self.hyperparameters))
         for key, value in (VARIANTS[self.algo][1] if self.algo in VARIANTS else {}).items():
             if isinstance(value, dict):
                 kwargs[key] = {**kwargs.get(key, {}), **value}
@@ -293,7 +323,13 @@ class TrainRun:
         }
 
 
-def _train_env(run: TrainRun, monitor_file: Path) -> Any:
+def _import_path(value: Any) -> str:
+    if isinstance(value, type):
+        return f"{value.__module__}.{value.__qualname__}"
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
+
+
+def _train_env(run: TrainRun, monitor_file: Path | None) -> Any:
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
     from sb3_ocean.common.vec_env import make_fleet_vec_env
@@ -306,7 +342,7 @@ def _train_env(run: TrainRun, monitor_file: Path) -> Any:
     else:
         venv = DummyVecEnv([functools.partial(USVSamplingEnv, setting=setting.setting, **overrides)])
         venv.seed(run.seed)
-    return VecMonitor(venv, str(monitor_file))
+    return VecMonitor(venv, None if monitor_file is None else str(monitor_file))
 
 
 def finished_run(run: TrainRun, out: str | Path) -> dict[str, Any] | None:
@@ -315,7 +351,7 @@ def finished_run(run: TrainRun, out: str | Path) -> dict[str, Any] | None:
     if not path.is_file() or not run.model_path(out).is_file():
         return None
     record = json.loads(path.read_text(encoding="utf-8"))
-    return record if record.get("run") == asdict(run) else None
+    return record if record.get("run") == run.record() else None
 
 
 def train_run(run: TrainRun, out: str) -> dict[str, Any]:
@@ -360,7 +396,7 @@ def train_run(run: TrainRun, out: str) -> dict[str, Any]:
     atomic_write(run.model_path(out), lambda f: model.save(f))  # type: ignore[arg-type]
     record = {
         "format": RUN_FORMAT,
-        "run": asdict(run),
+        "run": run.record(),
         "num_timesteps": int(model.num_timesteps),
         "resumed_from": None if checkpoint is None else checkpoint.num_timesteps,
         "cpu_seconds_last_attempt": time.process_time() - start,
@@ -390,7 +426,7 @@ def train_runs(
                     kwargs = (
                         {}
                         if hyperparameters is None
-                        else dict(hyperparameters(base, setting_of_row(row).env_id))
+                        else _at_scale(dict(hyperparameters(base, setting_of_row(row).env_id)), p.episodes)
                     )
                     for seed in p.seeds:
                         runs.append(
@@ -402,11 +438,19 @@ def train_runs(
                                 p.episodes,
                                 reward,
                                 config.twin,
-                                json.dumps(kwargs, sort_keys=True),
+                                tuple(sorted(kwargs.items())),
                                 config.checkpoint_every,
                             )
                         )
     return runs
+
+
+def _at_scale(kwargs: dict[str, Any], episodes: int) -> dict[str, Any]:
+    # Table 1's epsilon decay is a fixed number of episodes (0.005 per episode: 180 episodes), written in
+    # the zoo configs as a fraction of the paper's 10,000; keep the episodes when the run is shorter.
+    if "exploration_fraction" in kwargs:
+        kwargs["exploration_fraction"] = min(1.0, kwargs["exploration_fraction"] * PAPER_EPISODES / episodes)
+    return kwargs
 
 
 def eval_cells(config: ReproduceConfig, runs: Sequence[TrainRun]) -> list[GridCell]:
@@ -452,7 +496,7 @@ def estimate_cost(config: ReproduceConfig) -> dict[str, float]:
     train = sum(
         run.total_timesteps
         * (
-            TRAIN_STEP_COST_S[run.base_algo]
+            train_step_cost(run.base_algo, setting_of_row(run.row).n_vessels)
             + (ASSIMILATION_REWARD_STEP_COST_S if run.reward == "assimilation" else 0.0)
         )
         for run in runs
@@ -460,8 +504,10 @@ def estimate_cost(config: ReproduceConfig) -> dict[str, float]:
     evaluation = 0.0
     for cell in eval_cells(config, runs):
         vessels = setting_of_row(cell.row).n_vessels
-        kind = "learned" if cell.model_path else ("genetic" if cell.policy == "genetic" else "other")
-        evaluation += cell.n_scenarios * vessels * EVAL_SCENARIO_COST_S[kind]
+        kind = "learned" if cell.model_path else cell.policy
+        evaluation += (
+            cell.n_scenarios * vessels * EVAL_SCENARIO_COST_S.get(kind, EVAL_SCENARIO_COST_S["random"])
+        )
     return {
         "train_cpu_h": train / 3600,
         "eval_cpu_h": evaluation / 3600,

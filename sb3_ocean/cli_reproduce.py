@@ -1,0 +1,88 @@
+"""``sb3-ocean reproduce``: train and evaluate the paper's grid, write its tables, figures and claims."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+HELP = "train and evaluate the paper's whole grid; tables, figures and a verdict on each claim"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Declare the options of ``sb3-ocean reproduce``."""
+    from sb3_ocean.experiments.grid import BACKENDS
+    from sb3_ocean.experiments.reproduce import PROFILES, REWARDS
+
+    parser.add_argument("--profile", default="quick", choices=list(PROFILES),
+                        help="grid size: paper (the whole grid), quick (about an hour on 2 cores), smoke")
+    parser.add_argument("--rows", nargs="+", help="table rows (default: the profile's)")
+    parser.add_argument("--seasons", nargs="+", help="seasons (default: the profile's)")
+    parser.add_argument("--algos", nargs="+", help="dqn d3qn drqn d3rqn d3rqn_uni (default: the profile's)")
+    parser.add_argument("--planners", nargs="*", help="planner columns (default: the profile's)")
+    parser.add_argument("--seeds", nargs="+", type=int, help="training seeds (default: the profile's)")
+    parser.add_argument("--episodes", type=int, help="training episodes per run, 20 steps each")
+    parser.add_argument("--n-scenarios", type=int, help="held-out scenarios per cell")
+    parser.add_argument("--reward", nargs="+", default=["paper"], choices=list(REWARDS),
+                        help="training rewards (each gives its own tables)")
+    parser.add_argument("--twin", help="the generator's error model (default: the settings')")
+    parser.add_argument("--eval-seed", type=int, default=0, help="evaluation seed, >= 0")
+    parser.add_argument("--checkpoint-every", type=int, default=10_000,
+                        help="environment steps between training checkpoints")
+    parser.add_argument("--out", type=Path, help="results folder (default: results/reproduce/<profile>)")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                        help="parallel processes (local) or CPUs of a Ray started here")
+    parser.add_argument("--backend", default="local", choices=list(BACKENDS), help="where the work runs")
+    parser.add_argument("--address", help="address of a running Ray cluster (with --backend ray)")
+    parser.add_argument("--dry-run", action="store_true", help="print the grid and its cost, run nothing")
+    parser.add_argument("--force", action="store_true",
+                        help="continue in a folder made with other settings (mixes their results)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``sb3-ocean reproduce`` on parsed arguments; bad values raise ValueError (exit status 2)."""
+    from sb3_ocean.experiments.reproduce import ReproduceConfig, profile_summary, reproduce
+
+    if args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    if args.address is not None and args.backend != "ray":
+        raise ValueError("--address needs --backend ray")
+    out = args.out if args.out is not None else Path("results") / "reproduce" / args.profile
+    config = ReproduceConfig(
+        out=str(out),
+        profile=args.profile,
+        rows=None if args.rows is None else tuple(args.rows),
+        seasons=None if args.seasons is None else tuple(args.seasons),
+        algos=None if args.algos is None else tuple(args.algos),
+        planners=None if args.planners is None else tuple(args.planners),
+        seeds=None if args.seeds is None else tuple(args.seeds),
+        episodes=args.episodes,
+        n_scenarios=args.n_scenarios,
+        rewards=tuple(args.reward),
+        twin=args.twin,
+        eval_seed=args.eval_seed,
+        checkpoint_every=args.checkpoint_every,
+    )
+    print(profile_summary(config), flush=True)
+    print(f"on {args.workers} {args.backend} worker(s): about "
+          f"{_wall_hours(config, args.workers):.1f} h of wall time; results in {out}", flush=True)
+    if args.dry_run:
+        return 0
+    if args.backend == "ray":
+        try:
+            import ray  # noqa: F401
+        except ImportError as error:
+            raise ValueError("--backend ray needs Ray: pip install sb3-ocean[ray]") from error
+    from sb3_ocean.zoo import zoo_hyperparameters
+
+    reproduce(config, hyperparameters=zoo_hyperparameters, backend=args.backend, n_workers=args.workers,
+              ray_address=args.address, force=args.force, say=lambda line: print(line, flush=True))
+    print(f"claims: {out / 'claims.md'}", file=sys.stdout)
+    return 0
+
+
+def _wall_hours(config: object, workers: int) -> float:
+    from sb3_ocean.experiments.reproduce import estimate_cost
+
+    return estimate_cost(config)["total_cpu_h"] / workers  # type: ignore[arg-type]

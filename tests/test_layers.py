@@ -2,7 +2,7 @@
 
 - ``sb3_ocean/ocean/`` and ``sb3_ocean/assimilation/`` import neither torch, gymnasium nor SB3;
 - ``sb3_ocean/envs/`` imports neither torch nor SB3;
-- only ``sb3_ocean/ocean/io.py`` imports xarray or netCDF4.
+- only ``sb3_ocean/ocean/netcdf/`` imports xarray or netCDF4.
 
 Imports inside functions count (a lazy import still ties the layer to the library).
 """
@@ -24,7 +24,7 @@ RULES: dict[str, set[str]] = {
     "envs": {"torch"} | SB3,
 }
 NETCDF = {"xarray", "netCDF4", "netcdf4", "h5netcdf"}
-NETCDF_ALLOWED = {"ocean/io.py"}
+NETCDF_ALLOWED = "ocean/netcdf/"  # the only package that may import NETCDF
 
 
 def imported_roots(source: str) -> set[str]:
@@ -54,9 +54,9 @@ def violations(relative: str, source: str) -> list[str]:
     layer = relative.split("/")[0]
     for name in sorted(roots & RULES.get(layer, set())):
         found.append(f"sb3_ocean/{relative} imports {name} (forbidden in sb3_ocean/{layer}/)")
-    if relative not in NETCDF_ALLOWED:
+    if not relative.startswith(NETCDF_ALLOWED):
         for name in sorted(roots & NETCDF):
-            found.append(f"sb3_ocean/{relative} imports {name} (only sb3_ocean/ocean/io.py may)")
+            found.append(f"sb3_ocean/{relative} imports {name} (only sb3_ocean/ocean/netcdf/ may)")
     return found
 
 
@@ -72,7 +72,9 @@ def test_the_checker_catches_breaches():
     assert violations("assimilation/oi.py", "import gymnasium.spaces as s\n")
     assert violations("assimilation/oi.py", "import importlib\nimportlib.import_module('torch.nn')\n")
     assert violations("envs/x.py", "import xarray as xr\n")
-    assert violations("ocean/io.py", "import xarray as xr\nimport netCDF4\n") == []
+    assert violations("ocean/netcdf/read.py", "import xarray as xr\nimport netCDF4\n") == []
+    assert violations("ocean/io.py", "import xarray as xr\n")
+    assert violations("ocean/regrid.py", "import xarray as xr\n")
     assert violations("envs/fleet.py", "import gymnasium\nimport pettingzoo\nimport numpy\n") == []
     assert violations("d3qn/d3qn.py", "import torch\nimport stable_baselines3\n") == []
     # Relative imports stay inside the package and are not library imports.

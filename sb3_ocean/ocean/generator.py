@@ -358,8 +358,174 @@ def _degraded_twin(
     return background
 
 
+@dataclass(frozen=True)
+class _Domain:
+    """The padded advection domain: the box plus margins wide enough that water reaching the box within
+    the window starts inside it (cells)."""
+
+    ny: int  # box rows
+    nx: int  # box columns
+    my: int  # margin rows on each side
+    mx: int  # margin columns on each side
+    extra_east: int  # extra streamfunction columns east of the domain, for the westward drift
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(rows, columns) of the padded domain."""
+        return self.ny + 2 * self.my, self.nx + 2 * self.mx
+
+    @property
+    def box(self) -> tuple[slice, slice]:
+        """The box inside the padded domain."""
+        return slice(self.my, self.my + self.ny), slice(self.mx, self.mx + self.nx)
+
+    def step(self, k: int, n_steps: int) -> tuple[slice, slice]:
+        """Domain of advection step ``k``: shrinks linearly with the time left, never below the warp margin.
+
+        Step k only needs the water that can still reach the box in the time left (the same margin rule
+        applied to the remaining time), but never less than WARP_MARGIN_CELLS, so that the displaced
+        background reads truth values at every frame; that halves the cost of the cubic interpolation,
+        the generator's main cost. The domains do not depend on the error model, so the truth is the
+        same whatever the twin.
+        """
+        w = WARP_MARGIN_CELLS
+        ey = max(math.ceil((self.my - 2) * (n_steps - k) / n_steps) + 2, w)
+        ex = max(math.ceil((self.mx - 2) * (n_steps - k) / n_steps) + 2, w)
+        return slice(self.my - ey, self.my + self.ny + ey), slice(self.mx - ex, self.mx + self.nx + ex)
+
+
+def _padded_domain(config: GeneratorConfig, grid: Grid, truth_times_h: np.ndarray) -> _Domain:
+    ny, nx = grid.shape
+    duration_s = float(truth_times_h[-1]) * _SECONDS_PER_HOUR
+    margin_km = _MARGIN_SPEED_FACTOR * config.current_speed * duration_s / 1000.0
+    my = max(math.ceil(margin_km / grid.dy_km) + 2, WARP_MARGIN_CELLS)
+    mx = max(math.ceil(margin_km / grid.dx_km) + 2, WARP_MARGIN_CELLS)
+    # The eddy pattern drifts west, so the streamfunction extends further east by the drift distance.
+    drift_cells_per_h = config.eddy_drift_km_day / 24.0 / grid.dx_km
+    extra_east = math.ceil(drift_cells_per_h * truth_times_h[-1]) + 2
+    return _Domain(ny, nx, my, mx, extra_east)
+
+
+class _DriftingCurrent:
+    """The eddy current at any time: a streamfunction pattern drifting west, differentiated (m/s).
+
+    :param psi0: streamfunction at time 0 on the padded domain plus ``extra_east`` columns, (pny, pnx + e)
+    :param pnx: columns of the padded domain
+    :param drift_cells_per_h: westward drift of the pattern, cells per hour
+    :param dx_m: cell width, m
+    :param dy_m: cell height, m
+    """
+
+    def __init__(
+        self, psi0: np.ndarray, pnx: int, drift_cells_per_h: float, dx_m: float, dy_m: float
+    ) -> None:
+        self.psi0, self.pnx, self.drift = psi0, pnx, drift_cells_per_h
+        self.dx_m, self.dy_m = dx_m, dy_m
+
+    def __call__(self, t_h: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(u, v)`` at ``t_h`` hours, unscaled, on the padded domain."""
+        # Pattern moved west by the drift: the value at column c now is the one that was at c + shift.
+        # The shift is the same everywhere, so linear interpolation between two whole-column shifts does
+        # it with slicing (the field spans 7+ cells per correlation length: the smoothing is negligible).
+        shift = self.drift * t_h
+        whole, frac = int(shift), shift - int(shift)
+        pnx, psi0 = self.pnx, self.psi0
+        psi = (1.0 - frac) * psi0[:, whole : whole + pnx] + frac * psi0[:, whole + 1 : whole + 1 + pnx]
+        return velocity_from_streamfunction(psi, self.dx_m, self.dy_m)
+
+
+def _current(
+    rng: np.random.Generator, config: GeneratorConfig, grid: Grid, domain: _Domain
+) -> tuple[_DriftingCurrent, float]:
+    """Step 1: the streamfunction GRF, and the scale that makes the box's rms speed at t = 0 current_speed."""
+    dx_km, dy_km = grid.dx_km, grid.dy_km
+    pny, pnx = domain.shape
+    psi0 = gaussian_random_field(
+        rng,
+        (pny, pnx + domain.extra_east),
+        (config.streamfunction_length_km / dy_km, config.streamfunction_length_km / dx_km),
+    )[0]
+    drift_cells_per_h = config.eddy_drift_km_day / 24.0 / dx_km
+    current = _DriftingCurrent(psi0, pnx, drift_cells_per_h, dx_km * 1000.0, dy_km * 1000.0)
+    u0, v0 = current(0.0)
+    rms = float(np.sqrt(np.mean(u0[domain.box] ** 2 + v0[domain.box] ** 2)))
+    return current, (config.current_speed / rms if rms > 0 else 0.0)
+
+
+def _initial_sst(
+    rng: np.random.Generator, preset: SeasonPreset, config: GeneratorConfig, grid: Grid, domain: _Domain,
+    rows: np.ndarray,
+) -> np.ndarray:
+    """Step 2: SST at t = 0 on the padded domain, degC: mean + meridional gradient + mesoscale anomaly."""
+    dx_km, dy_km = grid.dx_km, grid.dy_km
+    y_km = (rows - (domain.my + (domain.ny - 1) / 2.0)) * dy_km
+    anomaly = gaussian_random_field(
+        rng, domain.shape, (config.anomaly_length_km / dy_km, config.anomaly_length_km / dx_km)
+    )[0]
+    return preset.mean_sst + preset.gradient_ns * y_km / 100.0 + preset.mesoscale_std * anomaly
+
+
+def _advect(
+    sst: np.ndarray, current: _DriftingCurrent, scale: float, domain: _Domain, grid: Grid,
+    truth_times_h: np.ndarray, rows: np.ndarray, cols: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Step 3: semi-Lagrangian advection, midpoint departure points, velocity at the half step.
+
+    :return: ``(truth, u, v, wide)``: SST, degC, and current, m/s, on the box at every truth frame,
+        (T, ny, nx); the SST on the box + WARP_MARGIN_CELLS, (T, ny + 2w, nx + 2w)
+    """
+    ny, nx, my, mx = domain.ny, domain.nx, domain.my, domain.mx
+    dt_s = TRUTH_STEP_H * _SECONDS_PER_HOUR
+    dx_m, dy_m = grid.dx_km * 1000.0, grid.dy_km * 1000.0
+    box = domain.box
+    u0, v0 = current(0.0)
+    truth = np.empty((TRUTH_FRAMES, ny, nx))
+    u_out = np.empty((TRUTH_FRAMES, ny, nx))
+    v_out = np.empty((TRUTH_FRAMES, ny, nx))
+    truth[0], u_out[0], v_out[0] = sst[box], scale * u0[box], scale * v0[box]
+    n_steps = TRUTH_FRAMES - 1
+    w = WARP_MARGIN_CELLS
+    wide = np.empty((TRUTH_FRAMES, ny + 2 * w, nx + 2 * w))  # the advected SST, box + w cells
+    wide[0] = sst[my - w : my + ny + w, mx - w : mx + nx + w]
+    previous = domain.step(0, n_steps)  # the whole padded domain
+    for k in range(1, TRUTH_FRAMES):
+        u_mid, v_mid = current(float(truth_times_h[k - 1]) + TRUTH_STEP_H / 2.0)
+        cu, cv = scale * u_mid * dt_s / dx_m, scale * v_mid * dt_s / dy_m  # cells per step
+        here = domain.step(k, n_steps)
+        r, c = rows[here], cols[here]
+        half_r, half_c = r - 0.5 * cv[here], c - 0.5 * cu[here]
+        dep_r = r - _interp(cv, half_r, half_c, order=1)
+        dep_c = c - _interp(cu, half_r, half_c, order=1)
+        # Departure points are in padded-domain cells; the field lives on the previous step's domain.
+        sst = _interp(sst, dep_r - previous[0].start, dep_c - previous[1].start, order=3)
+        previous = here
+        inner = (slice(my - here[0].start, my - here[0].start + ny),
+                 slice(mx - here[1].start, mx - here[1].start + nx))
+        uk, vk = current(float(truth_times_h[k]))
+        truth[k], u_out[k], v_out[k] = sst[inner], scale * uk[box], scale * vk[box]
+        oy, ox = my - here[0].start - w, mx - here[1].start - w
+        wide[k] = sst[oy : oy + ny + 2 * w, ox : ox + nx + 2 * w]
+    return truth, u_out, v_out, wide
+
+
+def _diurnal(
+    rng: np.random.Generator, preset: SeasonPreset, config: GeneratorConfig, grid: Grid,
+    truth_times_h: np.ndarray,
+) -> np.ndarray:
+    """Step 4: the diurnal warm layer at each truth frame, K, (T, ny, nx); patchy where winds are calm."""
+    dx_km, dy_km = grid.dx_km, grid.dy_km
+    patch = (config.calm_patch_length_km / dy_km, config.calm_patch_length_km / dx_km)
+    calm = ndtr(gaussian_random_field(rng, grid.shape, patch)[0])  # in (0, 1): how calm
+    hour = config.start_hour_local + truth_times_h
+    phase = 0.5 * (1.0 + np.cos(2.0 * np.pi * (hour - _DIURNAL_PEAK_HOUR) / 24.0))
+    return preset.diurnal_amplitude * phase[:, None, None] * calm[None]
+
+
 def simulate(season: str, seed: int, config: GeneratorConfig | None = None) -> Simulation:
     """Generate one scenario and keep the currents and the background error behind it.
+
+    The steps are those of the module docstring: currents, initial SST, advection, diurnal warming,
+    background by the error model.
 
     :param season: one of :data:`~sb3_ocean.ocean.scenario.SEASONS`
     :param seed: non-negative integer; with ``season`` and ``config`` it determines everything
@@ -375,7 +541,6 @@ def simulate(season: str, seed: int, config: GeneratorConfig | None = None) -> S
     preset = SEASON_PRESETS[season]
     grid = config.grid()
     ny, nx = grid.shape
-    dx_km, dy_km = grid.dx_km, grid.dy_km
     model = config.error_model(season)
     # spawn(5)'s first four children are spawn(4)'s: the displacement stream left the others unchanged.
     streams = np.random.SeedSequence(int(seed), spawn_key=(SEASONS.index(season),)).spawn(5)
@@ -384,95 +549,16 @@ def simulate(season: str, seed: int, config: GeneratorConfig | None = None) -> S
     )
 
     truth_times_h = np.arange(TRUTH_FRAMES) * TRUTH_STEP_H
-    duration_s = float(truth_times_h[-1]) * _SECONDS_PER_HOUR
-    dt_s = TRUTH_STEP_H * _SECONDS_PER_HOUR
-
-    # Padded advection domain (cells): everything that reaches the box within the window starts inside.
-    margin_km = _MARGIN_SPEED_FACTOR * config.current_speed * duration_s / 1000.0
-    my = max(math.ceil(margin_km / dy_km) + 2, WARP_MARGIN_CELLS)
-    mx = max(math.ceil(margin_km / dx_km) + 2, WARP_MARGIN_CELLS)
-    # The eddy pattern drifts west, so the streamfunction extends further east by the drift distance.
-    drift_cells_per_h = config.eddy_drift_km_day / 24.0 / dx_km
-    extra_east = math.ceil(drift_cells_per_h * truth_times_h[-1]) + 2
-    pny, pnx = ny + 2 * my, nx + 2 * mx
-
-    # 1. Currents: streamfunction GRF, scaled so the rms speed over the box at the start is current_speed.
-    psi0 = gaussian_random_field(
-        rng_current,
-        (pny, pnx + extra_east),
-        (config.streamfunction_length_km / dy_km, config.streamfunction_length_km / dx_km),
-    )[0]
-    dx_m, dy_m = dx_km * 1000.0, dy_km * 1000.0
+    domain = _padded_domain(config, grid, truth_times_h)
+    pny, pnx = domain.shape
     rows, cols = np.mgrid[0:pny, 0:pnx].astype(np.float64)
-
-    def velocity(t_h: float) -> tuple[np.ndarray, np.ndarray]:
-        # Pattern moved west by the drift: the value at column c now is the one that was at c + shift.
-        # The shift is the same everywhere, so linear interpolation between two whole-column shifts does
-        # it with slicing (the field spans 7+ cells per correlation length: the smoothing is negligible).
-        shift = drift_cells_per_h * t_h
-        whole, frac = int(shift), shift - int(shift)
-        psi = (1.0 - frac) * psi0[:, whole : whole + pnx] + frac * psi0[:, whole + 1 : whole + 1 + pnx]
-        return velocity_from_streamfunction(psi, dx_m, dy_m)
-
-    u0, v0 = velocity(0.0)
-    box = (slice(my, my + ny), slice(mx, mx + nx))
-    rms = float(np.sqrt(np.mean(u0[box] ** 2 + v0[box] ** 2)))
-    scale = config.current_speed / rms if rms > 0 else 0.0
-
-    # 2. Initial SST on the padded domain: mean + meridional gradient + mesoscale anomaly.
-    y_km = (rows - (my + (ny - 1) / 2.0)) * dy_km
-    anomaly = gaussian_random_field(
-        rng_anomaly, (pny, pnx), (config.anomaly_length_km / dy_km, config.anomaly_length_km / dx_km)
-    )[0]
-    sst = preset.mean_sst + preset.gradient_ns * y_km / 100.0 + preset.mesoscale_std * anomaly
-
-    # 3. Semi-Lagrangian advection, midpoint departure points, velocity at the half step.
-    truth = np.empty((TRUTH_FRAMES, ny, nx))
-    u_out = np.empty((TRUTH_FRAMES, ny, nx))
-    v_out = np.empty((TRUTH_FRAMES, ny, nx))
-    truth[0], u_out[0], v_out[0] = sst[box], scale * u0[box], scale * v0[box]
-    # Step k only needs the water that can still reach the box in the time left, so its domain shrinks
-    # linearly from the full margin at the start (the same margin rule applied to the remaining time),
-    # but never below WARP_MARGIN_CELLS, so that the displaced background reads truth values at every
-    # frame; that halves the cost of the cubic interpolation, the generator's main cost. The domains do
-    # not depend on the error model, so the truth is the same whatever the twin.
-    n_steps = TRUTH_FRAMES - 1
-    w = WARP_MARGIN_CELLS
-    wide = np.empty((TRUTH_FRAMES, ny + 2 * w, nx + 2 * w))  # the advected SST, box + w cells
-
-    def domain(k: int) -> tuple[slice, slice]:
-        ey = max(math.ceil((my - 2) * (n_steps - k) / n_steps) + 2, w)
-        ex = max(math.ceil((mx - 2) * (n_steps - k) / n_steps) + 2, w)
-        return slice(my - ey, my + ny + ey), slice(mx - ex, mx + nx + ex)
-
-    wide[0] = sst[my - w : my + ny + w, mx - w : mx + nx + w]
-    previous = domain(0)  # the whole padded domain
-    for k in range(1, TRUTH_FRAMES):
-        u_mid, v_mid = velocity(float(truth_times_h[k - 1]) + TRUTH_STEP_H / 2.0)
-        cu, cv = scale * u_mid * dt_s / dx_m, scale * v_mid * dt_s / dy_m  # cells per step
-        current = domain(k)
-        r, c = rows[current], cols[current]
-        half_r, half_c = r - 0.5 * cv[current], c - 0.5 * cu[current]
-        dep_r = r - _interp(cv, half_r, half_c, order=1)
-        dep_c = c - _interp(cu, half_r, half_c, order=1)
-        # Departure points are in padded-domain cells; the field lives on the previous step's domain.
-        sst = _interp(sst, dep_r - previous[0].start, dep_c - previous[1].start, order=3)
-        previous = current
-        inner = (slice(my - current[0].start, my - current[0].start + ny),
-                 slice(mx - current[1].start, mx - current[1].start + nx))
-        uk, vk = velocity(float(truth_times_h[k]))
-        truth[k], u_out[k], v_out[k] = sst[inner], scale * uk[box], scale * vk[box]
-        oy, ox = my - current[0].start - w, mx - current[1].start - w
-        wide[k] = sst[oy : oy + ny + 2 * w, ox : ox + nx + 2 * w]
-
-    # 4. Diurnal warm layer: surface heating, so it is added after advection, patchy where winds are calm.
+    current, scale = _current(rng_current, config, grid, domain)
+    sst = _initial_sst(rng_anomaly, preset, config, grid, domain, rows)
+    truth, u_out, v_out, wide = _advect(sst, current, scale, domain, grid, truth_times_h, rows, cols)
+    # Surface heating, so it is added after advection.
     diurnal = np.zeros_like(truth)
     if config.diurnal and preset.diurnal_amplitude > 0:
-        patch = (config.calm_patch_length_km / dy_km, config.calm_patch_length_km / dx_km)
-        calm = ndtr(gaussian_random_field(rng_diurnal, (ny, nx), patch)[0])  # in (0, 1): how calm
-        hour = config.start_hour_local + truth_times_h
-        phase = 0.5 * (1.0 + np.cos(2.0 * np.pi * (hour - _DIURNAL_PEAK_HOUR) / 24.0))
-        diurnal = preset.diurnal_amplitude * phase[:, None, None] * calm[None]
+        diurnal = _diurnal(rng_diurnal, preset, config, grid, truth_times_h)
         truth = truth + diurnal
 
     background_times_h = np.arange(FORECAST_FRAMES) * FORECAST_STEP_H

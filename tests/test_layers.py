@@ -113,3 +113,19 @@ def test_importing_a_layer_loads_none_of_its_forbidden_libraries(layer):
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""
+
+
+def test_only_the_netcdf_package_loads_xarray():
+    # Everything in ocean/ but netcdf/ (and io.py, its re-export) is numpy/scipy: regrid.py included.
+    netcdf = ("sb3_ocean.ocean.netcdf", "sb3_ocean.ocean.io")
+    plain = [m for m in layer_modules("ocean") if not m.startswith(netcdf)]
+    assert "sb3_ocean.ocean.regrid" in plain and "sb3_ocean.ocean.files" in plain
+    code = (
+        "import importlib, sys, types;"
+        "pkg = types.ModuleType('sb3_ocean'); sys.modules['sb3_ocean'] = pkg;"
+        f"pkg.__path__ = [{str(PACKAGE)!r}];"
+        f"[importlib.import_module(m) for m in {plain!r}];"
+        f"print(','.join(m for m in {sorted(NETCDF)!r} if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""

@@ -134,9 +134,12 @@ class SurveyData:
         if scenario.n_frames != TRUTH_FRAMES or not np.allclose(
             np.diff(scenario.truth_times_h), TRUTH_STEP_H
         ):
+            steps = np.unique(np.round(np.diff(scenario.truth_times_h), 6))
+            spacing = " or ".join(f"{step:g}" for step in steps[:3]) + (" ..." if steps.size > 3 else "")
             raise ValueError(
                 f"scenarios must have {TRUTH_FRAMES} truth frames {TRUTH_STEP_H:g} h apart (the env samples "
-                f"every 6 h over 5 days), got {scenario.n_frames} frames"
+                f"every 6 h over 5 days), got {scenario.n_frames} frames {spacing} h apart; read the file "
+                "with truth_step_h=6 and n_truth_frames=21 to resample it"
             )
         t = scenario.n_frames
         ny, nx = scenario.shape

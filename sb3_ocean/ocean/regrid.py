@@ -75,9 +75,17 @@ def native_grid(lon: np.ndarray, lat: np.ndarray, centre: float, label: str, nam
     :param label: where the grid comes from, for messages (e.g. ``"truth file 'a.nc'"``)
     :param name: the variable on the grid, for messages
     :return: the :class:`NativeGrid`
-    :raises ValueError: naming the axis, for NaN coordinates, fewer than 2 distinct or repeated values,
-        or a longitude seam (data across the antimeridian or with a gap)
+    :raises ValueError: naming the axis, for latitudes outside [-90, 90], NaN coordinates
+        (rectilinear), fewer than 2 distinct or repeated values, or a longitude seam (data across the
+        antimeridian or with a gap)
     """
+    with np.errstate(invalid="ignore"):
+        outside = np.abs(lat) > 90
+    if np.any(outside):
+        raise ValueError(
+            f"{label}: latitude of {name!r} reaches {lat[outside].flat[0]:g}; allowed: degrees north in "
+            "[-90, 90]"
+        )
     lon = wrap_lon(lon, centre)
     if lon.ndim == 2:
         # A 2-D lon/lat pair that is really a product of 1-D axes is regridded exactly as one.

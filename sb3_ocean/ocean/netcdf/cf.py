@@ -70,6 +70,11 @@ _LON_NAMES = ("lon", "longitude", "nav_lon", "lon_rho", "glamt", "nav_lon_grid_t
 _LAT_NAMES = ("lat", "latitude", "nav_lat", "lat_rho", "gphit", "nav_lat_grid_t")
 _LON_UNITS = frozenset({"degrees_east", "degree_east", "degree_e", "degrees_e", "degreee", "degreese"})
 _LAT_UNITS = frozenset({"degrees_north", "degree_north", "degree_n", "degrees_n", "degreen", "degreesn"})
+# Coordinates counted westward or southward would put the field at mirrored positions: refused.
+_WEST_SOUTH_UNITS = frozenset(
+    {"degrees_west", "degree_west", "degrees_w", "degree_w", "degrees_south", "degree_south", "degrees_s",
+     "degree_s"}
+)
 
 #: Global attribute that marks a file written by :func:`write_scenario`.
 SCENARIO_FORMAT_ATTR = "sb3_ocean_format"
@@ -88,7 +93,12 @@ def is_scenario_file(ds: xr.Dataset) -> bool:
 
 @dataclass
 class SourceField:
-    """One SST variable located in a Dataset: lazy data plus the axes needed to regrid it."""
+    """One SST variable located in a Dataset: lazy data plus the axes needed to regrid it.
+
+    ``data`` has dims (time, y, x) after the surface level is taken; ``times`` are datetime64[s],
+    strictly increasing, (nt,); ``lon`` degrees east and ``lat`` degrees north, (nx,)/(ny,) or (ny, nx);
+    ``kelvin`` says whether the values are Kelvin; ``level_note`` names the level taken.
+    """
 
     label: str
     name: str
@@ -101,6 +111,15 @@ class SourceField:
 
 
 def find_variable(ds: xr.Dataset, name: str | None, label: str) -> str:
+    """The SST variable of ``ds``: ``name`` if given (it must exist), else the first alias, else a
+    standard_name match with at least 3 dimensions.
+
+    :param ds: the Dataset
+    :param name: the variable asked for, or None to search
+    :param label: the source, for messages
+    :return: the variable's name
+    :raises ValueError: naming the variables the Dataset has and what was tried
+    """
     if name is not None:
         if name not in ds.data_vars:
             raise ValueError(
@@ -120,6 +139,7 @@ def find_variable(ds: xr.Dataset, name: str | None, label: str) -> str:
 
 
 def is_decoded_time(var: xr.Variable | xr.DataArray) -> bool:
+    """Whether a variable holds decoded times (datetime64 or cftime dates)."""
     values = var.values if var.dtype == object else None
     return np.issubdtype(var.dtype, np.datetime64) or (
         values is not None and values.size > 0 and hasattr(values.flat[0], "isoformat")
@@ -127,6 +147,11 @@ def is_decoded_time(var: xr.Variable | xr.DataArray) -> bool:
 
 
 def time_axis(ds: xr.Dataset, name: str, label: str) -> tuple[np.ndarray, str]:
+    """The decoded times of variable ``name`` and the name of its time dimension.
+
+    :return: ``(times, dim)``: datetime64[s], strictly increasing, (nt,); the dimension's name
+    :raises ValueError: if there is no time dimension, or its times are not CF times or not increasing
+    """
     da = ds[name]
     for dim in da.dims:
         own = ds[dim] if dim in ds.variables else None
@@ -151,6 +176,12 @@ def time_axis(ds: xr.Dataset, name: str, label: str) -> tuple[np.ndarray, str]:
 
 
 def decode_times(values: np.ndarray, what: str) -> np.ndarray:
+    """Decoded times (datetime64 or cftime) as datetime64[s], checked 1-D, complete, strictly increasing.
+
+    :param values: the time coordinate's values
+    :param what: the coordinate, for messages
+    :return: datetime64[s], (nt,)
+    """
     if np.issubdtype(values.dtype, np.datetime64):
         times = values.astype("datetime64[s]")
     elif values.dtype == object and values.size and hasattr(values.flat[0], "isoformat"):
@@ -174,6 +205,7 @@ def decode_times(values: np.ndarray, what: str) -> np.ndarray:
 
 
 def is_kelvin(da: xr.DataArray, label: str, name: str) -> bool:
+    """True for Kelvin, False for Celsius, from the ``units`` attribute; any other units are refused."""
     units = da.attrs.get("units", da.encoding.get("units"))
     if units is None:
         raise ValueError(
@@ -192,6 +224,7 @@ def is_kelvin(da: xr.DataArray, label: str, name: str) -> bool:
 
 
 def is_vertical(ds: xr.Dataset, dim: str) -> bool:
+    """Whether ``dim`` is a vertical dimension, by its name or its coordinate's CF attributes."""
     if dim.lower() in _VERTICAL_NAMES:
         return True
     if dim not in ds.variables:
@@ -207,9 +240,15 @@ def is_vertical(ds: xr.Dataset, dim: str) -> bool:
 def surface_level(
     ds: xr.Dataset, da: xr.DataArray, dim: str, label: str, name: str
 ) -> tuple[xr.DataArray, str]:
+    """The surface level of ``da`` along the vertical dimension ``dim``, and a note naming the level."""
     size = da.sizes[dim]
     if dim in ds.variables and ds[dim].ndim == 1 and np.issubdtype(ds[dim].dtype, np.number):
         levels = np.asarray(ds[dim].values, dtype=np.float64)
+        if not np.isfinite(levels).any():
+            raise ValueError(
+                f"{label}: vertical coordinate {dim!r} of {name!r} has no finite value; allowed: numeric "
+                "depths or s levels so that the surface level can be found"
+            )
         # Depth (positive down), height (positive up, negative below the surface) and ROMS s
         # (-1 at the bottom, 0 at the surface) all put the surface at the level closest to zero.
         index = int(np.nanargmin(np.abs(levels)))
@@ -228,6 +267,10 @@ def surface_level(
 
 
 def locate_field(ds: xr.Dataset, name: str, label: str) -> SourceField:
+    """Variable ``name`` of ``ds`` as a :class:`SourceField`: units, time axis, surface level, lon/lat.
+
+    :raises ValueError: naming the variable, dimension or coordinate that does not fit
+    """
     da = ds[name]
     kelvin = is_kelvin(da, label, name)
     times, tdim = time_axis(ds, name, label)
@@ -277,6 +320,10 @@ def find_coordinate(
     label: str,
     var: str,
 ) -> xr.DataArray:
+    """The longitude or latitude variable of ``var`` over its horizontal ``dims``, by name or CF attributes.
+
+    :raises ValueError: if none is found, or its units count west or south
+    """
     candidates = []
     for key, candidate in ds.variables.items():
         if not candidate.dims or not set(map(str, candidate.dims)) <= set(dims):
@@ -293,5 +340,12 @@ def find_coordinate(
             f"{label}: no {standard_name} found for {var!r} over dims {dims}; allowed: a variable named one "
             f"of {list(names)} or with standard_name {standard_name!r}"
         )
-    return ds[min(candidates)[1]]
+    found = ds[min(candidates)[1]]
+    found_units = str(found.attrs.get("units", "")).strip().lower().replace(" ", "_")
+    if found_units in _WEST_SOUTH_UNITS:
+        raise ValueError(
+            f"{label}: {standard_name} {found.name!r} of {var!r} has units {found.attrs['units']!r}; "
+            "allowed: degrees_east / degrees_north (negate the values and fix the units attribute)"
+        )
+    return found
 

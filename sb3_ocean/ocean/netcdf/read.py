@@ -199,7 +199,14 @@ class _opened:
         try:
             self.owned = xr.open_dataset(path, engine="netcdf4", cache=False, decode_timedelta=False)
         except (OSError, ValueError, RuntimeError, TypeError, OverflowError) as exc:
-            raise ValueError(f"{label} cannot be read as netCDF ({_one_line(exc)})") from exc
+            message = _one_line(exc)
+            if "decode time units" in message:
+                # xarray's advice (decode_times=False, install cftime) does not apply here: name the cause.
+                raise ValueError(
+                    f"{label}: the time coordinate cannot be decoded ({message.split('. Try')[0]}); "
+                    "allowed: CF units such as 'hours since 2021-01-01' and a CF calendar"
+                ) from exc
+            raise ValueError(f"{label} cannot be read as netCDF ({message})") from exc
         return self.owned, label
 
     def __exit__(self, *exc: object) -> None:
@@ -318,7 +325,11 @@ def _window(
 ) -> _Window:
     """The window start, the background's origin and both frame sets; a scenario file keeps its own."""
     truth_file = is_scenario_file(truth_ds)
-    stored_start = parse_time("window_start", truth_ds.attrs.get("window_start")) if truth_file else None
+    stored_start = (
+        parse_time(f"{truth_src.label}: global attribute 'window_start'", truth_ds.attrs.get("window_start"))
+        if truth_file
+        else None
+    )
     if opts.start is not None:
         start = opts.start
     elif stored_start is not None:

@@ -99,20 +99,25 @@ def layer_modules(layer: str) -> list[str]:
     ]
 
 
-@pytest.mark.parametrize("layer", sorted(RULES))
-def test_importing_a_layer_loads_none_of_its_forbidden_libraries(layer):
-    # The package __init__ imports the algorithms (torch, SB3) on purpose; to see what a layer itself
-    # pulls in, transitively, stand an empty parent package in for it and import every module of the layer.
-    forbidden = sorted(RULES[layer])
+def loaded_by(module_names: list[str], libraries: list[str]) -> list[str]:
+    """Which of ``libraries`` importing ``module_names`` loads, in a fresh interpreter, without the package
+    ``__init__`` (an empty parent package stands in for it)."""
     code = (
         "import importlib, sys, types;"
         "pkg = types.ModuleType('sb3_ocean'); sys.modules['sb3_ocean'] = pkg;"
         f"pkg.__path__ = [{str(PACKAGE)!r}];"
-        f"[importlib.import_module(m) for m in {layer_modules(layer)!r}];"
-        f"print(','.join(m for m in {forbidden!r} if m in sys.modules))"
+        f"[importlib.import_module(m) for m in {module_names!r}];"
+        f"print(','.join(m for m in {libraries!r} if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == ""
+    return [name for name in out.stdout.strip().split(",") if name]
+
+
+@pytest.mark.parametrize("layer", sorted(RULES))
+def test_importing_a_layer_loads_none_of_its_forbidden_libraries(layer):
+    # The package __init__ imports the algorithms (torch, SB3) on purpose; to see what a layer itself
+    # pulls in, transitively, stand an empty parent package in for it and import every module of the layer.
+    assert loaded_by(layer_modules(layer), sorted(RULES[layer])) == []
 
 
 def test_only_the_netcdf_package_loads_xarray():
@@ -120,12 +125,5 @@ def test_only_the_netcdf_package_loads_xarray():
     netcdf = ("sb3_ocean.ocean.netcdf", "sb3_ocean.ocean.io")
     plain = [m for m in layer_modules("ocean") if not m.startswith(netcdf)]
     assert "sb3_ocean.ocean.regrid" in plain and "sb3_ocean.ocean.files" in plain
-    code = (
-        "import importlib, sys, types;"
-        "pkg = types.ModuleType('sb3_ocean'); sys.modules['sb3_ocean'] = pkg;"
-        f"pkg.__path__ = [{str(PACKAGE)!r}];"
-        f"[importlib.import_module(m) for m in {plain!r}];"
-        f"print(','.join(m for m in {sorted(NETCDF)!r} if m in sys.modules))"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == ""
+    assert loaded_by(plain, sorted(NETCDF)) == []
+    assert loaded_by(["sb3_ocean.ocean.netcdf.read"], sorted(NETCDF)) == ["xarray"]  # the check can fail

@@ -5,42 +5,20 @@ The code lives in :mod:`sb3_ocean.ocean.netcdf` (reading, writing, CF discovery)
 that ``from sb3_ocean.ocean.io import read_scenario`` keeps working.
 """
 
-from sb3_ocean.ocean.netcdf import (
-    CELSIUS_UNITS,
-    KELVIN_OFFSET,
-    KELVIN_UNITS,
-    NOMINAL_START,
-    SCENARIO_FORMAT,
-    SCENARIO_FORMAT_ATTR,
-    SCENARIO_FORMAT_VERSION,
-    SST_ALIASES,
-    SST_RANGE_C,
-    SST_STANDARD_NAMES,
-    Box,
-    ReadOptions,
-    Source,
-    convert,
-    infer_season,
-    read_scenario,
-    write_scenario,
-)
-
-__all__ = [
-    "CELSIUS_UNITS",
-    "KELVIN_OFFSET",
-    "KELVIN_UNITS",
-    "NOMINAL_START",
-    "SCENARIO_FORMAT",
-    "SCENARIO_FORMAT_ATTR",
-    "SCENARIO_FORMAT_VERSION",
-    "SST_ALIASES",
-    "SST_RANGE_C",
-    "SST_STANDARD_NAMES",
-    "Box",
-    "ReadOptions",
-    "Source",
-    "convert",
-    "infer_season",
-    "read_scenario",
-    "write_scenario",
-]
+from sb3_ocean.ocean.netcdf import CELSIUS_UNITS as CELSIUS_UNITS
+from sb3_ocean.ocean.netcdf import KELVIN_OFFSET as KELVIN_OFFSET
+from sb3_ocean.ocean.netcdf import KELVIN_UNITS as KELVIN_UNITS
+from sb3_ocean.ocean.netcdf import NOMINAL_START as NOMINAL_START
+from sb3_ocean.ocean.netcdf import SCENARIO_FORMAT as SCENARIO_FORMAT
+from sb3_ocean.ocean.netcdf import SCENARIO_FORMAT_ATTR as SCENARIO_FORMAT_ATTR
+from sb3_ocean.ocean.netcdf import SCENARIO_FORMAT_VERSION as SCENARIO_FORMAT_VERSION
+from sb3_ocean.ocean.netcdf import SST_ALIASES as SST_ALIASES
+from sb3_ocean.ocean.netcdf import SST_RANGE_C as SST_RANGE_C
+from sb3_ocean.ocean.netcdf import SST_STANDARD_NAMES as SST_STANDARD_NAMES
+from sb3_ocean.ocean.netcdf import Box as Box
+from sb3_ocean.ocean.netcdf import ReadOptions as ReadOptions
+from sb3_ocean.ocean.netcdf import Source as Source
+from sb3_ocean.ocean.netcdf import convert as convert
+from sb3_ocean.ocean.netcdf import infer_season as infer_season
+from sb3_ocean.ocean.netcdf import read_scenario as read_scenario
+from sb3_ocean.ocean.netcdf import write_scenario as write_scenario

@@ -2,7 +2,7 @@
 
 :class:`ReadOptions` holds what :func:`~sb3_ocean.ocean.netcdf.read.read_scenario` takes besides the
 sources: which variables, the target box and resolution, the window start, the truth and background
-frames, the largest source time step that may be interpolated across, and the season.
+frames (step and count: any source time step is resampled onto them, linearly in time), and the season.
 """
 
 from __future__ import annotations
@@ -27,8 +27,9 @@ class ReadOptions:
     :param resolution: target cell size, degrees, or None for the median source spacing
     :param start: calendar time of the window start, or None for the truth's first time
     :param background_start: where the background frames are taken from, or None (= ``start``)
-    :param truth_step_h: hours between truth frames, or None (6 h; a scenario file's own frames)
-    :param n_truth_frames: number of truth frames, or None (21; a scenario file's own frames)
+    :param truth_step_h: hours between truth frames, or None (6 h; a scenario file's own frames); the
+        source's frames (3-hourly, daily, ...) are interpolated linearly in time onto these
+    :param n_truth_frames: number of truth frames, >= 2, or None (21; a scenario file's own frames)
     :param background_step_h: hours between background frames, or None (12 h; a scenario file's own)
     :param n_background_frames: number of background frames, or None (11; a scenario file's own)
     :param season: one of :data:`SEASONS`, or None to infer it from the start month

@@ -28,12 +28,20 @@ NEW_FILE_MODE = 0o666
 def current_umask() -> int:
     """The process's file-mode creation mask (e.g. ``0o022``).
 
-    POSIX offers no read-only query: the mask is set and immediately restored. Another thread creating
-    a file in between would see a zero mask, so call this from the thread that writes, as
-    :func:`atomic_write` does, not concurrently with other file creation.
+    Read from ``/proc/self/status`` where the kernel reports it (Linux 4.7 and later), which changes
+    nothing. Elsewhere POSIX offers no read-only query, so the mask is set and immediately restored; a
+    file another thread creates in between would get a zero mask, which is why the read-only way is
+    tried first.
 
     :return: the umask, an integer in [0, 0o777]
     """
+    try:
+        with open("/proc/self/status", encoding="ascii", errors="replace") as status:
+            for line in status:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
     mask = os.umask(0)
     os.umask(mask)
     return mask

@@ -373,3 +373,66 @@ def test_the_env_names_the_spacing_of_three_hourly_frames() -> None:
     )
     with pytest.raises(ValueError, match=r"got 21 frames 3 h apart; read the file with truth_step_h=6"):
         USVSamplingEnv(scenarios=[three_hourly])
+
+
+# ------------------------------------------------------------------------------------- random corruptions
+
+ATTRIBUTE_TARGETS = [
+    ("sst", "units"),
+    ("sst", "scale_factor"),
+    ("sst", "add_offset"),
+    ("time", "units"),
+    ("time", "calendar"),
+    ("lat", "units"),
+    ("lon", "units"),
+    ("sst", "standard_name"),
+]
+ATTRIBUTE_VALUES: list[object] = [
+    "",
+    "K",
+    "degC",
+    "nonsense",
+    "days since 1800-01-01",
+    "noleap",
+    0,
+    -1,
+    1e30,
+    np.nan,
+    "degrees_south",
+    "hours since 2021-01-01T00:00:00Z",
+]
+
+
+def random_corruption(rng: np.random.Generator) -> Callable[[netCDF4.Dataset], None]:
+    """One or two random attribute or value corruptions of a product file."""
+
+    def change(nc: netCDF4.Dataset) -> None:
+        nc.set_auto_maskandscale(False)  # values are written raw, whatever the attributes now say
+        for _ in range(int(rng.integers(1, 3))):
+            if rng.random() < 0.5:
+                var, name = ATTRIBUTE_TARGETS[int(rng.integers(len(ATTRIBUTE_TARGETS)))]
+                nc[var].setncattr(name, ATTRIBUTE_VALUES[int(rng.integers(len(ATTRIBUTE_VALUES)))])
+                continue
+            var = ("sst", "time", "lat", "lon")[int(rng.integers(4))]
+            values = np.array(nc[var][:], dtype=np.float64)
+            index = tuple(int(rng.integers(n)) for n in values.shape)
+            floats = nc[var].dtype.kind == "f"
+            choices = (np.nan, np.inf, -1e6, 1e12, 0.0) if floats else (-1e6, 1e12, 0.0)
+            values[index] = choices[int(rng.integers(len(choices)))]
+            nc[var][:] = values
+
+    return change
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_random_corruptions_read_or_raise_a_one_line_value_error(tmp_path: Path, seed: int) -> None:
+    """Whatever is broken, the reader returns a valid Scenario or raises a ValueError with a message."""
+    path = on_disk(tmp_path, random_corruption(np.random.default_rng(seed)))
+    try:
+        scenario = read_scenario(path, product(daily(7), 0.3), start="2021-01-01")
+    except ValueError as exc:
+        message = str(exc)
+        assert message and "\n" not in message
+        assert "corrupt.nc" in message or "truth" in message or "background" in message
+    else:
+        assert isinstance(scenario, Scenario) and np.isfinite(scenario.truth[:, scenario.sea]).all()

@@ -2,7 +2,7 @@
 
 - ``sb3_ocean/ocean/`` and ``sb3_ocean/assimilation/`` import neither torch, gymnasium nor SB3;
 - ``sb3_ocean/envs/`` imports neither torch nor SB3;
-- only ``sb3_ocean/ocean/io.py`` imports xarray or netCDF4.
+- only ``sb3_ocean/ocean/netcdf/`` imports xarray or netCDF4.
 
 Imports inside functions count (a lazy import still ties the layer to the library).
 """
@@ -24,7 +24,7 @@ RULES: dict[str, set[str]] = {
     "envs": {"torch"} | SB3,
 }
 NETCDF = {"xarray", "netCDF4", "netcdf4", "h5netcdf"}
-NETCDF_ALLOWED = {"ocean/io.py"}
+NETCDF_ALLOWED = "ocean/netcdf/"  # the only package that may import NETCDF
 
 
 def imported_roots(source: str) -> set[str]:
@@ -54,9 +54,9 @@ def violations(relative: str, source: str) -> list[str]:
     layer = relative.split("/")[0]
     for name in sorted(roots & RULES.get(layer, set())):
         found.append(f"sb3_ocean/{relative} imports {name} (forbidden in sb3_ocean/{layer}/)")
-    if relative not in NETCDF_ALLOWED:
+    if not relative.startswith(NETCDF_ALLOWED):
         for name in sorted(roots & NETCDF):
-            found.append(f"sb3_ocean/{relative} imports {name} (only sb3_ocean/ocean/io.py may)")
+            found.append(f"sb3_ocean/{relative} imports {name} (only sb3_ocean/ocean/netcdf/ may)")
     return found
 
 
@@ -72,7 +72,9 @@ def test_the_checker_catches_breaches():
     assert violations("assimilation/oi.py", "import gymnasium.spaces as s\n")
     assert violations("assimilation/oi.py", "import importlib\nimportlib.import_module('torch.nn')\n")
     assert violations("envs/x.py", "import xarray as xr\n")
-    assert violations("ocean/io.py", "import xarray as xr\nimport netCDF4\n") == []
+    assert violations("ocean/netcdf/read.py", "import xarray as xr\nimport netCDF4\n") == []
+    assert violations("ocean/io.py", "import xarray as xr\n")
+    assert violations("ocean/regrid.py", "import xarray as xr\n")
     assert violations("envs/fleet.py", "import gymnasium\nimport pettingzoo\nimport numpy\n") == []
     assert violations("d3qn/d3qn.py", "import torch\nimport stable_baselines3\n") == []
     # Relative imports stay inside the package and are not library imports.
@@ -103,17 +105,31 @@ def layer_modules(layer: str) -> list[str]:
     ]
 
 
-@pytest.mark.parametrize("layer", sorted(RULES))
-def test_importing_a_layer_loads_none_of_its_forbidden_libraries(layer):
-    # The package __init__ imports the algorithms (torch, SB3) on purpose; to see what a layer itself
-    # pulls in, transitively, stand an empty parent package in for it and import every module of the layer.
-    forbidden = sorted(RULES[layer])
+def loaded_by(module_names: list[str], libraries: list[str]) -> list[str]:
+    """Which of ``libraries`` importing ``module_names`` loads, in a fresh interpreter, without the package
+    ``__init__`` (an empty parent package stands in for it)."""
     code = (
         "import importlib, sys, types;"
         "pkg = types.ModuleType('sb3_ocean'); sys.modules['sb3_ocean'] = pkg;"
         f"pkg.__path__ = [{str(PACKAGE)!r}];"
-        f"[importlib.import_module(m) for m in {layer_modules(layer)!r}];"
-        f"print(','.join(m for m in {forbidden!r} if m in sys.modules))"
+        f"[importlib.import_module(m) for m in {module_names!r}];"
+        f"print(','.join(m for m in {libraries!r} if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == ""
+    return [name for name in out.stdout.strip().split(",") if name]
+
+
+@pytest.mark.parametrize("layer", sorted(RULES))
+def test_importing_a_layer_loads_none_of_its_forbidden_libraries(layer):
+    # The package __init__ imports the algorithms (torch, SB3) on purpose; to see what a layer itself
+    # pulls in, transitively, stand an empty parent package in for it and import every module of the layer.
+    assert loaded_by(layer_modules(layer), sorted(RULES[layer])) == []
+
+
+def test_only_the_netcdf_package_loads_xarray():
+    # Everything in ocean/ but netcdf/ (and io.py, its re-export) is numpy/scipy: regrid.py included.
+    netcdf = ("sb3_ocean.ocean.netcdf", "sb3_ocean.ocean.io")
+    plain = [m for m in layer_modules("ocean") if not m.startswith(netcdf)]
+    assert "sb3_ocean.ocean.regrid" in plain and "sb3_ocean.ocean.files" in plain
+    assert loaded_by(plain, sorted(NETCDF)) == []
+    assert loaded_by(["sb3_ocean.ocean.netcdf.read"], sorted(NETCDF)) == ["xarray"]  # the check can fail

@@ -9,7 +9,7 @@ import pytest
 
 from sb3_ocean.assimilation import SequentialAnalysis, assimilate
 from sb3_ocean.envs import USVFleetEnv, USVSamplingEnv, gradient_reward
-from sb3_ocean.envs.survey import N_ACTIONS
+from sb3_ocean.envs.kinematics import N_ACTIONS, FleetState
 from sb3_ocean.planners import (
     PLANNERS,
     GeneticPlanner,
@@ -18,7 +18,7 @@ from sb3_ocean.planners import (
     RandomPlanner,
     make_planner,
 )
-from sb3_ocean.planners.moves import MoveProbe, current_moves, current_state, ranked_moves
+from sb3_ocean.planners.moves import MoveProbe, ranked_moves
 
 SMALL_GA = {"population": 8, "generations": 3, "parents": 4, "seed": 0}
 
@@ -32,7 +32,7 @@ def _run_fleet(env: USVFleetEnv, planner: Planner, seed: int, options: dict | No
     obs, _ = env.reset(seed=seed, options=options)
     out = {"return": 0.0, "refused": 0, "avoidable": 0, "collided": 0, "actions": []}
     while env.agents:
-        legal_any = current_moves(env.survey).legal.any(axis=1)
+        legal_any = env.survey.moves.legal.any(axis=1)
         actions, state = planner.predict(np.stack([obs[a] for a in env.agents]), deterministic=True)
         assert state is None and actions.shape == (env.survey.n,) and actions.dtype == np.int64
         out["actions"].append(actions.copy())
@@ -143,10 +143,18 @@ def test_probe_reproduces_the_survey_core() -> None:
     rng = np.random.default_rng(0)
     probe = MoveProbe(env.survey)
     while env.agents:
-        now, probed = current_moves(env.survey), probe.moves(current_state(env.survey))
+        state = env.survey.fleet_state()
+        now, probed = env.survey.moves, probe.moves(state)
         for field in ("heading", "end", "legal", "eta", "index", "weight"):
             np.testing.assert_array_equal(getattr(now, field), getattr(probed, field))
+        # Each state of a batch is tabulated on its own: vessel 3 alone gets vessel 3's row.
+        alone = probe.moves(FleetState(state.pos[3:4], state.heading[3:4], state.index[3:4],
+                                       state.weight[3:4], state.frame))
+        for field in ("heading", "end", "legal", "eta", "index", "weight"):
+            np.testing.assert_array_equal(getattr(now, field)[3:4], getattr(alone, field))
         env.step({a: int(rng.integers(N_ACTIONS)) for a in env.agents})
+    with pytest.raises(ValueError, match="read-only"):
+        env.survey.moves.legal[0, 0] = True
 
 
 def test_viable_moves_never_trap() -> None:
@@ -173,8 +181,8 @@ def test_genetic_fly_is_the_env_path() -> None:
     actions, pos, refused, _ = planner.fly(genome)
     env_refused = 0
     for t in range(20):
-        now = current_moves(env.survey)
-        safe = probe.safe(current_state(env.survey), now, 2)
+        now = env.survey.moves
+        safe = probe.safe(env.survey.fleet_state(), now, 2)
         for v in range(5):
             gene, repaired = genome[0, t, v], actions[0, t, v]
             # Repair keeps a gene that is legal, safe and clear; else the nearest action that is.
@@ -209,7 +217,7 @@ def test_genetic_replays_its_plan_and_fitness_is_trace() -> None:
 def test_greedy_choices_are_the_best_legal_moves() -> None:
     env = USVSamplingEnv(scenario_pool_size=1, start_cells=((25.0, 25.0),), start_headings_deg=(90.0,))
     obs, _ = env.reset(seed=0)
-    moves = current_moves(env.survey)
+    moves = env.survey.moves
     action, _ = make_planner("greedy_eta", env).predict(obs)
     r_grad = gradient_reward(moves.eta[0])
     assert r_grad[int(action)] == r_grad[moves.legal[0]].max()
@@ -308,6 +316,6 @@ def test_a_vessel_facing_the_edge_turns_in_place_and_escapes(name: str) -> None:
     env = USVFleetEnv(n_vessels=1, scenario_pool_size=1, start_cells=((39.0, 1.0),),
                       start_headings_deg=(270.0,))
     env.reset(seed=0)
-    assert not current_moves(env.survey).legal.any()
+    assert not env.survey.moves.legal.any()
     result = _run_fleet(env, make_planner(name, env), seed=0)
     assert 1 <= result["refused"] <= 2

@@ -5,10 +5,10 @@ Importing this package registers ``sb3_ocean/USVSampling-v0`` and ``sb3_ocean/US
 
 from sb3_ocean.envs.config import SurveyConfig, default_config
 from sb3_ocean.envs.fleet import USVFleetEnv
+from sb3_ocean.envs.kinematics import HEADING_CHANGES_DEG, FleetState, Moves
 from sb3_ocean.envs.registration import ENV_IDS, register_envs
 from sb3_ocean.envs.rendering import plot_survey
 from sb3_ocean.envs.rewards import (
-    HEADING_CHANGES_DEG,
     PaperReward,
     RewardFunction,
     StepOutcome,
@@ -33,6 +33,8 @@ __all__ = [
     "ENV_IDS",
     "HEADING_CHANGES_DEG",
     "BarrierMap",
+    "FleetState",
+    "Moves",
     "PaperReward",
     "RewardFunction",
     "StepOutcome",

@@ -6,6 +6,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
+from sb3_ocean.envs.kinematics import HEADING_STEP_DEG
 from sb3_ocean.envs.rewards import registered_rewards, reward_available
 from sb3_ocean.ocean.generator import GeneratorConfig
 from sb3_ocean.ocean.grid import Grid
@@ -16,8 +17,6 @@ PAPER_BOX = (124.0, 129.0, 16.0, 21.0)
 PAPER_RESOLUTION_DEG = 0.1
 SPLITS: tuple[str, ...] = ("train", "eval")
 OBSERVATIONS: tuple[str, ...] = ("vector", "dict")
-#: Headings are kept on this lattice so that sector masks and segment offsets can be tabulated.
-HEADING_STEP_DEG = 15.0
 
 
 def paper_grid() -> Grid:

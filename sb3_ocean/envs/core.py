@@ -5,18 +5,18 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from sb3_ocean.envs.config import SurveyConfig, default_config
+from sb3_ocean.envs.kinematics import N_ACTIONS
 from sb3_ocean.envs.pool import ScenarioPool
-from sb3_ocean.envs.rewards import N_ACTIONS_PAPER, StepOutcome, make_reward
+from sb3_ocean.envs.rewards import StepOutcome, make_reward
 from sb3_ocean.envs.settings import load_setting
 from sb3_ocean.envs.survey import Survey, SurveyData
 from sb3_ocean.ocean.samples import SAMPLE_DTYPE
 from sb3_ocean.ocean.scenario import Scenario
-
-RESET_OPTIONS = ("scenario_index",)
 
 
 def resolve_config(
@@ -75,7 +75,7 @@ class SurveyRuntime:
             self.observation_space: spaces.Space = spaces.Dict({"vector": vector, "patch": patch})
         else:
             self.observation_space = vector
-        self.action_space = spaces.Discrete(N_ACTIONS_PAPER)
+        self.action_space = spaces.Discrete(N_ACTIONS)
 
     @property
     def data(self) -> SurveyData:
@@ -130,11 +130,44 @@ class SurveyRuntime:
         return list(vectors)
 
 
+def check_render_mode(render_mode: str | None, allowed: Sequence[str]) -> str | None:
+    """``render_mode`` if it is one of ``allowed`` or None, else a ValueError.
+
+    :param render_mode: the constructor's ``render_mode``
+    :param allowed: the env's ``metadata["render_modes"]``
+    """
+    if render_mode is not None and render_mode not in allowed:
+        raise ValueError(f"render_mode must be one of {list(allowed)} or None, got {render_mode!r}")
+    return render_mode
+
+
 class SurveyViews:
     """What both envs expose of their :class:`SurveyRuntime` (``self._runtime``), for assimilation,
-    planners and plots."""
+    planners and plots, and their rendering (``self.render_mode``, ``self._renderer``)."""
 
     _runtime: SurveyRuntime
+    _renderer: Any
+    render_mode: str | None
+
+    def render(self) -> np.ndarray | None:
+        """``rgb_array``: an (H, W, 3) uint8 image of field, barriers and tracks; ``human``: a window.
+
+        Without a ``render_mode`` it warns and returns None, as Gymnasium and PettingZoo envs do.
+        """
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        from sb3_ocean.envs.rendering import SurveyRenderer
+
+        if self._renderer is None:
+            self._renderer = SurveyRenderer(self.render_mode)
+        return self._renderer.render(self._runtime.survey)
+
+    def close(self) -> None:
+        """Close the render window, if any."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
 
     @property
     def scenario(self) -> Scenario:

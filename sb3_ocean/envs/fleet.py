@@ -10,7 +10,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from sb3_ocean.envs.config import SurveyConfig
-from sb3_ocean.envs.core import SurveyRuntime, SurveyViews, resolve_config, sample_dict
+from sb3_ocean.envs.core import SurveyRuntime, SurveyViews, check_render_mode, resolve_config, sample_dict
 from sb3_ocean.ocean.scenario import Scenario
 
 
@@ -48,13 +48,9 @@ class USVFleetEnv(SurveyViews, ParallelEnv):
         **overrides: Any,
     ) -> None:
         config = resolve_config(config, setting, overrides)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
-            )
+        self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         self._runtime = SurveyRuntime(config, scenarios)
         self.config = config
-        self.render_mode = render_mode
         self.possible_agents = [f"usv_{v}" for v in range(config.n_vessels)]
         self.agents: list[str] = []
         self._renderer: Any = None
@@ -139,18 +135,3 @@ class USVFleetEnv(SurveyViews, ParallelEnv):
             self.render()
         return result
 
-    def render(self) -> np.ndarray | None:
-        """``rgb_array``: an (H, W, 3) uint8 image of field, barriers and tracks; ``human``: a window."""
-        if self.render_mode is None:
-            return None
-        from sb3_ocean.envs.rendering import SurveyRenderer
-
-        if self._renderer is None:
-            self._renderer = SurveyRenderer(self.render_mode)
-        return self._renderer.render(self._runtime.survey)
-
-    def close(self) -> None:
-        """Close the render window, if any."""
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None

@@ -17,8 +17,8 @@ import numpy as np
 
 from sb3_ocean.envs.config import SurveyConfig
 from sb3_ocean.envs.settings import barrier_mask
-from sb3_ocean.envs.survey import SurveyData, _pad_width, check_starts, scenario_grid
-from sb3_ocean.ocean.grid import Grid, bilinear_weights
+from sb3_ocean.envs.survey import SurveyData, check_starts, pad_width, scenario_grid, start_stencils
+from sb3_ocean.ocean.grid import Grid
 from sb3_ocean.ocean.preprocessing import Preprocessed, preprocess
 from sb3_ocean.ocean.scenario import Scenario
 
@@ -41,7 +41,7 @@ class ScenarioPool:
 
     def __init__(self, config: SurveyConfig, scenarios: Sequence[Scenario] | None = None) -> None:
         self.config = config
-        self._pad = _pad_width(config)
+        self._pad = pad_width(config)
         if scenarios is not None:
             scenarios = list(scenarios)
             if not scenarios:
@@ -93,15 +93,8 @@ class ScenarioPool:
                 scenario = dataclasses.replace(scenario, barrier=scenario.barrier | self._map)
             entry = SurveyData.build(scenario, pre, self._map, self._pad)
             if self.config.start_cells is not None:
-                x, y = np.asarray(self.config.start_cells).T
-                stencil, weight = bilinear_weights(self.grid, x, y)
-                wet = np.isfinite((scenario.truth[0].reshape(-1)[stencil] * weight).sum(axis=1))
-                if not wet.all():
-                    v = int(np.flatnonzero(~wet)[0])
-                    raise ValueError(
-                        f"SurveyConfig.start_cells[{v}] = ({x[v]:g}, {y[v]:g}) samples land in scenario "
-                        f"{index}: its bilinear stencil touches a land (NaN) cell"
-                    )
+                starts = np.asarray(self.config.start_cells, dtype=np.float64)
+                start_stencils(self.grid, scenario.truth[0].reshape(-1), starts, f"scenario {index}")
             self._entries[index] = entry
         return entry
 

@@ -17,13 +17,12 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
+from sb3_ocean.envs.kinematics import HEADING_CHANGES_DEG
+
 if TYPE_CHECKING:
     from sb3_ocean.envs.config import SurveyConfig
     from sb3_ocean.envs.survey import Survey
 
-#: The paper's heading changes zeta (Sec. 3.2), degrees; action ``a`` turns by ``HEADING_CHANGES_DEG[a]``.
-HEADING_CHANGES_DEG: tuple[float, ...] = (-45.0, -30.0, -15.0, 0.0, 15.0, 30.0, 45.0)
-N_ACTIONS_PAPER = len(HEADING_CHANGES_DEG)
 #: The paper's sampling interval t_inter of eq. (11), hours.
 SAMPLING_INTERVAL_H = 6.0
 

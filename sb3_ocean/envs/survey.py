@@ -15,29 +15,48 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
-from sb3_ocean.envs.config import HEADING_STEP_DEG, SurveyConfig, paper_grid
-from sb3_ocean.envs.rewards import HEADING_CHANGES_DEG, SAMPLING_INTERVAL_H, StepOutcome
+from sb3_ocean.envs.config import SurveyConfig, paper_grid
+from sb3_ocean.envs.kinematics import (
+    HEADING_CHANGES_DEG,
+    HEADING_VECTORS,
+    N_ACTIONS,
+    N_HEADINGS,
+    NEXT_HEADING,
+    FleetState,
+    Moves,
+    heading_index,
+    move_tables,
+    sector_tables,
+)
+from sb3_ocean.envs.rewards import SAMPLING_INTERVAL_H, StepOutcome
 from sb3_ocean.ocean.grid import Grid, bilinear_weights
 from sb3_ocean.ocean.preprocessing import N_QUALITY_CLASSES, Preprocessed
 from sb3_ocean.ocean.samples import SAMPLE_DTYPE, empty_samples
 from sb3_ocean.ocean.scenario import TRUTH_FRAMES, TRUTH_STEP_H, Scenario
 
-N_HEADINGS = round(360.0 / HEADING_STEP_DEG)  # 24 headings on the 15-degree lattice
-N_ACTIONS = len(HEADING_CHANGES_DEG)
-#: Action -> heading-index change (-3..3 steps of 15 degrees).
-TURN_STEPS = np.array([round(d / HEADING_STEP_DEG) for d in HEADING_CHANGES_DEG], dtype=np.intp)
-#: Heading index after each action, for every heading index: (24, 7).
-NEXT_HEADING = (np.arange(N_HEADINGS)[:, None] + TURN_STEPS[None, :]) % N_HEADINGS
+__all__ = [
+    "ETA_SCALE",
+    "NEXT_HEADING",
+    "N_ACTIONS",
+    "N_HEADINGS",
+    "Survey",
+    "SurveyData",
+    "check_starts",
+    "legal_start_cells",
+    "obs_layout",
+    "pack_starts",
+    "pad_width",
+    "scenario_grid",
+    "start_stencils",
+    "wet_stencil",
+]
+
 #: RankGauss eta of a 50 x 50 x 20 window spans about +-4.3; dividing by 4 keeps it near [-1, 1].
 ETA_SCALE = 4.0
-#: Points tested along a move per cell of its length: 1/8 cell apart, so a barrier cell (1 x 1) is not
-#: skipped except where the segment only clips one of its corners by less than 1/8 cell.
-SEGMENT_POINTS_PER_CELL = 8
 #: Quality value stored in padded cells outside the box or blocked: outside 0..7, counted nowhere.
 _NO_CLASS = N_QUALITY_CLASSES
 
@@ -77,9 +96,14 @@ def scenario_grid(config: SurveyConfig) -> Grid:
     return paper_grid() if config.generator is None else config.generator.grid()
 
 
-def _pad_width(config: SurveyConfig) -> int:
-    # Wide enough that a move's end point (<= speed cells out), the sensor sector (R) and the patch
-    # (patch_size // 2) never index past the padding.
+def pad_width(config: SurveyConfig) -> int:
+    """Cells of padding around each scenario's fields, so that the per-step gathers need no bounds checks.
+
+    Wide enough that a move's end point (<= speed cells out), the sensor sector (R) and the patch
+    (patch_size // 2) never index past the padding.
+
+    :param config: the survey configuration
+    """
     return (
         int(max(math.ceil(config.speed_cells), math.ceil(config.sensor_radius_cells), config.patch_size // 2))
         + 2
@@ -174,31 +198,6 @@ class SurveyData:
         return cls(scenario=scenario, pre=pre, blocked=blocked, pad=pad, **arrays)
 
 
-@lru_cache(maxsize=16)
-def _heading_tables(
-    speed: float, angle_deg: float, radius: float, width: int
-) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, ...], np.ndarray]:
-    """Per-heading tables: move vectors (24, 2), segment points (24, K, 2), sector flat offsets, sizes."""
-    angles = np.deg2rad(np.arange(N_HEADINGS) * HEADING_STEP_DEG)
-    step = speed * np.stack([np.cos(angles), np.sin(angles)], axis=1)  # eq. (1): v t (cos, sin)
-    n_pts = max(2, math.ceil(speed * SEGMENT_POINTS_PER_CELL))
-    frac = np.arange(1, n_pts + 1) / n_pts
-    segment = frac[None, :, None] * step[:, None, :]
-    r = math.ceil(radius)
-    dy, dx = np.mgrid[-r : r + 1, -r : r + 1]
-    dist = np.hypot(dx, dy)
-    bearing = np.rad2deg(np.arctan2(dy, dx))
-    offsets, sizes = [], []
-    for h in range(N_HEADINGS):
-        off = (bearing - h * HEADING_STEP_DEG + 180.0) % 360.0 - 180.0
-        inside = (dist > 0) & (dist <= radius) & (np.abs(off) <= angle_deg / 2 + 1e-9)
-        offsets.append((dy[inside] * width + dx[inside]).astype(np.intp))
-        sizes.append(int(inside.sum()))
-    for table in (step, segment):
-        table.setflags(write=False)
-    return step, segment, tuple(offsets), np.asarray(sizes, dtype=np.float64)
-
-
 def wet_stencil(sea: np.ndarray) -> np.ndarray:
     """Cells whose bilinear stencil at the cell centre is all sea, bool (ny, nx).
 
@@ -246,6 +245,28 @@ def pack_starts(
             if len(chosen) == n:
                 return np.asarray(chosen)
     return None
+
+
+def start_stencils(
+    grid: Grid, truth0: np.ndarray, pos: np.ndarray, where: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """The bilinear stencils of the start points; a ValueError if one samples land (NaN) at frame 0.
+
+    :param grid: the scenario grid
+    :param truth0: the truth at frame 0, degC, flattened (ny * nx,)
+    :param pos: start points, cell coordinates (x, y), (n, 2), inside the grid
+    :param where: the scenario, as the error message names it (e.g. ``"scenario 3"``)
+    :return: flat indices (n, 4) and weights (n, 4) of each start point's stencil
+    """
+    index, weight = bilinear_weights(grid, pos[:, 0], pos[:, 1])
+    wet = np.isfinite((truth0[index] * weight).sum(axis=1))
+    if not wet.all():
+        v = int(np.flatnonzero(~wet)[0])
+        raise ValueError(
+            f"SurveyConfig.start_cells[{v}] = ({pos[v, 0]:g}, {pos[v, 1]:g}) samples land in {where}: "
+            "its bilinear stencil touches a land (NaN) cell"
+        )
+    return index, weight
 
 
 def check_starts(config: SurveyConfig, grid: Grid, blocked: np.ndarray) -> None:
@@ -305,19 +326,17 @@ class Survey:
         self.grid = grid
         self.n = config.n_vessels
         ny, nx = grid.shape
-        self.pad = _pad_width(config)
+        self.pad = pad_width(config)
         self.width = nx + 2 * self.pad
-        self._step, self._segment, self._sector, self._sector_size = _heading_tables(
-            float(config.speed_cells),
-            float(config.sensor_angle_deg),
-            float(config.sensor_radius_cells),
-            self.width,
+        self._step, segment = move_tables(float(config.speed_cells))
+        self._sector, self._sector_size = sector_tables(
+            float(config.sensor_angle_deg), float(config.sensor_radius_cells), self.width
         )
         self.layout = obs_layout(TRUTH_FRAMES, self.n, config.information)
         self.obs_dim = max(s.stop for s in self.layout.values())
         self._xy_scale = np.array([2.0 / (nx - 1), 2.0 / (ny - 1)])
         self._hull = np.array([nx - 1.0, ny - 1.0])  # bilinear needs x in [0, nx - 1], y in [0, ny - 1]
-        self._segment_shifted = self._segment + (self.pad + 0.5)
+        self._segment_shifted = segment + (self.pad + 0.5)
         # A segment point lies within speed of the position, its nearest cell within 0.71 of it, and the
         # position within 0.71 of its own cell: beyond speed + 1.5 cells no barrier can be touched.
         self._clear_cells = float(config.speed_cells) + 1.5
@@ -325,8 +344,6 @@ class Survey:
         self._rows = np.arange(self.n)
         self._rows_x7 = self._rows * N_ACTIONS
         self._obs = np.zeros((self.n, self.obs_dim), dtype=np.float32)
-        angles = np.deg2rad(np.arange(N_HEADINGS) * HEADING_STEP_DEG)
-        self._heading_vec = np.stack([np.cos(angles), np.sin(angles)], axis=1)
         self._sector_inv = 1.0 / self._sector_size
         self._off_diagonal = ~np.eye(self.n, dtype=bool)
         self._changes = np.asarray(HEADING_CHANGES_DEG)
@@ -337,6 +354,20 @@ class Survey:
         self.frame = 0
         self.pos = np.zeros((self.n, 2))  # cell coordinates (x, y) per vessel
         self.heading = np.zeros(self.n, dtype=np.intp)  # heading index, 15 degrees each, from east
+        # Set by every reset and step: the last sample's stencil (where a refused move samples again),
+        # its innovation (measured minus background, K), each vessel's nearest cell, and its 7 moves.
+        self._index = np.zeros((self.n, 4), dtype=np.intp)
+        self._weight = np.zeros((self.n, 4))
+        self._innovation = np.zeros(self.n)
+        self._cell = np.zeros((self.n, 2), dtype=np.intp)
+        self._moves = Moves(
+            heading=np.zeros((self.n, N_ACTIONS), dtype=np.intp),
+            end=np.zeros((self.n, N_ACTIONS, 2)),
+            legal=np.zeros((self.n, N_ACTIONS), dtype=bool),
+            eta=np.zeros((self.n, N_ACTIONS)),
+            index=np.zeros((self.n, N_ACTIONS, 4), dtype=np.intp),
+            weight=np.zeros((self.n, N_ACTIONS, 4)),
+        )
 
     # -- episode -----------------------------------------------------------------------------------
 
@@ -363,18 +394,16 @@ class Survey:
                 raise ValueError(f"SurveyConfig.n_vessels={self.n}: the fleet cannot fit on this scenario")
             pos = drawn
         if cfg.start_headings_deg is not None:
-            heading = np.array([round(h / HEADING_STEP_DEG) % N_HEADINGS for h in cfg.start_headings_deg])
+            heading = np.array([heading_index(h) for h in cfg.start_headings_deg])
         else:
             heading = rng.integers(N_HEADINGS, size=self.n)
         self.pos = pos.copy()
         self.heading = heading.astype(np.intp)
         self.frame = 0
         self._samples[:] = 0
-        index, weight = bilinear_weights(self.grid, self.pos[:, 0], self.pos[:, 1])
-        if not np.all(np.isfinite((data.truth[0][index] * weight).sum(axis=1))):
-            raise ValueError("SurveyConfig.start_cells: a start point samples land (NaN) in this scenario")
+        index, weight = start_stencils(self.grid, data.truth[0], self.pos, "this scenario")
         samples = self._record(index, weight, rng)
-        self._candidates()
+        self._tabulate_fleet()
         return samples
 
     def step(self, actions: np.ndarray, rng: np.random.Generator) -> StepOutcome:
@@ -390,16 +419,15 @@ class Survey:
         a = np.asarray(actions, dtype=np.intp)
         if a.shape != (self.n,) or not (0 <= a.min() and a.max() < N_ACTIONS):
             raise ValueError(f"actions must be {self.n} integers in 0..{N_ACTIONS - 1}, got {actions!r}")
-        # Row v, column a[v] of the (n, 7, ...) candidate tables, as one flat index into each.
+        # Row v, column a[v] of the (n, 7, ...) move tables, as one flat index into each.
         pick = self._rows_x7 + a
-        legal = self._legal.reshape(-1)[pick]
-        self.heading = self._cand_heading.reshape(-1)[pick]
-        self.pos = np.where(legal[:, None], self._cand_end.reshape(-1, 2)[pick], self.pos)
+        moves = self._moves
+        legal = moves.legal.reshape(-1)[pick]
+        self.heading = moves.heading.reshape(-1)[pick]
+        self.pos = moves.end.reshape(-1, 2)[pick]  # the end point if legal, else where it stood
         self.frame += 1
-        eta = self._cand_eta.reshape(-1)[pick]
-        samples = self._record(
-            self._cand_index.reshape(-1, 4)[pick], self._cand_weight.reshape(-1, 4)[pick], rng
-        )
+        eta = moves.eta.reshape(-1)[pick]
+        samples = self._record(moves.index.reshape(-1, 4)[pick], moves.weight.reshape(-1, 4)[pick], rng)
         if self.n > 1:
             diff = self.pos[:, None, :] - self.pos[None, :, :]
             dist = np.sqrt((diff**2).sum(axis=-1))
@@ -407,7 +435,7 @@ class Survey:
             collided = (dist < self.config.safety_distance_cells).any(axis=1)
         else:
             collided = self._no_collision
-        self._candidates()
+        self._tabulate_fleet()
         return StepOutcome(
             frame=self.frame,
             interval_h=SAMPLING_INTERVAL_H,
@@ -427,6 +455,49 @@ class Survey:
     def tracks(self) -> np.ndarray:
         """All samples so far, SAMPLE_DTYPE rows ordered by frame then vessel, shape ((frame + 1) n,)."""
         return self._samples[: (self.frame + 1) * self.n].copy()
+
+    # -- kinematics: the public view planners use ------------------------------------------------
+
+    @property
+    def moves(self) -> Moves:
+        """The fleet's 7 moves for the next frame, as the next :meth:`step` will take them.
+
+        Read-only arrays, (n, 7, ...); tabulated after every reset and step, never written afterwards, so
+        a :class:`~sb3_ocean.envs.kinematics.Moves` kept across steps still describes its own step.
+        """
+        if self.data is None:
+            raise RuntimeError("Survey.moves needs a survey after reset")
+        return self._moves
+
+    def fleet_state(self) -> FleetState:
+        """The fleet's state now (copies): positions, headings, last stencils, frame.
+
+        :return: n vessel states, the input of :meth:`moves_from`
+        """
+        return FleetState(
+            pos=self.pos.copy(),
+            heading=self.heading.copy(),
+            index=self._index.copy(),
+            weight=self._weight.copy(),
+            frame=int(self.frame),
+        )
+
+    def moves_from(self, state: FleetState) -> Moves:
+        """The 7 moves of hypothetical vessel states on this survey's scenario, by the step's own rules.
+
+        Each of the b states is tabulated as :attr:`moves` tabulates the fleet's own (eq. 1, the box,
+        the segment test against blocked cells, land at the end point), independently of the others
+        and of the fleet; nothing of the survey changes. Planners look ahead with it.
+
+        :param state: b vessel states; positions inside the box (as every reached state is)
+        :return: their moves, (b, 7, ...)
+        """
+        if self.data is None:
+            raise RuntimeError("Survey.moves_from needs a survey after reset")
+        pos = np.asarray(state.pos, dtype=np.float64)
+        heading = np.asarray(state.heading, dtype=np.intp)
+        moves, _ = self._tabulate(pos, heading, state.index, state.weight, state.frame)
+        return moves
 
     def hypothetical_samples(
         self, pos: np.ndarray, frame: np.ndarray | int, vessel: np.ndarray | int = 0
@@ -465,7 +536,7 @@ class Survey:
         """
         if self.data is None:
             raise RuntimeError("candidate_samples needs a survey after reset")
-        pts = np.where(self._legal[..., None], self._cand_end, self.pos[:, None, :]).reshape(-1, 2)
+        pts = self._moves.end.reshape(-1, 2)
         frame = min(self.frame + 1, TRUTH_FRAMES - 1)
         return self.hypothetical_samples(pts, frame, np.repeat(self._rows, N_ACTIONS))
 
@@ -499,39 +570,57 @@ class Survey:
         self._index, self._weight = index, weight
         return rows
 
-    def _candidates(self) -> None:
-        """Tabulate the 7 moves of every vessel for the next frame: end, legality, eta, weights."""
+    def _tabulate_fleet(self) -> None:
+        """Tabulate the fleet's own moves for the next frame (after every reset and step)."""
+        state = (self.pos, self.heading, self._index, self._weight)
+        self._moves, self._cell = self._tabulate(*state, self.frame)
+
+    def _tabulate(
+        self, pos: np.ndarray, heading_now: np.ndarray, last_index: np.ndarray, last_weight: np.ndarray,
+        frame: int,
+    ) -> tuple[Moves, np.ndarray]:
+        """The 7 moves of b states for the frame after ``frame``, and each state's nearest cell (b, 2)."""
         data = self.data
         assert data is not None
-        k = min(self.frame + 1, TRUTH_FRAMES - 1)
-        heading = NEXT_HEADING[self.heading]  # (n, 7)
-        end = self.pos[:, None, :] + self._step[heading]  # (n, 7, 2), eq. (1)
+        b = heading_now.size
+        k = min(frame + 1, TRUTH_FRAMES - 1)
+        heading = NEXT_HEADING[heading_now]  # (b, 7)
+        end = pos[:, None, :] + self._step[heading]  # (b, 7, 2), eq. (1)
         inside = ((end >= 0.0) & (end <= self._hull)).all(axis=-1)
-        cell = (self.pos + 0.5).astype(np.intp)  # nearest cell (positions are >= 0 inside the hull)
-        self._cell = cell
+        cell = (pos + 0.5).astype(np.intp)  # nearest cell (positions are >= 0 inside the hull)
         if (data.clearance[cell[:, 1], cell[:, 0]] > self._clear_cells).all():
             legal = inside  # no barrier within reach of any segment
         else:
             # Nearest cell of every point along each move, as a flat index into the padded mask; adding
             # pad + 0.5 and truncating rounds (the padded coordinates are positive), faster than rint.
-            seg = (self.pos[:, None, None, :] + self._segment_shifted[heading]).astype(np.intp)
+            seg = (pos[:, None, None, :] + self._segment_shifted[heading]).astype(np.intp)
             hit = data.blocked_flat[seg[..., 1] * self.width + seg[..., 0]].any(axis=-1)
             legal = inside & ~hit
-        pts = np.where(legal[..., None], end, self.pos[:, None, :]).reshape(-1, 2)
+        pts = np.where(legal[..., None], end, pos[:, None, :]).reshape(-1, 2)
         index, weight = bilinear_weights(self.grid, pts[:, 0], pts[:, 1], check=False)  # pts lie in the hull
-        eta = (data.eta[k][index] * weight).sum(axis=1).reshape(self.n, N_ACTIONS)
-        index = index.reshape(self.n, N_ACTIONS, 4)
-        weight = weight.reshape(self.n, N_ACTIONS, 4)
+        eta = (data.eta[k][index] * weight).sum(axis=1).reshape(b, N_ACTIONS)
+        index = index.reshape(b, N_ACTIONS, 4)
+        weight = weight.reshape(b, N_ACTIONS, 4)
         wet = np.isfinite(eta)
         if not wet.all():
             # The end point's bilinear stencil touches land: refuse like a barrier, sample where it stays.
             legal &= wet
-            stay_eta = (data.eta[k][self._index] * self._weight).sum(axis=1)
+            stay_eta = (data.eta[k][last_index] * last_weight).sum(axis=1)
             eta = np.where(legal, eta, stay_eta[:, None])
-            index = np.where(legal[..., None], index, self._index[:, None, :])
-            weight = np.where(legal[..., None], weight, self._weight[:, None, :])
-        self._cand_heading, self._cand_end, self._legal = heading, end, legal
-        self._cand_eta, self._cand_index, self._cand_weight = eta, index, weight
+            index = np.where(legal[..., None], index, last_index[:, None, :])
+            weight = np.where(legal[..., None], weight, last_weight[:, None, :])
+            pts = np.where(legal[..., None], end, pos[:, None, :]).reshape(-1, 2)
+        moves = Moves(
+            heading=heading,
+            end=pts.reshape(b, N_ACTIONS, 2),
+            legal=legal,
+            eta=eta,
+            index=index,
+            weight=weight,
+        )
+        for table in (moves.heading, moves.end, moves.legal, moves.eta, moves.index, moves.weight):
+            table.setflags(write=False)
+        return moves, cell
 
     # -- observations ------------------------------------------------------------------------------
 
@@ -547,10 +636,10 @@ class Survey:
         obs = self._obs
         obs[:, lay["time"]] = self._eye[self.frame]
         obs[:, lay["position"]] = self.pos * self._xy_scale - 1.0
-        obs[:, lay["heading"]] = self._heading_vec[self.heading]
-        eta = self._cand_eta * (1.0 / ETA_SCALE)
+        obs[:, lay["heading"]] = HEADING_VECTORS[self.heading]
+        eta = self._moves.eta * (1.0 / ETA_SCALE)
         obs[:, lay["eta_ahead"]] = np.minimum(np.maximum(eta, -1.0), 1.0)
-        obs[:, lay["legal"]] = self._legal
+        obs[:, lay["legal"]] = self._moves.legal
         cell = self._cell + self.pad
         base = cell[:, 1] * self.width + cell[:, 0]
         quality = data.quality_pad[k]

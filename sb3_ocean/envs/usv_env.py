@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 
 from sb3_ocean.envs.config import SurveyConfig
-from sb3_ocean.envs.core import SurveyRuntime, SurveyViews, resolve_config, sample_dict
+from sb3_ocean.envs.core import SurveyRuntime, SurveyViews, check_render_mode, resolve_config, sample_dict
 from sb3_ocean.ocean.scenario import Scenario
 
 
@@ -114,13 +114,9 @@ class USVSamplingEnv(SurveyViews, gym.Env):
                 f"SurveyConfig.n_vessels must be 1 for USVSamplingEnv, got {config.n_vessels}; "
                 "use sb3_ocean.envs.USVFleetEnv for fleets"
             )
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
-            )
+        self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         self._runtime = SurveyRuntime(config, scenarios)
         self.config = config
-        self.render_mode = render_mode
         self.observation_space = self._runtime.observation_space
         self.action_space = self._runtime.action_space
         self._renderer: Any = None
@@ -164,19 +160,3 @@ class USVSamplingEnv(SurveyViews, gym.Env):
             self.render()
         return self._runtime.observations()[0], float(rewards[0]), terminated, False, info
 
-    def render(self) -> np.ndarray | None:
-        """``rgb_array``: an (H, W, 3) uint8 image of field, barriers and track; ``human``: a window."""
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
-            return None
-        from sb3_ocean.envs.rendering import SurveyRenderer
-
-        if self._renderer is None:
-            self._renderer = SurveyRenderer(self.render_mode)
-        return self._renderer.render(self._runtime.survey)
-
-    def close(self) -> None:
-        """Close the render window, if any."""
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None

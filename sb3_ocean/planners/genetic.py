@@ -29,10 +29,10 @@ import numpy as np
 from sb3_ocean.assimilation.config import AssimilationConfig
 from sb3_ocean.assimilation.oi import analysis
 from sb3_ocean.envs.assimilation_reward import assimilation_config_for
-from sb3_ocean.envs.survey import N_ACTIONS
+from sb3_ocean.envs.kinematics import N_ACTIONS, STRAIGHT, FleetState, advance
 from sb3_ocean.ocean.scenario import TRUTH_FRAMES
 from sb3_ocean.planners.base import BasePlanner
-from sb3_ocean.planners.moves import FleetState, MoveProbe, advance, current_state
+from sb3_ocean.planners.moves import MoveProbe
 
 #: Plans kept per planner, keyed by geometry (see ``GeneticPlanner._geometry_key``).
 PLAN_CACHE_SIZE = 64
@@ -118,7 +118,7 @@ class GeneticPlanner(BasePlanner):
         survey = self.survey
         genomes = np.asarray(genomes, dtype=np.intp)
         n_sol, steps, n = genomes.shape
-        start = current_state(survey)
+        start = survey.fleet_state()
         state = FleetState(
             pos=np.tile(start.pos, (n_sol, 1)),
             heading=np.tile(start.heading, n_sol),
@@ -131,7 +131,7 @@ class GeneticPlanner(BasePlanner):
         refused = np.zeros(n_sol, dtype=np.int64)
         collided = np.zeros(n_sol, dtype=np.int64)
         turn_cost = np.abs(np.arange(N_ACTIONS)[None, :] - np.arange(N_ACTIONS)[:, None]) * 4.0
-        turn_cost += np.abs(np.arange(N_ACTIONS) - N_ACTIONS // 2)[None, :]  # ties go to the smaller turn
+        turn_cost += np.abs(np.arange(N_ACTIONS) - STRAIGHT)[None, :]  # ties go to the smaller turn
         clearance = survey.config.safety_distance_cells
         clash_cost = 100.0 * float(turn_cost.max())
         trap_cost = 10.0 * clash_cost  # a trap costs a refusal every step after, a clash one collision
@@ -230,7 +230,7 @@ class GeneticPlanner(BasePlanner):
         # Seed the population with the straight path so the GA starts from a feasible, spread-out track.
         rng = np.random.default_rng(self.seed)
         initial = rng.integers(N_ACTIONS, size=(self.population, steps * n))
-        initial[0] = N_ACTIONS // 2
+        initial[0] = STRAIGHT
         rate = min(0.1, 4.0 / (steps * n)) if self.mutation_probability is None else self.mutation_probability
         ga = pygad.GA(
             num_generations=self.generations,

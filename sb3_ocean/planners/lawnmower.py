@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_ocean.envs.config import HEADING_STEP_DEG
+from sb3_ocean.envs.kinematics import HEADING_STEP_DEG
 from sb3_ocean.ocean.scenario import TRUTH_FRAMES
 from sb3_ocean.planners.base import BasePlanner
 from sb3_ocean.planners.moves import MoveProbe, pick_moves, ranked_moves

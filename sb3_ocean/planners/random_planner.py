@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_ocean.envs.survey import N_ACTIONS
+from sb3_ocean.envs.kinematics import N_ACTIONS
 from sb3_ocean.planners.base import BasePlanner
 
 

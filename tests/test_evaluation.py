@@ -381,6 +381,21 @@ def test_planners_by_name_and_factory_are_deterministic(winter3):
         evaluate_assimilation("no_such_planner", winter3[:1])
 
 
+def test_named_planners_get_the_episode_seed_only_where_they_declare_one(winter3):
+    # A seeded planner (accepts_seed) gets episode_seed(seed, i) unless planner_kwargs gives a seed.
+    default = evaluate_assimilation("random", winter3[:1], seed=4).rows[0]
+    same = evaluate_assimilation("random", winter3[:1], seed=4, planner_kwargs={"seed": episode_seed(4, 0)})
+    other = evaluate_assimilation("random", winter3[:1], seed=4, planner_kwargs={"seed": episode_seed(4, 1)})
+    assert same.rows[0] == default != other.rows[0]
+    # A deterministic planner gets none, and a seed given for it is an error naming it, not ignored.
+    evaluate_assimilation("lawnmower", winter3[:1], planner_kwargs={"lookahead": 1})
+    with pytest.raises(ValueError, match=r"model_or_planner='lawnmower'.*takes no seed"):
+        evaluate_assimilation("lawnmower", winter3[:1], planner_kwargs={"seed": 0})
+    # A bad parameter of a seeded planner is reported as such (not read as "takes no seed").
+    with pytest.raises(ValueError, match=r"model_or_planner='random'.*takes no parameter"):
+        evaluate_assimilation("random", winter3[:1], planner_kwargs={"spacing_cells": 3.0})
+
+
 def test_scenario_disk_cache_is_bit_exact(tmp_path, winter3):
     from sb3_ocean.experiments.evaluation import _eval_scenario
 

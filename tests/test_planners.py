@@ -12,11 +12,15 @@ from sb3_ocean.envs import USVFleetEnv, USVSamplingEnv, gradient_reward
 from sb3_ocean.envs.kinematics import N_ACTIONS, FleetState
 from sb3_ocean.planners import (
     PLANNERS,
+    TRUTH_AWARE_PLANNERS,
     GeneticPlanner,
     GreedyVariancePlanner,
     Planner,
     RandomPlanner,
     make_planner,
+    planner_class,
+    planner_parameters,
+    register_planner,
 )
 from sb3_ocean.planners.moves import MoveProbe, ranked_moves
 
@@ -69,6 +73,31 @@ def test_make_planner_names_and_errors() -> None:
         make_planner("greedy_eta", env, lookahead=-1)
     with pytest.raises(ValueError, match="seed"):
         RandomPlanner(seed=-3)
+
+
+def test_registry_declares_capabilities_and_rejects_bad_kwargs() -> None:
+    env = USVSamplingEnv(scenario_pool_size=1)
+    assert PLANNERS == ("random", "lawnmower", "greedy_eta", "greedy_variance", "genetic", "oracle")
+    assert TRUTH_AWARE_PLANNERS == ("oracle",)
+    assert {n for n in PLANNERS if planner_class(n).accepts_seed} == {"random", "genetic"}
+    assert [planner_class(n).name for n in PLANNERS] == list(PLANNERS)
+    # A seed reaches the planners that take one, and only those.
+    assert make_planner("random", env, seed=7).seed == 7
+    assert make_planner("genetic", env, seed=5, population=4, generations=1, parents=2).seed == 5
+    with pytest.raises(ValueError, match=r"planner 'lawnmower' is deterministic and takes no seed"):
+        make_planner("lawnmower", env, seed=0)
+    with pytest.raises(ValueError, match=r"planner 'greedy_eta' takes no parameter\(s\) \['population'\]; "
+                       r"allowed: \['lookahead'\]"):
+        make_planner("greedy_eta", env, population=4)
+    assert planner_parameters("lawnmower") == ("spacing_cells", "lookahead")
+    # A real error inside a seeded planner's constructor surfaces (it is not read as "takes no seed").
+    with pytest.raises(ValueError, match="population"):
+        make_planner("genetic", env, seed=0, population=1)
+    with pytest.raises(ValueError, match="already registered"):
+
+        @register_planner
+        class Impostor(RandomPlanner):
+            name = "lawnmower"
 
 
 @pytest.mark.parametrize("name", PLANNERS)

@@ -223,17 +223,10 @@ def bind_policy(model_or_planner: Any, env: Any, planner_kwargs: Mapping[str, An
     """
     kwargs = dict(planner_kwargs or {})
     if isinstance(model_or_planner, str):
-        try:
-            from sb3_ocean.planners import make_planner
-        except ImportError as err:
-            raise ValueError(
-                f"model_or_planner={model_or_planner!r} names a planner, but sb3_ocean.planners "
-                "provides no make_planner"
-            ) from err
+        from sb3_ocean.planners import make_planner
+
         try:
             planner = make_planner(model_or_planner, env, **kwargs)
-        except KeyError as err:
-            raise ValueError(f"model_or_planner: unknown planner name {model_or_planner!r}") from err
         except ValueError as err:
             raise ValueError(f"model_or_planner={model_or_planner!r}: {err}") from err
         return planner
@@ -476,10 +469,10 @@ class AssimilationEvaluator:
     def _planner_for(self, planner: Any, planner_kwargs: Mapping[str, Any] | None, index: int) -> Any:
         kwargs = dict(planner_kwargs or {})
         if isinstance(planner, str) and "seed" not in kwargs:
-            try:
-                return bind_policy(planner, self.env, {**kwargs, "seed": episode_seed(self.seed, index)})
-            except TypeError:  # this planner takes no seed (it is deterministic)
-                pass
+            from sb3_ocean.planners import PLANNERS, planner_class
+
+            if planner in PLANNERS and planner_class(planner).accepts_seed:
+                kwargs["seed"] = episode_seed(self.seed, index)
         return bind_policy(planner, self.env, kwargs)
 
     def evaluate(

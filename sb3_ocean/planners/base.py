@@ -17,18 +17,17 @@ hand the one they are given back, as SB3's feed-forward policies do.
 
 from __future__ import annotations
 
+import inspect
 from abc import ABC, abstractmethod
-from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 
 if TYPE_CHECKING:
     from sb3_ocean.envs.survey import Survey
 
-#: The names :func:`make_planner` accepts.
-PLANNERS: tuple[str, ...] = ("random", "lawnmower", "greedy_eta", "greedy_variance", "genetic", "oracle")
-#: Planners that read the truth (unattainable at sea): measured for headroom, never in default tables.
-TRUTH_AWARE_PLANNERS: tuple[str, ...] = ("oracle",)
+_REGISTRY: dict[str, type[BasePlanner]] = {}
 
 
 @runtime_checkable
@@ -79,10 +78,23 @@ def survey_of(env: Any) -> Survey:
 class BasePlanner(ABC):
     """A planner bound to one env: checks the observation, asks :meth:`act`, shapes the answer.
 
+    Each registered subclass declares its name and capabilities as class attributes, which
+    :func:`make_planner` and the evaluation read (nothing is found out by trying):
+
+    - ``name``: the registry name (:func:`register_planner`);
+    - ``needs_env``: whether it must be bound to an env (only the random baseline needs none);
+    - ``accepts_seed``: whether its constructor takes a ``seed`` (a stochastic planner); the others
+      are deterministic;
+    - ``needs_truth``: whether it reads the nature run (unattainable at sea: measured for headroom,
+      never part of the default tables).
+
     :param env: the env whose survey the planner reads (None only for planners that need none)
     """
 
-    needs_env: bool = True
+    name: ClassVar[str] = ""
+    needs_env: ClassVar[bool] = True
+    accepts_seed: ClassVar[bool] = False
+    needs_truth: ClassVar[bool] = False
 
     def __init__(self, env: Any = None) -> None:
         self.env = env
@@ -146,26 +158,73 @@ class BasePlanner(ABC):
         """
 
 
-def make_planner(name: str, env: Any, **kwargs: Any) -> BasePlanner:
+PlannerT = TypeVar("PlannerT", bound=type[BasePlanner])
+
+
+def register_planner(cls: PlannerT) -> PlannerT:
+    """Class decorator: make ``cls`` buildable by :func:`make_planner` under ``cls.name``.
+
+    :param cls: a :class:`BasePlanner` subclass with a non-empty, unused ``name``
+    """
+    if not cls.name or not isinstance(cls.name, str):
+        raise ValueError(f"{cls.__name__}.name must be a non-empty string, got {cls.name!r}")
+    if cls.name in _REGISTRY and _REGISTRY[cls.name] is not cls:
+        raise ValueError(f"planner name {cls.name!r} is already registered by {_REGISTRY[cls.name].__name__}")
+    if cls.accepts_seed and "seed" not in inspect.signature(cls.__init__).parameters:
+        raise ValueError(f"{cls.__name__}.accepts_seed is True but its constructor takes no seed")
+    _REGISTRY[cls.name] = cls
+    return cls
+
+
+def planner_names(keep: Callable[[type[BasePlanner]], bool] | None = None) -> tuple[str, ...]:
+    """Registered planner names: the attainable ones in registration order, then the truth-aware ones.
+
+    :param keep: only the classes for which ``keep(cls)`` is true (e.g. ``lambda c: c.needs_truth``)
+    """
+    classes = sorted(_REGISTRY.values(), key=lambda c: c.needs_truth)  # stable: registration order kept
+    return tuple(c.name for c in classes if keep is None or keep(c))
+
+
+def planner_class(name: str) -> type[BasePlanner]:
+    """The class registered under ``name``.
+
+    :param name: one of :func:`planner_names`
+    :raises ValueError: an unknown name
+    """
+    cls = _REGISTRY.get(name) if isinstance(name, str) else None
+    if cls is None:
+        raise ValueError(f"planner name must be one of {list(planner_names())}, got {name!r}")
+    return cls
+
+
+def planner_parameters(name: str) -> tuple[str, ...]:
+    """The keyword parameters of planner ``name`` besides ``env`` (``seed`` included where it takes one).
+
+    :param name: one of :func:`planner_names`
+    """
+    signature = inspect.signature(planner_class(name).__init__)
+    return tuple(p for p in signature.parameters if p not in ("self", "env"))
+
+
+def make_planner(name: str, env: Any, *, seed: int | None = None, **kwargs: Any) -> BasePlanner:
     """Build the planner ``name`` bound to ``env``.
 
-    :param name: one of :data:`PLANNERS`
+    :param name: one of :func:`planner_names` (``sb3_ocean.planners.PLANNERS``)
     :param env: the env it acts in
-    :param kwargs: the planner's own parameters (e.g. ``seed``, ``population``, ``spacing_cells``)
+    :param seed: seed of a stochastic planner (``accepts_seed``); a deterministic planner takes none
+    :param kwargs: the planner's own parameters (e.g. ``population``, ``spacing_cells``), see
+        :func:`planner_parameters`
+    :raises ValueError: an unknown name, a seed for a deterministic planner, or an unknown parameter
     """
-    from sb3_ocean.planners.genetic import GeneticPlanner
-    from sb3_ocean.planners.greedy import GreedyEtaPlanner, GreedyVariancePlanner, OraclePlanner
-    from sb3_ocean.planners.lawnmower import LawnmowerPlanner
-    from sb3_ocean.planners.random_planner import RandomPlanner
-
-    classes: dict[str, type[BasePlanner]] = {
-        "random": RandomPlanner,
-        "lawnmower": LawnmowerPlanner,
-        "greedy_eta": GreedyEtaPlanner,
-        "greedy_variance": GreedyVariancePlanner,
-        "genetic": GeneticPlanner,
-        "oracle": OraclePlanner,
-    }
-    if name not in classes:
-        raise ValueError(f"planner name must be one of {list(PLANNERS)}, got {name!r}")
-    return classes[name](env, **kwargs)
+    cls = planner_class(name)
+    allowed = planner_parameters(name)
+    if seed is not None:
+        if not cls.accepts_seed:
+            raise ValueError(
+                f"planner {name!r} is deterministic and takes no seed; its parameters: {list(allowed)}"
+            )
+        kwargs["seed"] = seed
+    unknown = sorted(set(kwargs) - set(allowed))
+    if unknown:
+        raise ValueError(f"planner {name!r} takes no parameter(s) {unknown}; allowed: {list(allowed)}")
+    return cls(env, **kwargs)

@@ -31,7 +31,7 @@ from sb3_ocean.assimilation.oi import analysis
 from sb3_ocean.envs.assimilation_reward import assimilation_config_for
 from sb3_ocean.envs.kinematics import N_ACTIONS, STRAIGHT, FleetState, advance
 from sb3_ocean.ocean.scenario import TRUTH_FRAMES
-from sb3_ocean.planners.base import BasePlanner
+from sb3_ocean.planners.base import BasePlanner, register_planner
 from sb3_ocean.planners.moves import MoveProbe
 
 #: Plans kept per planner, keyed by geometry (see ``GeneticPlanner._geometry_key``).
@@ -44,6 +44,7 @@ def _int_param(name: str, value: Any, low: int) -> int:
     return int(value)
 
 
+@register_planner
 class GeneticPlanner(BasePlanner):
     """Plans the whole heading sequence by a GA at the episode start and replays it.
 
@@ -59,6 +60,9 @@ class GeneticPlanner(BasePlanner):
     :param assimilation: the analysis error model (default: the env's, see
         :func:`~sb3_ocean.envs.assimilation_reward.assimilation_config_for`); use the evaluation's
     """
+
+    name = "genetic"
+    accepts_seed = True
 
     def __init__(
         self,

@@ -25,7 +25,7 @@ from sb3_ocean.assimilation.config import AssimilationConfig
 from sb3_ocean.assimilation.ensemble import sequential_analysis
 from sb3_ocean.envs.assimilation_reward import assimilation_config_for
 from sb3_ocean.envs.rewards import gradient_reward
-from sb3_ocean.planners.base import BasePlanner
+from sb3_ocean.planners.base import BasePlanner, register_planner
 from sb3_ocean.planners.moves import MoveProbe, pick_moves, ranked_moves
 
 
@@ -35,12 +35,15 @@ def _check_lookahead(name: str, lookahead: Any) -> int:
     return int(lookahead)
 
 
+@register_planner
 class GreedyEtaPlanner(BasePlanner):
     """Each vessel takes the safe move with the largest eq. (10) reward of eta at its next sample.
 
     :param env: the env it acts in
     :param lookahead: steps for which a legal move must remain after the chosen one, >= 0
     """
+
+    name = "greedy_eta"
 
     def __init__(self, env: Any, lookahead: int = 2) -> None:
         super().__init__(env)
@@ -74,6 +77,7 @@ class _Lookahead:
         self.added += 1
 
 
+@register_planner
 class GreedyVariancePlanner(BasePlanner):
     """Each vessel takes the safe move whose sample most reduces tr(Pa) given all samples so far.
 
@@ -87,7 +91,7 @@ class GreedyVariancePlanner(BasePlanner):
         :func:`~sb3_ocean.envs.assimilation_reward.assimilation_config_for`); use the evaluation's
     """
 
-    _with_truth = False  # the oracle scores against the truth; this planner never sees it
+    name = "greedy_variance"
 
     def __init__(self, env: Any, lookahead: int = 2, assimilation: AssimilationConfig | None = None) -> None:
         super().__init__(env)
@@ -111,7 +115,7 @@ class GreedyVariancePlanner(BasePlanner):
         if self._analysis is None or tracks.size < seen or not np.array_equal(tracks[:seen], self._seen):
             data = survey.data
             assert data is not None
-            truth = self._with_truth
+            truth = self.needs_truth  # the oracle scores against the truth; the others never see it
             self._analysis = sequential_analysis(data.scenario, self.assimilation, with_truth=truth)
             seen = 0
         if tracks.size > seen:
@@ -140,6 +144,7 @@ class GreedyVariancePlanner(BasePlanner):
         return pick_moves(moves, preferred, score, survey.config.safety_distance_cells)
 
 
+@register_planner
 class OraclePlanner(GreedyVariancePlanner):
     """Truth-aware one-step oracle: each vessel takes the safe move whose sample, at its true value,
     most lowers the analysis RMSE against the truth given every sample so far.
@@ -153,7 +158,8 @@ class OraclePlanner(GreedyVariancePlanner):
     :param assimilation: the analysis error model (default: the env's)
     """
 
-    _with_truth = True
+    name = "oracle"
+    needs_truth = True
 
     def act(self, n: int, deterministic: bool) -> np.ndarray:
         """The oracle's actions, (n,).

@@ -21,10 +21,11 @@ import numpy as np
 
 from sb3_ocean.envs.kinematics import HEADING_STEP_DEG
 from sb3_ocean.ocean.scenario import TRUTH_FRAMES
-from sb3_ocean.planners.base import BasePlanner
+from sb3_ocean.planners.base import BasePlanner, register_planner
 from sb3_ocean.planners.moves import MoveProbe, pick_moves, ranked_moves
 
 
+@register_planner
 class LawnmowerPlanner(BasePlanner):
     """Boustrophedon legs across the box, each vessel in its own strip.
 
@@ -35,6 +36,8 @@ class LawnmowerPlanner(BasePlanner):
         gets one leg along its middle
     :param lookahead: steps for which a legal move must remain after the chosen one, >= 0
     """
+
+    name = "lawnmower"
 
     def __init__(self, env: Any, spacing_cells: float | None = None, lookahead: int = 2) -> None:
         super().__init__(env)

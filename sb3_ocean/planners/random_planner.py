@@ -7,9 +7,10 @@ from typing import Any
 import numpy as np
 
 from sb3_ocean.envs.kinematics import N_ACTIONS
-from sb3_ocean.planners.base import BasePlanner
+from sb3_ocean.planners.base import BasePlanner, register_planner
 
 
+@register_planner
 class RandomPlanner(BasePlanner):
     """Uniform random actions, blind to legality (so it may leave the box or hit barriers, as in the paper).
 
@@ -21,7 +22,9 @@ class RandomPlanner(BasePlanner):
     :param seed: seed of its own generator (None: fresh entropy)
     """
 
+    name = "random"
     needs_env = False
+    accepts_seed = True
 
     def __init__(self, env: Any = None, seed: int | None = None) -> None:
         super().__init__(env)

@@ -111,3 +111,59 @@ def test_importing_a_layer_loads_none_of_its_forbidden_libraries(layer):
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""
+
+
+# -- no module reads another's private attributes -------------------------------------------------
+
+#: Private reads left in files that the architecture change moves or splits (the zoo and callback
+#: modules), to be replaced there by public API; nothing else may read a private name. Each entry is
+#: (module path relative to the package, the expression as ``ast.unparse`` writes it).
+PRIVATE_READS_ALLOWED: set[tuple[str, str]] = {
+    # SB3 keeps the total of the current learn() call only in BaseAlgorithm._total_timesteps.
+    ("common/callbacks.py", "model._total_timesteps"),
+    # SB3 keeps the schedules' progress only in BaseAlgorithm._current_progress_remaining.
+    ("zoo.py", "model._current_progress_remaining"),
+}
+
+
+def _private(name: str) -> bool:
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+def private_reads(source: str) -> list[str]:
+    """Every ``x._name`` with ``x`` not ``self``, ``cls`` or ``super()``, and every ``import _name``.
+
+    Dunder names are public protocol (``__dict__``, ``__dataclass_fields__``). A module's own private
+    helpers are used by plain name and never appear here.
+    """
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Attribute) and _private(node.attr):
+            owner = node.value
+            if isinstance(owner, ast.Name) and owner.id in ("self", "cls"):
+                continue
+            if isinstance(owner, ast.Call) and isinstance(owner.func, ast.Name) and owner.func.id == "super":
+                continue
+            found.append(ast.unparse(node))
+        elif isinstance(node, ast.ImportFrom):
+            found.extend(f"from {node.module} import {a.name}" for a in node.names if _private(a.name))
+    return found
+
+
+def test_the_private_read_checker_catches_breaches():
+    assert private_reads("def f(survey):\n    return survey._legal\n") == ["survey._legal"]
+    assert private_reads("x = a.b._c.d\n") == ["a.b._c"]
+    assert private_reads("from sb3_ocean.envs.survey import _pad_width\n") == [
+        "from sb3_ocean.envs.survey import _pad_width"
+    ]
+    assert private_reads("probe._candidates()\n") == ["probe._candidates"]
+    # Own state, the parent class's hooks and dunder protocol are not private reads.
+    assert private_reads("class A:\n    def f(self):\n        return self._x + super()._y()\n") == []
+    assert private_reads("def f(cls, o):\n    return cls._registry, o.__dict__, o.__class__\n") == []
+
+
+@pytest.mark.parametrize("path", modules(), ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_no_module_reads_another_modules_private_attributes(path):
+    relative = path.relative_to(PACKAGE).as_posix()
+    reads = private_reads(path.read_text(encoding="utf-8"))
+    assert [r for r in reads if (relative, r) not in PRIVATE_READS_ALLOWED] == []

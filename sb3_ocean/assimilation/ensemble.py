@@ -339,8 +339,7 @@ class EnsembleSequentialAnalysis:
         # Every array is replaced, never written in place, by add(): a copy may share them, and the
         # ensemble (17 MB) is read-only. Only the list of observation rows needs its own copy.
         new = object.__new__(EnsembleSequentialAnalysis)
-        new.__dict__.update(self.__dict__)
-        new._hrows = list(self._hrows)
+        new.__dict__.update(self.__dict__, _hrows=list(self._hrows))
         return new
 
     @property

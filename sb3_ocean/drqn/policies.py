@@ -232,10 +232,18 @@ class RecurrentQNetwork(BasePolicy):
         return self.head(self.encode(obs, lengths))
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> th.Tensor:
-        """Greedy actions at the first step of an episode: each observation is a window of length one.
+        """SB3's hook: :meth:`first_step_actions` (greedy).
 
         :param observation: shape (batch, *obs_shape)
         :param deterministic: unused (greedy)
+        """
+        return self.first_step_actions(observation)
+
+    def first_step_actions(self, observation: PyTorchObs) -> th.Tensor:
+        """Greedy actions at the first step of an episode: each observation is a window of length one.
+
+        :param observation: shape (batch, *obs_shape)
+        :return: shape (batch,), int64
         """
         if isinstance(observation, dict):
             window: TensorObs = {key: value.unsqueeze(1) for key, value in observation.items()}
@@ -372,7 +380,7 @@ class DRQNPolicy(RecurrentWindowPolicy):
         return self.q_net(obs, lengths)
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> th.Tensor:
-        return self.q_net._predict(observation, deterministic=deterministic)
+        return self.q_net.first_step_actions(observation)
 
     def window_actions(self, state: WindowState, deterministic: bool = True) -> np.ndarray:
         """Greedy actions of the online network, shape (n,), int64.

@@ -14,6 +14,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 from sb3_ocean.envs import (
     ENV_IDS,
+    USVFleetEnv,
     USVSamplingEnv,
     default_config,
     gradient_reward,
@@ -581,6 +582,50 @@ def test_bad_reset_option_action_and_render_mode(scenarios):
 
 def test_headings_lattice():
     assert N_HEADINGS == 24
+
+
+def test_kinematics_tables_follow_eq1_and_the_action_table():
+    from sb3_ocean.envs.kinematics import HEADING_STEP_DEG, NEXT_HEADING, STRAIGHT, heading_index, move_tables
+
+    assert HEADING_CHANGES_DEG[STRAIGHT] == 0.0
+    for h in range(N_HEADINGS):
+        for a, dh in enumerate(HEADING_CHANGES_DEG):
+            assert NEXT_HEADING[h, a] == heading_index(h * HEADING_STEP_DEG + dh)
+    step, segment = move_tables(5.0)
+    np.testing.assert_allclose(step[2], [5 * math.cos(math.pi / 6), 5 * math.sin(math.pi / 6)], atol=1e-12)
+    np.testing.assert_array_equal(segment[:, -1], step)  # the last tested point is the end point
+    gaps = np.hypot(*np.diff(segment, axis=1, prepend=0.0).transpose(2, 0, 1))
+    assert gaps.max() <= 1 / 8 + 1e-12  # legality is tested every 1/8 cell or closer
+    with pytest.raises(ValueError, match="read-only"):
+        NEXT_HEADING[0, 0] = 1
+
+
+def test_survey_state_is_declared_up_front_and_probing_changes_nothing(scenarios):
+    from sb3_ocean.envs.kinematics import advance, successors
+
+    env = USVFleetEnv(scenarios=scenarios, barrier_map="paper", n_vessels=2)
+    survey = env.survey
+    declared = set(vars(survey))
+    env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    while env.agents:
+        assert set(vars(survey)) == declared  # no attribute first set outside __init__
+        state, moves = survey.fleet_state(), survey.moves
+        before = (survey.pos.copy(), survey.heading.copy(), survey.frame, survey.tracks)
+        children = successors(state, moves)
+        again = survey.moves_from(children)  # a look-ahead of 14 states leaves the survey alone
+        assert again.legal.shape == (14, 7)
+        np.testing.assert_array_equal(survey.pos, before[0])
+        np.testing.assert_array_equal(survey.heading, before[1])
+        assert survey.frame == before[2] and np.array_equal(survey.tracks, before[3])
+        actions = rng.integers(7, size=2)
+        nxt, refused = advance(state, moves, actions)
+        _, _, _, _, infos = env.step({a: int(actions[v]) for v, a in enumerate(env.agents)})
+        # advance() predicts the step: same positions, headings and refusals as the env.
+        np.testing.assert_array_equal(nxt.pos, survey.pos)
+        np.testing.assert_array_equal(nxt.heading, survey.heading)
+        assert list(refused) == [infos[a]["refused"] for a in infos]
+        np.testing.assert_array_equal(children.pos[7 * np.arange(2) + actions], survey.pos)
 
 
 def test_generator_config_sets_the_grid():

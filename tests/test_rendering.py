@@ -99,3 +99,11 @@ def test_human_mode_draws_into_a_pyplot_figure(scenario):
     assert ax.get_title() == "winter, truth frame 1"
     env.close()
     assert set(plt.get_fignums()) == before
+
+
+def test_fleet_render_without_mode_warns_like_the_single_env(scenario):
+    env = USVFleetEnv(scenarios=[scenario], n_vessels=2)
+    env.reset(seed=0)
+    with pytest.warns(UserWarning, match="render_mode"):
+        assert env.render() is None
+    env.close()  # nothing to close: no renderer was made

@@ -138,10 +138,18 @@ class GreedyVariancePlanner(BasePlanner):
         def score(v: int, chosen: np.ndarray) -> np.ndarray:
             # The earlier vessels' chosen samples count as taken: add them to a copy, one vessel at a time.
             for u in range(work.added, v):
-                work.add(survey.hypothetical_samples(moves.end[u, chosen[u]][None], frame, u))
-            return work.analysis.candidate_variance_drops(survey.hypothetical_samples(moves.end[v], frame, v))
+                work.add(self._samples(moves.end[u, chosen[u]][None], frame, u))
+            return self._gains(work.analysis, self._samples(moves.end[v], frame, v))
 
         return pick_moves(moves, preferred, score, survey.config.safety_distance_cells)
+
+    def _samples(self, pos: np.ndarray, frame: int, vessel: int) -> np.ndarray:
+        """The samples vessel ``vessel`` would take at ``pos`` (k, 2) on ``frame``: background values."""
+        return self.survey.hypothetical_samples(pos, frame, vessel)
+
+    def _gains(self, analysis: Any, candidates: np.ndarray) -> np.ndarray:
+        """The score of each candidate sample given ``analysis``: its drop of tr(Pa), K^2."""
+        return np.asarray(analysis.candidate_variance_drops(candidates))
 
 
 @register_planner
@@ -161,34 +169,18 @@ class OraclePlanner(GreedyVariancePlanner):
     name = "oracle"
     needs_truth = True
 
-    def act(self, n: int, deterministic: bool) -> np.ndarray:
-        """The oracle's actions, (n,).
-
-        :param n: vessels (the bound survey's)
-        :param deterministic: ignored: the planner is deterministic
-        """
-        survey = self.survey
-        analysis = self._synced_analysis()
-        moves, preferred = ranked_moves(self._probe, self.lookahead)
-        frame = survey.frame + 1
-        work = _Lookahead(analysis)
-        data = survey.data
+    def _samples(self, pos: np.ndarray, frame: int, vessel: int) -> np.ndarray:
+        """The samples at their true (noise-free) values."""
+        rows = super()._samples(pos, frame, vessel)
+        data = self.survey.data
         assert data is not None
-        truth = data.scenario.truth
+        rows["value"] = _bilinear(data.scenario.truth[frame], self.survey, pos)
+        return rows
 
-        def true_samples(pos: np.ndarray, v: int) -> np.ndarray:
-            rows = survey.hypothetical_samples(pos, frame, v)
-            rows["value"] = _bilinear(truth[frame], survey, pos)
-            return rows
-
-        def score(v: int, chosen: np.ndarray) -> np.ndarray:
-            for u in range(work.added, v):
-                work.add(true_samples(moves.end[u, chosen[u]][None], u))
-            candidates = true_samples(moves.end[v], v)
-            return np.array([copy.deepcopy(work.analysis).add(candidates[j : j + 1])["rmse_drop"]
-                             for j in range(candidates.size)])
-
-        return pick_moves(moves, preferred, score, survey.config.safety_distance_cells)
+    def _gains(self, analysis: Any, candidates: np.ndarray) -> np.ndarray:
+        """The drop of analysis RMSE against the truth each candidate alone would bring, K."""
+        return np.array([copy.deepcopy(analysis).add(candidates[j : j + 1])["rmse_drop"]
+                         for j in range(candidates.size)])
 
 
 def _bilinear(field: np.ndarray, survey: Any, pos: np.ndarray) -> np.ndarray:

@@ -317,6 +317,9 @@ class Survey:
     1/8 cell) is refused: the vessel turns but stays where it is, and samples there. A move whose end
     point would sample a land (NaN) field is refused in the same way.
 
+    Planners read the kinematics through :attr:`moves`, :meth:`fleet_state` and :meth:`moves_from`
+    (types in :mod:`sb3_ocean.envs.kinematics`), never the private tables.
+
     :param config: the survey configuration
     :param grid: the grid of every scenario this survey will run on
     """

@@ -15,7 +15,7 @@ import yaml
 
 from sb3_ocean import cli
 from sb3_ocean.experiments import demo
-from sb3_ocean.experiments.evaluation import MetricSummary
+from sb3_ocean.evaluation import MetricSummary
 from sb3_ocean.ocean.generator import scenario_seed
 
 ZOO_CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs"
@@ -181,19 +181,28 @@ def test_demo_config_rejects_bad_values(field: str, value: Any, match: str) -> N
 
 def test_hyperparameters_are_table1_of_the_zoo_config() -> None:
     zoo = yaml.safe_load((ZOO_CONFIGS / "d3rqn.yml").read_text(encoding="utf-8"))["sb3_ocean/USVSampling-v0"]
-    for key, value in demo.TABLE1_HYPERPARAMETERS.items():
-        assert zoo[key] == value, key
-    expected = "dict(optimizer_class=RMSpropTFLike, optimizer_kwargs=dict(alpha=0.95, eps=0.01))"
-    assert zoo["policy_kwargs"] == expected
+    kwargs = demo.demo_hyperparameters(30_000)
+    # Every constructor key of the zoo entry, the same value; only the exploration fraction is per run.
+    table1 = {k: v for k, v in zoo.items() if k not in ("n_timesteps", "policy", "policy_kwargs")}
+    assert {k: v for k, v in kwargs.items() if k != "policy_kwargs"}.keys() == table1.keys()
+    for key, value in table1.items():
+        if key != "exploration_fraction":
+            assert kwargs[key] == value, key
     # The paper's run length gives the zoo's exploration fraction; a shorter run keeps 3,600 steps of decay.
     assert demo.demo_hyperparameters(zoo["n_timesteps"])["exploration_fraction"] == pytest.approx(
         zoo["exploration_fraction"]
     )
     assert demo.demo_hyperparameters(36_000)["exploration_fraction"] == pytest.approx(0.1)
     assert demo.demo_hyperparameters(1_000)["exploration_fraction"] == 1.0
-    kwargs = demo.demo_hyperparameters(30_000)["policy_kwargs"]
-    assert kwargs["optimizer_class"].__name__ == "RMSpropTFLike"
-    assert kwargs["optimizer_kwargs"] == demo.RMSPROP_KWARGS
+    assert kwargs["policy_kwargs"]["optimizer_class"].__name__ == "RMSpropTFLike"
+    assert kwargs["policy_kwargs"]["optimizer_kwargs"] == {"alpha": 0.95, "eps": 0.01}
+    # Both demo envs read their own entry (the same Table 1), and a second call is not affected by
+    # changes made to the first one's dict.
+    kwargs["policy_kwargs"]["optimizer_kwargs"]["eps"] = 1.0
+    barrier = demo.demo_hyperparameters(30_000, "sb3_ocean/USVSamplingBarrier-v0")
+    assert barrier["policy_kwargs"]["optimizer_kwargs"] == {"alpha": 0.95, "eps": 0.01}
+    with pytest.raises(ValueError, match="env_id must be one of"):
+        demo.demo_hyperparameters(30_000, "CartPole-v1")
 
 
 def test_read_monitor(tmp_path: Path) -> None:

@@ -382,12 +382,12 @@ def test_planners_by_name_and_factory_are_deterministic(winter3):
 
 
 def test_scenario_disk_cache_is_bit_exact(tmp_path, winter3):
-    from sb3_ocean.experiments.evaluation import _eval_scenario
+    from sb3_ocean.evaluation import clear_scenario_cache
 
     first = eval_scenarios("winter", 2, cache_dir=tmp_path)
     files = sorted(tmp_path.glob("winter_*.npz"))
     assert len(files) == 2 and not list(tmp_path.glob(".*"))
-    _eval_scenario.cache_clear()
+    clear_scenario_cache()
     again = eval_scenarios("winter", 2, cache_dir=tmp_path)  # read back from disk
     for a, b, c in zip(first, again, winter3, strict=False):
         assert a is not b
@@ -400,7 +400,7 @@ def test_scenario_disk_cache_is_bit_exact(tmp_path, winter3):
     assert damaged in files
     for content in (b"not a zip", damaged.read_bytes()[:5000]):  # garbage, then a truncated archive
         damaged.write_bytes(content)
-        _eval_scenario.cache_clear()
+        clear_scenario_cache()
         repaired = eval_scenarios("winter", 1, cache_dir=tmp_path)[0]
         assert np.array_equal(repaired.truth, winter3[0].truth, equal_nan=True)
         assert damaged.stat().st_size > 100_000

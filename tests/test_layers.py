@@ -1,10 +1,14 @@
-"""The layer rule of DESIGN.md, enforced over every module of the package by walking its imports.
+"""The layer rule (docs/design.md), enforced over every module of the package by walking its imports.
 
+Bottom to top: ``registry.py``; ``ocean/``, ``assimilation/``; ``envs/``; ``planners/``; ``evaluation/``;
+``common/``; the algorithms ``d3qn/``, ``drqn/``, ``d3rqn/``; ``experiments/``; ``zoo``, ``cli``.
+
+- no module imports a package of a higher layer (:data:`LAYERS`);
 - ``sb3_ocean/ocean/`` and ``sb3_ocean/assimilation/`` import neither torch, gymnasium nor SB3;
-- ``sb3_ocean/envs/`` imports neither torch nor SB3;
+- ``sb3_ocean/envs/``, ``sb3_ocean/planners/`` and ``sb3_ocean/evaluation/`` import neither torch nor SB3;
 - only ``sb3_ocean/ocean/io.py`` imports xarray or netCDF4.
 
-Imports inside functions count (a lazy import still ties the layer to the library).
+Imports inside functions count (a lazy import still ties the layer to the library, or to the layer).
 """
 
 from __future__ import annotations
@@ -22,6 +26,8 @@ RULES: dict[str, set[str]] = {
     "ocean": {"torch", "gymnasium", "gym"} | SB3,
     "assimilation": {"torch", "gymnasium", "gym"} | SB3,
     "envs": {"torch"} | SB3,
+    "planners": {"torch"} | SB3,
+    "evaluation": {"torch"} | SB3,
 }
 NETCDF = {"xarray", "netCDF4", "netcdf4", "h5netcdf"}
 NETCDF_ALLOWED = {"ocean/io.py"}
@@ -45,6 +51,100 @@ def imported_roots(source: str) -> set[str]:
         ):
             roots.add(node.args[0].value.split(".")[0])
     return roots
+
+
+#: Layer of every top-level module or package of sb3_ocean, bottom (0) to top. A module may import its
+#: own layer and the layers below it. ``common`` sits under the algorithms it serves.
+LAYERS: dict[str, int] = {
+    "registry": 0,
+    "ocean": 1,
+    "assimilation": 1,
+    "envs": 2,
+    "planners": 3,
+    "evaluation": 4,
+    "common": 5,
+    "d3qn": 6,
+    "drqn": 6,
+    "d3rqn": 6,
+    "experiments": 7,
+    "zoo": 8,
+    "cli": 8,
+}
+#: The package root (``sb3_ocean/__init__.py``) registers the env ids and exports the algorithms:
+#: importing it (``import sb3_ocean``, ``from sb3_ocean import D3RQN``) counts as the algorithms' layer.
+ROOT_LAYER = LAYERS["d3qn"]
+#: Known upward imports, each with the reason it is still there: module -> packages it may import.
+#: The demo reads Table 1 through the zoo's reader of ``zoo_configs/`` so that the YAML is the only
+#: copy; the reader moves below ``experiments`` when ``zoo`` becomes a package.
+UPWARD_ALLOWED: dict[str, set[str]] = {"experiments/demo.py": {"zoo"}}
+
+
+def imported_package_modules(relative: str, source: str) -> set[str]:
+    """Dotted names (``sb3_ocean.x.y``) of the package modules a source file imports.
+
+    Absolute and relative imports, ``from sb3_ocean import name`` (resolved to the submodule when
+    ``name`` is one) and ``importlib.import_module`` / ``__import__`` of constant strings.
+
+    :param relative: the file's path relative to the package root, e.g. ``"envs/survey.py"``
+    :param source: its text
+    """
+    parts = ["sb3_ocean", *Path(relative).with_suffix("").parts]
+    package = parts[:-1] if parts[-1] != "__init__" else parts[:-1]
+    found: set[str] = set()
+
+    def add(module: str, names: list[str]) -> None:
+        if module != "sb3_ocean" and not module.startswith("sb3_ocean."):
+            return
+        found.add(module)
+        for name in names:
+            candidate = f"{module}.{name}"
+            path = PACKAGE.parent.joinpath(*candidate.split("."))
+            if path.is_dir() or path.with_suffix(".py").is_file():
+                found.add(candidate)
+
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                add(alias.name, [])
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package[: len(package) - (node.level - 1)]
+                module = ".".join(base + ([node.module] if node.module else []))
+            else:
+                module = node.module or ""
+            add(module, [alias.name for alias in node.names])
+        elif (
+            isinstance(node, ast.Call)
+            and getattr(node.func, "id", getattr(node.func, "attr", "")) in ("import_module", "__import__")
+            and node.args
+            and isinstance(node.args[0], ast.Constant)
+            and isinstance(node.args[0].value, str)
+        ):
+            add(node.args[0].value, [])
+    return found
+
+
+def layer_of(module: str) -> tuple[str, int]:
+    """The top-level package of a dotted ``sb3_ocean`` module name and its layer."""
+    parts = module.split(".")
+    if len(parts) == 1:
+        return "sb3_ocean", ROOT_LAYER
+    if parts[1] not in LAYERS:
+        raise ValueError(f"{module}: sb3_ocean/{parts[1]} has no layer in LAYERS")
+    return parts[1], LAYERS[parts[1]]
+
+
+def upward_imports(relative: str, source: str) -> list[str]:
+    """Imports of a module that point to a higher layer than its own."""
+    if relative == "__init__.py":
+        return []  # the package root exports the algorithms on purpose
+    own, rank = layer_of("sb3_ocean." + Path(relative).with_suffix("").parts[0])
+    found = []
+    for module in sorted(imported_package_modules(relative, source)):
+        name, target = layer_of(module)
+        if target > rank and name not in UPWARD_ALLOWED.get(relative, set()):
+            found.append(f"sb3_ocean/{relative} ({own}, layer {rank}) imports {module} (layer {target})")
+    return found
 
 
 def violations(relative: str, source: str) -> list[str]:
@@ -81,7 +181,40 @@ def test_the_checker_catches_breaches():
 
 def test_the_package_has_modules_in_every_layer():
     layers = {p.relative_to(PACKAGE).parts[0] for p in modules() if len(p.relative_to(PACKAGE).parts) > 1}
-    assert {"ocean", "assimilation", "envs"} <= layers
+    assert set(RULES) <= layers
+
+
+def test_every_package_has_a_layer():
+    tops = {p.relative_to(PACKAGE).with_suffix("").parts[0] for p in modules()} - {"__init__"}
+    assert tops == set(LAYERS)
+
+
+def test_the_import_walker_catches_upward_imports():
+    assert upward_imports("envs/survey.py", "from sb3_ocean.planners import make_planner\n") == [
+        "sb3_ocean/envs/survey.py (envs, layer 2) imports sb3_ocean.planners (layer 3)"
+    ]
+    # Lazy imports, `from sb3_ocean import <package>`, relative imports and import_module all count.
+    assert upward_imports("common/callbacks.py", "def f():\n    from sb3_ocean import experiments\n")
+    assert upward_imports("planners/base.py", "from ..evaluation import evaluator\n")
+    assert upward_imports("ocean/grid.py", "import importlib\nimportlib.import_module('sb3_ocean.envs')\n")
+    assert upward_imports("evaluation/x.py", "import sb3_ocean\n")  # the root loads the algorithms
+    assert upward_imports("drqn/drqn.py", "from sb3_ocean.common.torch_layers import td_target\n") == []
+    assert upward_imports("d3rqn/d3rqn.py", "from sb3_ocean.drqn.drqn import DRQN\n") == []
+    assert upward_imports("common/x.py", "from sb3_ocean.d3qn import D3QN\n")
+    assert upward_imports("ocean/grid.py", "from sb3_ocean.registry import PAPER_SETTINGS\n") == []
+    assert upward_imports("registry.py", "from sb3_ocean.ocean import grid\n")
+
+
+@pytest.mark.parametrize("path", modules(), ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_no_module_imports_a_higher_layer(path):
+    relative = path.relative_to(PACKAGE).as_posix()
+    assert upward_imports(relative, path.read_text(encoding="utf-8")) == []
+
+
+def test_the_allowed_upward_imports_are_still_made():
+    for relative, packages in UPWARD_ALLOWED.items():
+        imported = imported_package_modules(relative, (PACKAGE / relative).read_text(encoding="utf-8"))
+        assert packages <= {layer_of(m)[0] for m in imported}, f"{relative}: remove it from UPWARD_ALLOWED"
 
 
 def test_the_registry_imports_only_the_standard_library():

@@ -39,7 +39,7 @@ from sb3_ocean.common.utils import (
 )
 from sb3_ocean.envs.config import SurveyConfig
 from sb3_ocean.envs.settings import barrier_mask
-from sb3_ocean.experiments.evaluation import AssimilationEvaluation, AssimilationEvaluator
+from sb3_ocean.evaluation import AssimilationEvaluation, AssimilationEvaluator
 from sb3_ocean.ocean.scenario import Scenario
 
 # ---------------------------------------------------------------------------------------------------

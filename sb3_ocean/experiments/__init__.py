@@ -1,10 +1,11 @@
-"""Experiments: assimilation evaluation of policies, the paper's experiment grid, paper-style tables.
+"""Experiments, the top library layer: the paper's experiment grid, paper-style tables, the demo.
 
-:class:`AssimilationEvalCallback`, the SB3 callback built on this evaluation, lives with the other
-callbacks in :mod:`sb3_ocean.common.callbacks`, so that this package imports neither torch nor SB3.
+The evaluation by assimilation lives one layer down, in the torch-free :mod:`sb3_ocean.evaluation`
+(re-exported here, and by :mod:`sb3_ocean.experiments.evaluation`, for code written against 0.1.0);
+:class:`~sb3_ocean.common.callbacks.AssimilationEvalCallback` is built on it.
 """
 
-from sb3_ocean.experiments.evaluation import (
+from sb3_ocean.evaluation import (
     METRICS,
     AssimilationEvaluation,
     AssimilationEvaluator,

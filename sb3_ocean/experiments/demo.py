@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_ocean.experiments.evaluation import (
+from sb3_ocean.evaluation import (
     METRICS,
     AssimilationEvaluation,
     AssimilationEvaluator,
@@ -68,24 +68,6 @@ SIGNIFICANCE_LEVEL = 0.05
 VERDICTS: tuple[str, ...] = ("better", "worse", "no_difference", "undecided")
 #: Table 1's epsilon decay: 1.0 -> 0.1 over 180 episodes = 3,600 steps (zoo_configs/d3rqn.yml).
 EXPLORATION_STEPS = 3_600
-#: D3RQN hyperparameters of the paper's Table 1, as in zoo_configs/d3rqn.yml (a test checks that the
-#: two agree). ``exploration_fraction`` is set per run from :data:`EXPLORATION_STEPS`.
-TABLE1_HYPERPARAMETERS: dict[str, Any] = {
-    "batch_size": 64,
-    "buffer_size": 20_000,
-    "learning_starts": 200,
-    "gamma": 0.99,
-    "learning_rate": 5.0e-4,
-    "exploration_initial_eps": 1.0,
-    "exploration_final_eps": 0.1,
-    "tau": 0.003,
-    "target_update_interval": 1,
-    "train_freq": 4,
-    "gradient_steps": 1,
-    "window_length": 21,
-}
-#: RMSprop with the epsilon inside the square root (DeepMind's "min squared gradient" 0.01).
-RMSPROP_KWARGS: dict[str, float] = {"alpha": 0.95, "eps": 0.01}
 FIGURES: tuple[str, ...] = ("training.png", "paths.png", "survey.png", "rmse.png")
 RESULTS_FORMAT = "sb3_ocean.experiments.demo/1"
 
@@ -172,24 +154,28 @@ class DemoConfig:
         return DEMO_ENVS[self.env_id]
 
 
-def demo_hyperparameters(timesteps: int) -> dict[str, Any]:
+def demo_hyperparameters(timesteps: int, env_id: str = "sb3_ocean/USVSampling-v0") -> dict[str, Any]:
     """D3RQN's keyword arguments for a run of ``timesteps`` steps: Table 1, epsilon decayed per step.
 
+    Table 1 is the env's entry of ``zoo_configs/d3rqn.yml``, read through
+    :func:`sb3_ocean.zoo.zoo_hyperparameters` (the one copy of it, the one ``sb3-ocean train`` reads):
+    RMSpropTFLike with ``alpha=0.95, eps=0.01``, soft target updates with ``tau=0.003``, a 21-step window.
     Table 1's epsilon falls from 1.0 to 0.1 over 3,600 steps of a 200,000-step run; a shorter run keeps
     that per-step schedule (fraction ``3600 / timesteps``, at most 1) rather than the fraction 0.018,
     which would leave a 30,000-step run only 540 steps of exploration.
 
     :param timesteps: training steps, >= 1
+    :param env_id: the survey env, a key of :data:`DEMO_ENVS`
     :return: keyword arguments for :class:`~sb3_ocean.d3rqn.D3RQN` (without policy, env, seed, device)
     """
-    from stable_baselines3.common.sb2_compat.rmsprop_tf_like import RMSpropTFLike
+    from sb3_ocean.zoo import zoo_hyperparameters
 
     _integer("timesteps", timesteps, 1)
-    return {
-        **TABLE1_HYPERPARAMETERS,
-        "exploration_fraction": min(1.0, EXPLORATION_STEPS / timesteps),
-        "policy_kwargs": {"optimizer_class": RMSpropTFLike, "optimizer_kwargs": dict(RMSPROP_KWARGS)},
-    }
+    if env_id not in DEMO_ENVS:
+        raise ValueError(f"env_id must be one of {list(DEMO_ENVS)}, got {env_id!r}")
+    kwargs = zoo_hyperparameters("d3rqn", env_id)
+    kwargs["exploration_fraction"] = min(1.0, EXPLORATION_STEPS / timesteps)
+    return kwargs
 
 
 # -- comparison and verdict -----------------------------------------------------------------------
@@ -388,7 +374,7 @@ def train(config: DemoConfig) -> tuple[Any, Any, Path]:
     )
     model = D3RQN(
         "MlpPolicy", env, seed=config.seed, device=config.device, verbose=1 if config.verbose >= 2 else 0,
-        **demo_hyperparameters(config.timesteps),
+        **demo_hyperparameters(config.timesteps, config.env_id),
     )
     model.learn(config.timesteps, callback=callback, progress_bar=config.progress_bar)
     model.save(out / "final_model")
@@ -662,6 +648,16 @@ def run_demo(config: DemoConfig) -> DemoResult:
     return result
 
 
+def _hyperparameters_json(kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    # The optimizer by class name and its arguments, in place of the (unserialisable) policy_kwargs.
+    policy_kwargs = kwargs.get("policy_kwargs", {})
+    optimizer = policy_kwargs.get("optimizer_class")
+    return {k: v for k, v in kwargs.items() if k != "policy_kwargs"} | {
+        "optimizer": "default" if optimizer is None else optimizer.__name__,
+        **policy_kwargs.get("optimizer_kwargs", {}),
+    }
+
+
 def _write_json(
     result: DemoResult, evals: Any, monitor: Mapping[str, np.ndarray], random_validation: float, path: Path
 ) -> Path:
@@ -669,8 +665,7 @@ def _write_json(
     data = {
         "format": RESULTS_FORMAT,
         "config": asdict(config),
-        "hyperparameters": {k: v for k, v in demo_hyperparameters(config.timesteps).items()
-                            if k != "policy_kwargs"} | {"optimizer": "RMSpropTFLike", **RMSPROP_KWARGS},
+        "hyperparameters": _hyperparameters_json(demo_hyperparameters(config.timesteps, config.env_id)),
         "model_evaluated": str(result.model_path),
         "timings": result.timings,
         "test": {

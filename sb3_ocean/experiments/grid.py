@@ -2,7 +2,7 @@
 
 A :class:`GridCell` names one table entry: a paper row (``single`` ... ``five_obs``, i.e. a setting in
 ``envs/``), a season, and a policy (a planner name, or an algorithm with a saved model). Each cell is
-evaluated with :func:`~sb3_ocean.experiments.evaluation.evaluate_assimilation` on the season's held-out
+evaluated with :func:`~sb3_ocean.evaluation.evaluate_assimilation` on the season's held-out
 scenarios, and its result is written at once to ``<out_dir>/<cell.key>.json`` (written to a temporary
 file and renamed, so a file is either whole or absent). :func:`run_grid` skips cells whose file is
 there, so an interrupted grid resumes where it stopped.
@@ -30,7 +30,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from sb3_ocean.experiments.evaluation import METRICS, MetricSummary, evaluate_assimilation
+from sb3_ocean.evaluation import METRICS, MetricSummary, evaluate_assimilation
 from sb3_ocean.experiments.tables import PAPER_ROWS, TABLE_SEASONS, PaperTable, TableEntry, build_tables
 from sb3_ocean.ocean.scenario import SEASONS
 from sb3_ocean.registry import ALGORITHMS, algorithm_class

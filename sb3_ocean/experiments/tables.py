@@ -17,7 +17,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from sb3_ocean.experiments.evaluation import METRICS, MetricSummary
+from sb3_ocean.evaluation import METRICS, MetricSummary
 from sb3_ocean.ocean.scenario import SEASONS
 from sb3_ocean.registry import ALGORITHMS, PAPER_ALGORITHMS, PAPER_SETTINGS
 
@@ -84,7 +84,7 @@ class PaperTable:
     :param cells: (row, column) -> summary of ``metric``; a missing pair was not run (shown as a dash)
     :param background_rmse: mean background RMSE of the season's scenarios, K
     :param n_scenarios: scenarios per cell
-    :param metric: the tabulated metric, one of :data:`~sb3_ocean.experiments.evaluation.METRICS`
+    :param metric: the tabulated metric, one of :data:`~sb3_ocean.evaluation.METRICS`
     """
 
     season: str
@@ -199,7 +199,7 @@ def build_tables(
     """One :class:`PaperTable` per season present in ``entries``, in the paper's season order.
 
     :param entries: evaluated cells (each (row, season, column) at most once)
-    :param metric: metric to tabulate, one of :data:`~sb3_ocean.experiments.evaluation.METRICS`
+    :param metric: metric to tabulate, one of :data:`~sb3_ocean.evaluation.METRICS`
     :param rows: row order; default the paper's rows present, then any others in first-seen order
     :param columns: column order; default the paper's columns present, then others in first-seen order
     :raises ValueError: no entries, a duplicate cell, an entry without ``metric``, or a season whose

@@ -1,0 +1,114 @@
+"""The held-out evaluation scenarios: the ``"eval"`` seed stream, cached per process and on disk."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+import zipfile
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sb3_ocean.ocean.scenario import SEASONS, Scenario
+
+#: Generated evaluation scenarios kept per process (about 1.1 MB each on the paper's grid): one
+#: season's 100 "groups" fit, so the cells of a season share them.
+SCENARIO_CACHE_SIZE = 128
+
+
+def check_count(name: str, value: Any) -> int:
+    """``value`` as an int when it is a positive integer; else a ValueError naming ``name``.
+
+    :param name: the argument's name, for the message
+    :param value: the value given
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
+
+
+@lru_cache(maxsize=SCENARIO_CACHE_SIZE)
+def _eval_scenario(season: str, index: int, generator: Any, cache_dir: str | None = None) -> Scenario:
+    from sb3_ocean.ocean.generator import GENERATOR_NAME, generate_scenario, scenario_seed
+
+    seed = scenario_seed("eval", season, index)
+    if cache_dir is None:
+        return generate_scenario(season, seed, generator)
+    # The generator's name/version and its whole config are in the file name: a changed generator
+    # never reads a stale file.
+    tag = hashlib.sha1(f"{GENERATOR_NAME}|{generator!r}".encode()).hexdigest()[:12]
+    path = Path(cache_dir) / f"{season}_{seed}_{tag}.npz"
+    if path.is_file():
+        try:
+            return _load_scenario(path)
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+            pass  # unreadable (e.g. a partial copy): generate and overwrite
+    scenario = generate_scenario(season, seed, generator)
+    _save_scenario(scenario, path)
+    return scenario
+
+
+def _save_scenario(scenario: Scenario, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".npz", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(
+                f,
+                lon=scenario.grid.lon, lat=scenario.grid.lat, truth=scenario.truth,
+                background=scenario.background, sea=scenario.sea, barrier=scenario.barrier,
+                truth_times_h=scenario.truth_times_h, background_times_h=scenario.background_times_h,
+                season=scenario.season, seed=-1 if scenario.seed is None else scenario.seed,
+                provenance=scenario.provenance,
+            )
+        os.replace(tmp, path)  # atomic: concurrent workers never read a half-written file
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _load_scenario(path: Path) -> Scenario:
+    from sb3_ocean.ocean.grid import Grid
+
+    with np.load(path) as z:
+        seed = int(z["seed"])
+        return Scenario(
+            grid=Grid(lon=z["lon"], lat=z["lat"]), truth=z["truth"], background=z["background"],
+            sea=z["sea"], barrier=z["barrier"], truth_times_h=z["truth_times_h"],
+            background_times_h=z["background_times_h"], season=str(z["season"]),
+            seed=None if seed < 0 else seed, provenance=str(z["provenance"]),
+        )
+
+
+def eval_scenarios(
+    season: str, n_scenarios: int, generator: Any = None, start: int = 0, cache_dir: str | Path | None = None
+) -> list[Scenario]:
+    """The held-out scenarios ``start .. start + n_scenarios - 1`` of a season's ``"eval"`` seed stream.
+
+    Generated scenarios are cached per process (the last :data:`SCENARIO_CACHE_SIZE`), so the cells
+    of a grid that share a season, and a callback's repeated evaluations, generate them once; with
+    ``cache_dir`` they are also stored there (``.npz``, bit-exact, about 1.1 MB each on the paper's
+    grid) and read back by later runs and other processes instead of generated again.
+
+    :param season: one of :data:`~sb3_ocean.ocean.scenario.SEASONS`
+    :param n_scenarios: how many, > 0
+    :param generator: a ``GeneratorConfig``, None for the defaults
+    :param start: index of the first, >= 0
+    :param cache_dir: folder of the on-disk scenario cache, or None for none
+    """
+    if season not in SEASONS:
+        raise ValueError(f"season must be one of {list(SEASONS)}, got {season!r}")
+    n = check_count("n_scenarios", n_scenarios)
+    if isinstance(start, bool) or not isinstance(start, (int, np.integer)) or start < 0:
+        raise ValueError(f"start must be a non-negative integer, got {start!r}")
+    cache = None if cache_dir is None else str(cache_dir)
+    return [_eval_scenario(season, int(start) + i, generator, cache) for i in range(n)]
+
+
+def clear_scenario_cache() -> None:
+    """Forget the scenarios :func:`eval_scenarios` cached in this process (the disk cache stays)."""
+    _eval_scenario.cache_clear()

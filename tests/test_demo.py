@@ -14,8 +14,8 @@ import pytest
 import yaml
 
 from sb3_ocean import cli
-from sb3_ocean.experiments import demo
 from sb3_ocean.evaluation import MetricSummary
+from sb3_ocean.experiments import demo
 from sb3_ocean.ocean.generator import scenario_seed
 
 ZOO_CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs"

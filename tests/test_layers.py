@@ -89,7 +89,7 @@ def imported_package_modules(relative: str, source: str) -> set[str]:
     :param source: its text
     """
     parts = ["sb3_ocean", *Path(relative).with_suffix("").parts]
-    package = parts[:-1] if parts[-1] != "__init__" else parts[:-1]
+    package = parts[:-1]  # a module's package, or for an __init__.py its own package
     found: set[str] = set()
 
     def add(module: str, names: list[str]) -> None:

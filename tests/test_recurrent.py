@@ -17,9 +17,9 @@ from torch.nn import functional as F
 
 from sb3_ocean.common.recurrent.buffers import SequenceReplayBuffer
 from sb3_ocean.common.recurrent.type_aliases import WindowState
+from sb3_ocean.common.torch_layers import td_target
 from sb3_ocean.d3rqn import D3RQN, D3RQNPolicy
 from sb3_ocean.drqn import DRQN, DRQNPolicy
-from sb3_ocean.drqn.drqn import td_target
 
 th.set_num_threads(1)
 
@@ -276,11 +276,12 @@ def test_exploration_branch_still_advances_the_window():
 # --- train() wiring and logging ---------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("double_q", [False, True])
-def test_train_minimises_the_documented_loss(double_q):
+@pytest.mark.parametrize(("double_q", "td_loss"), [(False, "huber"), (True, "huber"), (True, "mse")])
+def test_train_minimises_the_documented_loss(double_q, td_loss):
     model = DRQN(
         "MlpPolicy", make_vec_env(FixedObsEnv, n_envs=2, seed=1), learning_starts=0, window_length=4,
-        batch_size=16, double_q=double_q, policy_kwargs=dict(lstm_hidden_size=8), seed=0, tau=1.0,
+        batch_size=16, double_q=double_q, td_loss=td_loss, policy_kwargs=dict(lstm_hidden_size=8), seed=0,
+        tau=1.0,
     )  # fmt: skip
     model.learn(40)
     with th.no_grad():  # a target net that differs from the online net, so double and max differ
@@ -296,13 +297,15 @@ def test_train_minimises_the_documented_loss(double_q):
         else:
             index = next_q_target.argmax(dim=1, keepdim=True)
         target = data.rewards + (1 - data.dones) * model.gamma * next_q_target.gather(1, index)
-        q_values = model.q_net(obs, data.lengths)
-        expected = F.smooth_l1_loss(q_values.gather(1, data.actions.long()), target).item()
+        q_taken = model.q_net(obs, data.lengths).gather(1, data.actions.long())
+        loss = F.smooth_l1_loss if td_loss == "huber" else F.mse_loss
+        expected = loss(q_taken, target).item()
     np.random.seed(123)  # noqa: NPY002
     model.train(gradient_steps=1, batch_size=16)
     logged = model.logger.name_to_value
     assert logged["train/loss"] == pytest.approx(expected, rel=1e-6)
-    assert logged["train/q_values"] == pytest.approx(q_values.mean().item(), rel=1e-6)
+    # train/q_values means what it means in D3QN: the taken action's Q, averaged over the batch.
+    assert logged["train/q_values"] == pytest.approx(q_taken.mean().item(), rel=1e-6)
     assert logged["train/n_updates"] == model._n_updates
 
 
@@ -355,6 +358,7 @@ def test_d3rqn_changes_defaults_only():
         ),
         (dict(tau=0.0), "tau"),
         (dict(gamma=1.5), "gamma"),
+        (dict(td_loss="l2"), "td_loss"),
         (dict(policy_kwargs=dict(lstm_hidden_size=0)), "lstm_hidden_size"),
         (dict(policy_kwargs=dict(n_lstm_layers=0)), "n_lstm_layers"),
         (dict(policy_kwargs=dict(net_arch=[0])), "net_arch"),
@@ -363,6 +367,18 @@ def test_d3rqn_changes_defaults_only():
 def test_bad_arguments_name_the_field(kwargs, field):
     with pytest.raises(ValueError, match=field):
         DRQN("MlpPolicy", "CartPole-v1", **kwargs)
+
+
+def test_the_callers_kwargs_are_not_changed():
+    policy_kwargs = dict(lstm_hidden_size=8)
+    buffer_kwargs: dict = {}
+    short = DRQN("MlpPolicy", "CartPole-v1", window_length=3, policy_kwargs=policy_kwargs,
+                 replay_buffer_kwargs=buffer_kwargs, buffer_size=100)  # fmt: skip
+    long = DRQN("MlpPolicy", "CartPole-v1", window_length=5, policy_kwargs=policy_kwargs,
+                replay_buffer_kwargs=buffer_kwargs, buffer_size=100)  # fmt: skip
+    assert policy_kwargs == dict(lstm_hidden_size=8) and buffer_kwargs == {}
+    assert (short.policy.window_length, long.policy.window_length) == (3, 5)
+    assert (short.replay_buffer.window_length, long.replay_buffer.window_length) == (3, 5)
 
 
 def test_lengths_out_of_range_are_rejected():

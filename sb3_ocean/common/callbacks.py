@@ -2,349 +2,56 @@
 
 Sections, one concern each:
 
-- **Checkpoint and resume**: :class:`ResumableCheckpointCallback` writes crash-safe checkpoints (model,
-  replay buffer, ``VecNormalize`` statistics, paired by step count, a marker written last);
-  :class:`Checkpoint` reads them back and :func:`load_checkpoint` rebuilds the model to continue with
-  ``learn(checkpoint.remaining_timesteps, reset_num_timesteps=False)``.
+- **Checkpoint and resume**: in :mod:`sb3_ocean.common.checkpoints`; :class:`ResumableCheckpointCallback`,
+  :class:`Checkpoint`, :func:`load_checkpoint` and the rest are re-exported here for code written
+  against 0.1.0.
 - **Hyperparameters in TensorBoard**: :class:`HParamCallback`.
-- **Assimilation evaluation**: :class:`AssimilationEvalCallback`, an ``EvalCallback`` that scores the
-  evaluation surveys by assimilating them and keeps the best model by analysis RMSE.
+- **Assimilation evaluation**: :class:`AssimilationEvalCallback`, SB3's ``EvalCallback`` by assimilation:
+  it scores the evaluation surveys (:mod:`sb3_ocean.evaluation`) and keeps the best model by analysis
+  RMSE.
 """
 
 from __future__ import annotations
 
-import json
 import os
-import re
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.buffers import ReplayBuffer
-from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
+from stable_baselines3.common.callbacks import BaseCallback, EventCallback
 from stable_baselines3.common.logger import Figure, HParam
-from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
+from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_ocean.assimilation import AssimilationConfig
-from sb3_ocean.common.utils import (
-    atomic_save,
-    atomic_save_replay_buffer,
-    atomic_write_json,
-    remove_stale_temp_files,
+from sb3_ocean.common.checkpoints import (
+    LATEST_MARKER,
+    MARKER_VERSION,
+    Checkpoint,
+    ResumableCheckpointCallback,
+    load_checkpoint,
+    mark_last_transitions_truncated,
 )
 from sb3_ocean.envs.config import SurveyConfig
 from sb3_ocean.envs.settings import barrier_mask
 from sb3_ocean.evaluation import AssimilationEvaluation, AssimilationEvaluator
 from sb3_ocean.ocean.scenario import Scenario
 
-# ---------------------------------------------------------------------------------------------------
-# Checkpoint and resume
-# ---------------------------------------------------------------------------------------------------
-
-#: Name of the marker file that names the newest complete checkpoint of a folder.
-LATEST_MARKER = "latest_checkpoint.json"
-#: Version of the marker layout, bumped on incompatible changes.
-MARKER_VERSION = 1
-
-
-@dataclass(frozen=True)
-class Checkpoint:
-    """One complete checkpoint, as recorded in a folder's :data:`LATEST_MARKER`.
-
-    File fields are names relative to ``folder``; ``None`` where the part was not saved.
-
-    :param folder: folder holding the checkpoint files and the marker
-    :param algorithm: class name of the saved algorithm (e.g. ``"D3RQN"``)
-    :param num_timesteps: environment steps done when saved (summed over env slots)
-    :param total_timesteps: the run's target step count (``model._total_timesteps``)
-    :param model_file: model zip
-    :param replay_buffer_file: replay buffer pickle, paired with the model by step count
-    :param vecnormalize_file: ``VecNormalize`` statistics pickle
-    :param exploration_rate: epsilon of an epsilon-greedy algorithm when saved
-    :param replay_buffer_transitions: transitions stored in the buffer when saved (all env slots)
-    """
-
-    folder: Path
-    algorithm: str
-    num_timesteps: int
-    total_timesteps: int
-    model_file: str
-    replay_buffer_file: str | None = None
-    vecnormalize_file: str | None = None
-    exploration_rate: float | None = None
-    replay_buffer_transitions: int | None = None
-
-    def __post_init__(self) -> None:
-        if self.num_timesteps < 0:
-            raise ValueError(f"num_timesteps must be >= 0, got {self.num_timesteps}")
-        if self.total_timesteps < 0:
-            raise ValueError(f"total_timesteps must be >= 0, got {self.total_timesteps}")
-        for name in ("model_file", "replay_buffer_file", "vecnormalize_file"):
-            value = getattr(self, name)
-            if value is not None and (Path(value).name != value or not value):
-                raise ValueError(
-                    f"{name} must be a bare file name inside the checkpoint folder, got {value!r}"
-                )
-
-    @property
-    def model_path(self) -> Path:
-        """Absolute path of the model zip."""
-        return self.folder / self.model_file
-
-    @property
-    def replay_buffer_path(self) -> Path | None:
-        """Path of the replay buffer pickle, or ``None`` if none was saved."""
-        return None if self.replay_buffer_file is None else self.folder / self.replay_buffer_file
-
-    @property
-    def vecnormalize_path(self) -> Path | None:
-        """Path of the ``VecNormalize`` statistics, or ``None`` if none were saved."""
-        return None if self.vecnormalize_file is None else self.folder / self.vecnormalize_file
-
-    @property
-    def remaining_timesteps(self) -> int:
-        """Steps still to do to reach ``total_timesteps`` (0 when the run had finished)."""
-        return max(self.total_timesteps - self.num_timesteps, 0)
-
-    def to_json(self) -> dict[str, Any]:
-        """The marker content (``folder`` is implied by where the marker lies)."""
-        data = asdict(self)
-        del data["folder"]
-        data["version"] = MARKER_VERSION
-        return data
-
-    @classmethod
-    def latest(cls, folder: str | Path) -> Checkpoint | None:
-        """The newest complete checkpoint of ``folder``, or ``None`` if it has none.
-
-        :param folder: a checkpoint folder (a run folder of ``sb3-ocean train``)
-        :return: the checkpoint named by the marker
-        :raises ValueError: if the marker is unreadable or names files that are missing
-        """
-        folder = Path(folder)
-        marker = folder / LATEST_MARKER
-        if not marker.is_file():
-            return None
-        try:
-            data = json.loads(marker.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError) as error:
-            raise ValueError(f"checkpoint marker {marker} is unreadable: {error}") from error
-        if not isinstance(data, dict) or data.pop("version", None) != MARKER_VERSION:
-            raise ValueError(f"checkpoint marker {marker} is not a version-{MARKER_VERSION} sb3-ocean marker")
-        try:
-            checkpoint = cls(folder=folder, **data)
-        except TypeError as error:
-            raise ValueError(f"checkpoint marker {marker} has unexpected fields: {error}") from error
-        for path in (checkpoint.model_path, checkpoint.replay_buffer_path, checkpoint.vecnormalize_path):
-            if path is not None and not path.is_file():
-                raise ValueError(f"checkpoint marker {marker} names {path.name}, which is missing")
-        return checkpoint
-
-
-def mark_last_transitions_truncated(replay_buffer: ReplayBuffer) -> None:
-    """Close the episode each env slot was in when a checkpoint was taken.
-
-    Resuming resets the environments (their state is not saved), so the newest stored transition of
-    every slot is followed by the first step of a *new* episode. Marking it as a time-limit
-    truncation keeps bootstrapping correct (``dones * (1 - timeouts)`` is 0, as for a time limit) and
-    stops sequence buffers from joining two episodes into one window. With
-    ``optimize_memory_usage`` the next observation of that transition is about to be overwritten, so
-    SB3's own remedy (a termination, see its issue #46) is used instead.
-
-    :param replay_buffer: buffer loaded from a checkpoint; modified in place
-    """
-    if replay_buffer.size() == 0:
-        return
-    last = (replay_buffer.pos - 1) % replay_buffer.buffer_size
-    replay_buffer.dones[last] = 1.0
-    if not replay_buffer.optimize_memory_usage and replay_buffer.handle_timeout_termination:
-        replay_buffer.timeouts[last] = 1.0
-
-
-def load_checkpoint(
-    algorithm_class: type[BaseAlgorithm],
-    checkpoint: Checkpoint,
-    env: VecEnv,
-    **load_kwargs: Any,
-) -> BaseAlgorithm:
-    """Rebuild a model from ``checkpoint`` so that training continues where it stopped.
-
-    Step count, schedule progress (hence the exploration rate and learning-rate schedule), update
-    counters and optimizer state come from the model zip; the replay buffer from its paired pickle,
-    with the interrupted episodes closed (:func:`mark_last_transitions_truncated`). ``env`` must
-    already carry the checkpoint's ``VecNormalize`` statistics if the run used them. Continue with
-    ``model.learn(checkpoint.remaining_timesteps, reset_num_timesteps=False)``.
-
-    :param algorithm_class: the class that saved the checkpoint (``checkpoint.algorithm`` names it)
-    :param checkpoint: what to load (:meth:`Checkpoint.latest`)
-    :param env: the training environment, built as for the original run
-    :param load_kwargs: passed to ``algorithm_class.load`` (``device``, ``tensorboard_log``, ...)
-    :return: the model, ready to ``learn``
-    :raises ValueError: if the checkpoint was written by another algorithm
-    """
-    if algorithm_class.__name__ != checkpoint.algorithm:
-        raise ValueError(
-            f"checkpoint in {checkpoint.folder} was written by {checkpoint.algorithm}, "
-            f"not {algorithm_class.__name__}: pass the same --algo as the interrupted run"
-        )
-    remove_stale_temp_files(checkpoint.folder)
-    model = algorithm_class.load(checkpoint.model_path, env=env, **load_kwargs)
-    buffer_path = checkpoint.replay_buffer_path
-    if buffer_path is not None and isinstance(model, OffPolicyAlgorithm):
-        model.load_replay_buffer(buffer_path)
-        assert model.replay_buffer is not None
-        mark_last_transitions_truncated(model.replay_buffer)
-    return model
-
-
-class ResumableCheckpointCallback(BaseCallback):
-    """Save crash-safe checkpoints every ``save_freq`` environment steps and at the end of training.
-
-    Each checkpoint is ``<prefix>_<steps>_steps.zip`` (the model; the names rl_zoo3's enjoy
-    ``--load-checkpoint`` looks for), ``<prefix>_replay_buffer_<steps>_steps.pkl`` and
-    ``<prefix>_vecnormalize_<steps>_steps.pkl`` when they apply, every file written atomically
-    (:mod:`sb3_ocean.common.utils`), then :data:`LATEST_MARKER` naming them, written last. A kill at
-    any moment therefore leaves the previous checkpoint intact and named by the marker.
-
-    The save happens at the start of the rollout that follows the step crossing a multiple of
-    ``save_freq``: there the previous rollout's transitions are all stored and its gradient steps
-    done, so the saved state is exactly a state the learning loop passes through and resuming
-    replays nothing and skips nothing. (SB3's ``CheckpointCallback`` saves inside ``on_step``,
-    before the current transition is stored.) The recorded step count is therefore the first rollout
-    boundary at or after the multiple, e.g. 1000 or 1004 with ``train_freq=4`` and 2 env slots.
-
-    :param save_path: folder for the checkpoint files and the marker (created if missing)
-    :param save_freq: interval between checkpoints, in environment steps summed over env slots (> 0)
-    :param name_prefix: file name prefix (letters, digits, ``_`` and ``-``)
-    :param keep_last: number of newest checkpoints kept on disk (>= 1); older ones are deleted
-        after the marker moved on
-    :param save_replay_buffer: also save the replay buffer (off-policy algorithms; needed to resume
-        with the same buffer)
-    :param save_vecnormalize: also save ``VecNormalize`` statistics when the env has them
-    :param verbose: 1 prints a line per checkpoint
-    """
-
-    def __init__(
-        self,
-        save_path: str | Path,
-        save_freq: int,
-        name_prefix: str = "rl_model",
-        keep_last: int = 2,
-        save_replay_buffer: bool = True,
-        save_vecnormalize: bool = True,
-        verbose: int = 0,
-    ) -> None:
-        super().__init__(verbose)
-        if save_freq <= 0:
-            raise ValueError(f"save_freq must be a positive number of environment steps, got {save_freq}")
-        if keep_last < 1:
-            raise ValueError(
-                f"keep_last must be >= 1 (the newest checkpoint is always kept), got {keep_last}"
-            )
-        if not re.fullmatch(r"[A-Za-z0-9_-]+", name_prefix):
-            raise ValueError(f"name_prefix may hold letters, digits, '_' and '-' only, got {name_prefix!r}")
-        self.save_path = Path(save_path)
-        self.save_freq = save_freq
-        self.name_prefix = name_prefix
-        self.keep_last = keep_last
-        self.save_replay_buffer = save_replay_buffer
-        self.save_vecnormalize = save_vecnormalize
-        self._next_save = save_freq
-        self._save_pending = False
-        self._last_saved: int | None = None
-        self.saved: list[Checkpoint] = []
-
-    def _init_callback(self) -> None:
-        self.save_path.mkdir(parents=True, exist_ok=True)
-        # A resumed run continues on the same grid of multiples of save_freq.
-        self._next_save = (self.model.num_timesteps // self.save_freq + 1) * self.save_freq
-        self._last_saved = self.model.num_timesteps if self.model.num_timesteps > 0 else None
-
-    def _on_step(self) -> bool:
-        if self.num_timesteps >= self._next_save:
-            self._save_pending = True
-        return True
-
-    def _on_rollout_start(self) -> None:
-        if self._save_pending:
-            self.save()
-
-    def _on_training_end(self) -> None:
-        if self._last_saved != self.model.num_timesteps:
-            self.save()
-
-    def _file(self, part: str, steps: int, suffix: str) -> str:
-        middle = f"_{part}" if part else ""
-        return f"{self.name_prefix}{middle}_{steps}_steps.{suffix}"
-
-    def save(self) -> Checkpoint:
-        """Write a checkpoint of the current model now and move the marker to it.
-
-        :return: the checkpoint written
-        """
-        model = self.model
-        steps = model.num_timesteps
-        model_file = self._file("", steps, "zip")
-        atomic_save(model, self.save_path / model_file)
-
-        buffer_file = None
-        transitions = None
-        if (
-            self.save_replay_buffer
-            and isinstance(model, OffPolicyAlgorithm)
-            and model.replay_buffer is not None
-        ):
-            buffer_file = self._file("replay_buffer", steps, "pkl")
-            atomic_save_replay_buffer(model, self.save_path / buffer_file)
-            transitions = model.replay_buffer.size() * model.replay_buffer.n_envs
-
-        vecnormalize_file = None
-        vec_normalize = model.get_vec_normalize_env()
-        if self.save_vecnormalize and isinstance(vec_normalize, VecNormalize):
-            vecnormalize_file = self._file("vecnormalize", steps, "pkl")
-            atomic_save(vec_normalize, self.save_path / vecnormalize_file)
-
-        exploration = getattr(model, "exploration_rate", None)
-        checkpoint = Checkpoint(
-            folder=self.save_path,
-            algorithm=type(model).__name__,
-            num_timesteps=steps,
-            total_timesteps=int(model._total_timesteps),
-            model_file=model_file,
-            replay_buffer_file=buffer_file,
-            vecnormalize_file=vecnormalize_file,
-            exploration_rate=None if exploration is None else float(exploration),
-            replay_buffer_transitions=transitions,
-        )
-        # The marker goes last: until it is replaced, it names the previous complete checkpoint.
-        atomic_write_json(self.save_path / LATEST_MARKER, checkpoint.to_json())
-        self.saved.append(checkpoint)
-        self._last_saved = steps
-        self._save_pending = False
-        self._next_save = (steps // self.save_freq + 1) * self.save_freq
-        self._prune()
-        if self.verbose >= 1:
-            print(f"Checkpoint at {steps} steps: {self.save_path / model_file}")
-        return checkpoint
-
-    def _prune(self) -> None:
-        pattern = re.compile(
-            rf"{re.escape(self.name_prefix)}(?:_replay_buffer|_vecnormalize)?_(\d+)_steps\.(?:zip|pkl)"
-        )
-        by_step: dict[int, list[Path]] = {}
-        for path in self.save_path.iterdir():
-            match = pattern.fullmatch(path.name)
-            if match:
-                by_step.setdefault(int(match.group(1)), []).append(path)
-        for step in sorted(by_step)[: -self.keep_last]:
-            for path in by_step[step]:
-                path.unlink(missing_ok=True)
-
+__all__ = [
+    "DEFAULT_HPARAM_METRICS",
+    "LATEST_MARKER",
+    "LOGGED_METRICS",
+    "MARKER_VERSION",
+    "AssimilationEvalCallback",
+    "Checkpoint",
+    "HParamCallback",
+    "ResumableCheckpointCallback",
+    "collect_hparams",
+    "load_checkpoint",
+    "mark_last_transitions_truncated",
+    "survey_config_of",
+]
 
 # ---------------------------------------------------------------------------------------------------
 # Hyperparameters in TensorBoard
@@ -378,7 +85,6 @@ _ALGORITHM_HPARAMS = (
     "max_grad_norm",
     "n_steps",
     "window_length",
-    "sequence_length",
     "double_q",
     "n_envs",
     "seed",
@@ -523,7 +229,7 @@ def survey_config_of(env: Any) -> SurveyConfig:
     return candidate
 
 
-class AssimilationEvalCallback(EvalCallback):
+class AssimilationEvalCallback(EventCallback):
     """Evaluate the model on held-out scenarios every ``eval_freq`` calls, scored by assimilation.
 
     At each evaluation the model surveys every evaluation scenario (deterministic by default; the
@@ -539,17 +245,22 @@ class AssimilationEvalCallback(EvalCallback):
     with ``n_envs`` slots (a fleet VecEnv has ``n_vessels * n_envs``) that is ``eval_freq * n_envs``
     timesteps, so pass ``max(eval_freq // n_envs, 1)`` to evaluate every ``eval_freq`` timesteps.
 
-    The episodes run on the callback's own survey env built from ``config`` (read from ``eval_env``
-    when not given) over the evaluation scenarios, not on ``eval_env`` itself: ``eval_env`` only says
-    which survey to evaluate (and is what SB3's parent class keeps). A ``VecNormalize`` on the
-    training env is applied to the observations before ``predict``.
+    The episodes run on the evaluator's own survey env over the evaluation scenarios
+    (:class:`~sb3_ocean.evaluation.AssimilationEvaluator`, built from ``config``, read from ``eval_env``
+    when not given), not on ``eval_env`` itself: ``eval_env`` only says which survey to evaluate and is
+    never stepped. A ``VecNormalize`` on the training env is applied to the observations before
+    ``predict``. The attributes and ``evaluations.npz`` arrays of SB3's ``EvalCallback``
+    (``best_mean_reward``, ``last_mean_reward``, ``evaluations_results``, ...) are kept with the same
+    meaning; the class derives from SB3's ``EventCallback``, as ``EvalCallback`` does, without the
+    second env ``EvalCallback`` would require.
 
-    :param eval_env: a survey env or VecEnv describing the survey; None: built from ``config``
+    :param eval_env: a survey env or VecEnv describing the survey, or None to give ``config``
     :param config: the survey configuration (required when ``eval_env`` is None or a fleet VecEnv)
     :param scenarios: explicit evaluation scenarios, or None for the ``"eval"`` seed stream
     :param season: season of generated scenarios, default the config's
     :param n_eval_scenarios: generated evaluation scenarios, > 0
-    :param assimilation: the analysis error model, default ``AssimilationConfig()``
+    :param assimilation: the analysis error model, default the survey's
+        (:func:`~sb3_ocean.envs.assimilation_reward.assimilation_config_for`, as the env and planners)
     :param eval_freq: evaluate every ``eval_freq`` callback calls (``env.step`` calls); <= 0 never
     :param log_path: folder for ``evaluations.npz`` (SB3's arrays plus ``analysis_rmse`` and
         ``background_rmse``, (n_evaluations, n_scenarios), K)
@@ -592,29 +303,22 @@ class AssimilationEvalCallback(EvalCallback):
             raise ValueError(f"n_eval_scenarios must be a positive integer, got {n_eval_scenarios!r}")
         if isinstance(eval_freq, bool) or not isinstance(eval_freq, int):
             raise ValueError(f"eval_freq must be an integer, got {eval_freq!r}")
-        if eval_env is None:
-            from sb3_ocean.envs.usv_env import USVSamplingEnv
-
-            if config.n_vessels == 1:
-                eval_env = DummyVecEnv([lambda: USVSamplingEnv(config.replace(split="eval"))])
-            else:
-                from sb3_ocean.common.vec_env import make_fleet_vec_env
-
-                eval_env = make_fleet_vec_env(config.n_vessels, config.replace(split="eval"))
-        n_scenarios = len(scenarios) if scenarios is not None else n_eval_scenarios
-        super().__init__(
-            eval_env,
-            callback_on_new_best=callback_on_new_best,
-            callback_after_eval=callback_after_eval,
-            n_eval_episodes=n_scenarios,
-            eval_freq=eval_freq,
-            log_path=log_path,
-            best_model_save_path=best_model_save_path,
-            deterministic=deterministic,
-            render=False,
-            verbose=verbose,
-            warn=False,
-        )
+        super().__init__(callback_after_eval, verbose=verbose)
+        self.callback_on_new_best = callback_on_new_best
+        if callback_on_new_best is not None:
+            callback_on_new_best.parent = self
+        # SB3's EvalCallback attributes, same meaning; eval_env is kept as given (it is never stepped).
+        self.eval_env = eval_env
+        self.n_eval_episodes = len(scenarios) if scenarios is not None else n_eval_scenarios
+        self.eval_freq = eval_freq
+        self.deterministic = deterministic
+        self.best_mean_reward = -np.inf
+        self.last_mean_reward = -np.inf
+        self.best_model_save_path = best_model_save_path
+        self.log_path = None if log_path is None else os.path.join(log_path, "evaluations")
+        self.evaluations_results: list[list[float]] = []
+        self.evaluations_timesteps: list[int] = []
+        self.evaluations_length: list[list[int]] = []
         self.survey_config = config
         self.plot_paths = plot_paths
         self._evaluator_args: dict[str, Any] = dict(
@@ -633,7 +337,12 @@ class AssimilationEvalCallback(EvalCallback):
         self.evaluations_background_rmse: list[list[float]] = []
 
     def _init_callback(self) -> None:
-        super()._init_callback()
+        if self.best_model_save_path is not None:
+            os.makedirs(self.best_model_save_path, exist_ok=True)
+        if self.log_path is not None:
+            os.makedirs(os.path.dirname(self.log_path), exist_ok=True)
+        if self.callback_on_new_best is not None:
+            self.callback_on_new_best.init_callback(self.model)
         if self.evaluator is None:
             # Generated (and preprocessed) once; every evaluation reuses the same scenarios.
             self.evaluator = AssimilationEvaluator(**self._evaluator_args)

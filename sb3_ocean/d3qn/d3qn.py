@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, Literal, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch as th
@@ -11,14 +11,11 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.dqn import DQN
 from stable_baselines3.dqn.policies import DQNPolicy
-from torch.nn import functional as F
 
+from sb3_ocean.common.torch_layers import TDLoss, check_td_loss, td_error_loss, td_target
 from sb3_ocean.d3qn.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 
 SelfD3QN = TypeVar("SelfD3QN", bound="D3QN")
-
-TDLoss = Literal["huber", "mse"]
-_TD_LOSSES: tuple[str, ...] = ("huber", "mse")
 
 
 class D3QN(DQN):
@@ -106,8 +103,7 @@ class D3QN(DQN):
     ) -> None:
         if not isinstance(double_q, bool):
             raise ValueError(f"double_q must be True or False, got {double_q!r}")
-        if td_loss not in _TD_LOSSES:
-            raise ValueError(f"td_loss must be one of {_TD_LOSSES}, got {td_loss!r}")
+        check_td_loss(td_loss)
         # Set before DQN.__init__, which calls _setup_model() when _init_setup_model is True.
         self.double_q = double_q
         self.td_loss: TDLoss = td_loss
@@ -162,16 +158,10 @@ class D3QN(DQN):
         """
         with th.no_grad():
             next_q_target = self.q_net_target(next_observations)
-            if self.double_q:
-                # Eq. (7): the online network theta selects a' ...
-                next_actions = self.q_net(next_observations).argmax(dim=1, keepdim=True)
-                # ... and the target network theta^- evaluates it, which removes max's upward bias.
-                next_q = th.gather(next_q_target, dim=1, index=next_actions)
-            else:
-                # Eq. (6)'s y^DQN: max over the target network (SB3's DQN, op for op).
-                next_q, _ = next_q_target.max(dim=1)
-                next_q = next_q.reshape(-1, 1)
-            return rewards + (1 - dones) * discounts * next_q
+            # Eq. (7): the online network theta selects a' and the target network theta^- evaluates
+            # it; with double_q=False, eq. (6)'s y^DQN, the max over the target network (SB3's DQN).
+            next_q_online = self.q_net(next_observations) if self.double_q else None
+            return td_target(rewards, dones, discounts, next_q_target, next_q_online)
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         """Run ``gradient_steps`` updates of the online network on replayed minibatches.
@@ -206,10 +196,7 @@ class D3QN(DQN):
 
             # Eq. (6) / (9): the TD loss (y - Q(s, a))^2, or its Huber form (SB3's default, robust to
             # large TD errors early in training).
-            if self.td_loss == "huber":
-                loss = F.smooth_l1_loss(current_q_values, target_q_values)
-            else:
-                loss = F.mse_loss(current_q_values, target_q_values)
+            loss = td_error_loss(current_q_values, target_q_values, self.td_loss)
             losses.append(loss.item())
             q_taken.append(current_q_values.detach())
 

@@ -11,10 +11,10 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import LinearSchedule, get_parameters_by_name, polyak_update
-from torch.nn import functional as F
 
 from sb3_ocean.common.recurrent.off_policy_algorithm import RecurrentOffPolicyAlgorithm
 from sb3_ocean.common.recurrent.type_aliases import NumpyObs, WindowState
+from sb3_ocean.common.torch_layers import TDLoss, check_td_loss, td_error_loss, td_target
 from sb3_ocean.drqn.policies import CnnPolicy, DRQNPolicy, MlpPolicy, MultiInputPolicy, RecurrentQNetwork
 
 SelfDRQN = TypeVar("SelfDRQN", bound="DRQN")
@@ -60,6 +60,7 @@ class DRQN(RecurrentOffPolicyAlgorithm):
     :param max_grad_norm: gradient-norm clip
     :param window_length: observations L per window (21: a whole survey episode)
     :param double_q: double-Q target, eq. (7)/(9): the online network picks a', the target net values it
+    :param td_loss: ``"huber"`` (SB3's DQN, smooth L1) or ``"mse"`` (the squared error of eq. 6 and 9)
     :param stats_window_size: episodes averaged in the rollout logs
     :param tensorboard_log: TensorBoard log folder, or None
     :param policy_kwargs: policy arguments (``lstm_hidden_size``, ``n_lstm_layers``, ``bidirectional``,
@@ -101,6 +102,7 @@ class DRQN(RecurrentOffPolicyAlgorithm):
         max_grad_norm: float = 10,
         window_length: int = 21,
         double_q: bool = False,
+        td_loss: TDLoss = "huber",
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -124,6 +126,7 @@ class DRQN(RecurrentOffPolicyAlgorithm):
             raise ValueError(f"target_update_interval must be >= 1, got {target_update_interval}")
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        check_td_loss(td_loss)
         super().__init__(
             policy,
             env,
@@ -157,6 +160,7 @@ class DRQN(RecurrentOffPolicyAlgorithm):
         self.target_update_interval = target_update_interval
         self.max_grad_norm = max_grad_norm
         self.double_q = double_q
+        self.td_loss: TDLoss = td_loss
         # Counts env.step() calls, for target updates with several envs.
         self._n_calls = 0
         # Epsilon of the epsilon-greedy exploration.
@@ -195,13 +199,18 @@ class DRQN(RecurrentOffPolicyAlgorithm):
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         """Gradient steps on sampled windows: the recurrent form of eq. (6), with eq. (7)/(9) and (8).
 
+        Logs ``train/loss`` (mean TD loss over the steps), ``train/q_values`` (mean over the steps and the
+        batch of ``Q(o, a; theta)`` for the *taken* actions, before the update, as D3QN) and
+        ``train/n_updates``.
+
         :param gradient_steps: number of updates
         :param batch_size: windows per update
         """
         assert self.replay_buffer is not None
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
-        losses, q_means = [], []
+        losses: list[float] = []
+        q_taken: list[th.Tensor] = []
         for _ in range(gradient_steps):
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
             # Online window o_{t-L+1..t} (slots 0..L-1) and target window o_{t-L+2..t+1} (slots 1..L).
@@ -215,10 +224,10 @@ class DRQN(RecurrentOffPolicyAlgorithm):
             # Q(o, a; theta, alpha, beta): eq. (8) inside the network when the head is dueling.
             q_values = self.q_net(obs, data.lengths)
             current_q = th.gather(q_values, dim=1, index=data.actions.long())
-            # Eq. (6): the expected TD error; Huber as SB3's DQN (equal to the squared error for |d| < 1).
-            loss = F.smooth_l1_loss(current_q, target_q)
+            # Eq. (6): the expected TD error; Huber by default, as SB3's DQN (the squared error for |d| < 1).
+            loss = td_error_loss(current_q, target_q, self.td_loss)
             losses.append(loss.item())
-            q_means.append(q_values.detach().mean().item())
+            q_taken.append(current_q.detach())
             self.policy.optimizer.zero_grad()
             loss.backward()
             th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
@@ -227,7 +236,8 @@ class DRQN(RecurrentOffPolicyAlgorithm):
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/loss", float(np.mean(losses)))
-        self.logger.record("train/q_values", float(np.mean(q_means)))
+        if q_taken:
+            self.logger.record("train/q_values", th.cat(q_taken).mean().item())
 
     def predict(  # type: ignore[override]
         self,
@@ -300,32 +310,6 @@ class DRQN(RecurrentOffPolicyAlgorithm):
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer"], []
-
-
-def td_target(
-    rewards: th.Tensor,
-    dones: th.Tensor,
-    gamma: float,
-    next_q_target: th.Tensor,
-    next_q_online: th.Tensor | None = None,
-) -> th.Tensor:
-    """One-step TD target: y = r + gamma * (1 - done) * Q(o', a'; theta^-).
-
-    Without ``next_q_online`` this is y^DQN of eq. (6), a' = argmax_a Q(o', a; theta^-); with it, the
-    double-Q target of eq. (7)/(9), a' = argmax_a Q(o', a; theta), valued by the target network.
-
-    :param rewards: shape (batch, 1)
-    :param dones: shape (batch, 1), 1 for terminations only (timeouts bootstrap)
-    :param gamma: discount factor
-    :param next_q_target: Q(o', .; theta^-), shape (batch, n_actions)
-    :param next_q_online: Q(o', .; theta), shape (batch, n_actions), or None
-    :return: targets, shape (batch, 1)
-    """
-    if next_q_online is None:
-        next_q = next_q_target.max(dim=1, keepdim=True)[0]
-    else:
-        next_q = th.gather(next_q_target, dim=1, index=next_q_online.argmax(dim=1, keepdim=True))
-    return rewards + (1 - dones) * gamma * next_q
 
 
 def _cut(obs: Any, start: int, stop: int | None) -> Any:

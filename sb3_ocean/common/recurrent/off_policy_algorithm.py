@@ -51,6 +51,9 @@ class RecurrentOffPolicyAlgorithm(OffPolicyAlgorithm):
                 "replay_buffer_class must be SequenceReplayBuffer or a subclass, "
                 f"got {self.replay_buffer_class}"
             )
+        # Copies: the caller's dicts stay as given, so one can serve models with different windows.
+        self.replay_buffer_kwargs = dict(self.replay_buffer_kwargs)
+        self.policy_kwargs = dict(self.policy_kwargs)
         buffer_window = self.replay_buffer_kwargs.setdefault("window_length", self.window_length)
         policy_window = self.policy_kwargs.setdefault("window_length", self.window_length)
         for name, value in (("replay_buffer_kwargs", buffer_window), ("policy_kwargs", policy_window)):

@@ -7,7 +7,7 @@ Run (prints the evaluation curve, best and final returns)::
 
 ``CartPoleNoVel-v1`` is rl_zoo3's CartPole-v1 with cart and pole velocities zeroed (registered on
 ``import rl_zoo3.import_envs``): a one-frame policy cannot tell the pole's motion, a window can. The goal
-is a best evaluation >= 450 within 300k steps; SB3's DQN peaks near 47 (notes/recurrent-q.md).
+is a best evaluation >= 450 within 300k steps; SB3's memoryless DQN peaks near 47 (docs/drqn.md).
 """
 
 from __future__ import annotations

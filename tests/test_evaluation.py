@@ -356,6 +356,9 @@ def test_callback_bad_inputs():
     # A fleet VecEnv answers its config, so no config= is needed there.
     fleet = AssimilationEvalCallback(make_fleet_vec_env(2, default_config(n_vessels=2, scenario_pool_size=1)))
     assert fleet.survey_config.n_vessels == 2
+    # Given a config alone, the callback builds no env of its own: only its evaluator's env is stepped.
+    plain = AssimilationEvalCallback(config=default_config(scenario_pool_size=1), n_eval_scenarios=3)
+    assert plain.eval_env is None and plain.evaluator is None and plain.n_eval_episodes == 3
 
 
 def test_planners_by_name_and_factory_are_deterministic(winter3):

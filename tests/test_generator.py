@@ -204,7 +204,7 @@ def test_diurnal_warming() -> None:
     assert winter.tobytes() == generate_scenario("winter", 7).truth.tobytes()
 
 
-# --- statistics against the note (notes/ocean-osse.md) --------------------------------------------
+# --- statistics against the measured ones (docs/ocean.md, "Measured statistics") -------------------
 
 
 def test_background_rmse_near_the_paper(ensemble: dict[str, list[Simulation]]) -> None:

@@ -6,7 +6,7 @@
 2. The constructor defaults, no hyperparameter arguments: a cue recalled 5 steps later (a 6-step
    CueMemoryEnv) >= 95% correct after 5k steps, for DRQN and D3RQN.
 3. CartPole with the velocities masked (rl_zoo3's CartPoleNoVel-v1): the recurrent agents' best
-   evaluation reaches >= 150 (SB3's DQN peaks near 47 there, notes/recurrent-q.md).
+   evaluation reaches >= 150 (SB3's memoryless DQN peaks near 47 there, docs/drqn.md).
 """
 
 from __future__ import annotations

@@ -111,21 +111,15 @@ class DRQN(RecurrentOffPolicyAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
-        for name, value, low, high in (
-            ("tau", tau, 0.0, 1.0),
-            ("gamma", gamma, 0.0, 1.0),
-            ("exploration_fraction", exploration_fraction, 0.0, 1.0),
-            ("exploration_initial_eps", exploration_initial_eps, 0.0, 1.0),
-            ("exploration_final_eps", exploration_final_eps, 0.0, 1.0),
-        ):
-            if not low <= value <= high:
-                raise ValueError(f"{name} must lie in [{low}, {high}], got {value}")
-        if tau == 0.0:
-            raise ValueError("tau must be > 0 (0 never updates the target network)")
-        if target_update_interval < 1:
-            raise ValueError(f"target_update_interval must be >= 1, got {target_update_interval}")
-        if batch_size < 1:
-            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        _check_arguments(
+            tau=tau,
+            gamma=gamma,
+            exploration_fraction=exploration_fraction,
+            exploration_initial_eps=exploration_initial_eps,
+            exploration_final_eps=exploration_final_eps,
+            target_update_interval=target_update_interval,
+            batch_size=batch_size,
+        )
         check_td_loss(td_loss)
         super().__init__(
             policy,
@@ -310,6 +304,34 @@ class DRQN(RecurrentOffPolicyAlgorithm):
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer"], []
+
+
+def _check_arguments(
+    *,
+    tau: float,
+    gamma: float,
+    exploration_fraction: float,
+    exploration_initial_eps: float,
+    exploration_final_eps: float,
+    target_update_interval: int,
+    batch_size: int,
+) -> None:
+    """ValueError naming the first of DRQN's arguments outside its allowed range."""
+    for name, value in (
+        ("tau", tau),
+        ("gamma", gamma),
+        ("exploration_fraction", exploration_fraction),
+        ("exploration_initial_eps", exploration_initial_eps),
+        ("exploration_final_eps", exploration_final_eps),
+    ):
+        if not 0.0 <= value <= 1.0:
+            raise ValueError(f"{name} must lie in [0.0, 1.0], got {value}")
+    if tau == 0.0:
+        raise ValueError("tau must be > 0 (0 never updates the target network)")
+    if target_update_interval < 1:
+        raise ValueError(f"target_update_interval must be >= 1, got {target_update_interval}")
+    if batch_size < 1:
+        raise ValueError(f"batch_size must be >= 1, got {batch_size}")
 
 
 def _cut(obs: Any, start: int, stop: int | None) -> Any:

@@ -13,11 +13,11 @@ One run (:func:`run_demo`) is:
    5-day window), score the analysis against the truth.
 3. **Compare** D3RQN with each baseline scenario by scenario (the same scenarios and sensor noise for
    all policies, so the paired difference has a far smaller standard error than either mean), and
-   state a verdict computed from those numbers (:func:`compare`).
+   state a verdict computed from those numbers (:func:`~sb3_ocean.experiments.statistics.compare`).
 4. **Report**: the paper-style table, ``results.json``, ``summary.md`` and the figures
    ``training.png`` (training returns, validation analysis RMSE), ``paths.png`` (D3RQN vs random vs
    lawnmower on one test scenario), ``survey.png`` (D3RQN's paths alone) and ``rmse.png`` (bars with
-   standard errors and the paired differences).
+   standard errors and the paired differences), drawn by :mod:`sb3_ocean.experiments.figures`.
 
 This module imports torch and SB3 (it trains); :mod:`sb3_ocean.experiments` does not import it.
 """
@@ -26,10 +26,9 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import os
 import time
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -41,11 +40,47 @@ from sb3_ocean.evaluation import (
     METRICS,
     AssimilationEvaluation,
     AssimilationEvaluator,
-    MetricSummary,
     eval_scenarios,
+)
+from sb3_ocean.experiments.figures import plot_paths, plot_rmse, plot_training
+from sb3_ocean.experiments.statistics import (
+    SIGNIFICANCE_LEVEL,
+    VERDICTS,
+    Comparison,
+    compare,
+    critical_t,
+    verdict_of,
 )
 from sb3_ocean.experiments.tables import COLUMN_LABELS, PaperTable, TableEntry, build_tables
 from sb3_ocean.registry import PAPER_SETTINGS
+
+__all__ = [
+    "BASELINES",
+    "DEFAULT_REWARD",
+    "DEFAULT_TIMESTEPS",
+    "DEMO_ENVS",
+    "DEMO_REWARDS",
+    "EXPLORATION_STEPS",
+    "FIGURES",
+    "SIGNIFICANCE_LEVEL",
+    "VALIDATION_START",
+    "VERDICTS",
+    "Comparison",
+    "DemoConfig",
+    "DemoResult",
+    "compare",
+    "critical_t",
+    "demo_hyperparameters",
+    "metrics_markdown",
+    "plot_paths",
+    "plot_rmse",
+    "plot_training",
+    "read_monitor",
+    "run_demo",
+    "summary_markdown",
+    "train",
+    "verdict_of",
+]
 
 #: Single-vessel env ids the demo trains on, and the paper's table row each one is.
 DEMO_ENVS: dict[str, str] = {s.env_id: s.row for s in PAPER_SETTINGS if not s.is_fleet}
@@ -61,11 +96,6 @@ BASELINES: tuple[str, ...] = ("random", "lawnmower")
 #: First index of the validation scenarios in the evaluation seed stream. Test scenarios are indices
 #: 0 .. n_eval_scenarios - 1, so the two sets are disjoint for up to this many test scenarios.
 VALIDATION_START = 10_000
-#: Two-sided significance level of the paired comparison: a difference counts as real when zero lies
-#: outside its 95 % Student-t confidence interval.
-SIGNIFICANCE_LEVEL = 0.05
-#: The verdict codes written to ``results.json``.
-VERDICTS: tuple[str, ...] = ("better", "worse", "no_difference", "undecided")
 #: Table 1's epsilon decay: 1.0 -> 0.1 over 180 episodes = 3,600 steps (zoo_configs/d3rqn.yml).
 EXPLORATION_STEPS = 3_600
 FIGURES: tuple[str, ...] = ("training.png", "paths.png", "survey.png", "rmse.png")
@@ -178,144 +208,6 @@ def demo_hyperparameters(timesteps: int, env_id: str = "sb3_ocean/USVSampling-v0
     return kwargs
 
 
-# -- comparison and verdict -----------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Comparison:
-    """Paired comparison of two policies' analysis RMSE on the same scenarios.
-
-    :param policy: the policy judged (e.g. ``"d3rqn"``)
-    :param baseline: the policy it is compared with (e.g. ``"random"``)
-    :param policy_rmse: the policy's analysis RMSE, K
-    :param baseline_rmse: the baseline's analysis RMSE on the same scenarios, K
-    :param difference: per-scenario ``policy - baseline`` analysis RMSE, K; negative: the policy's
-        analysis is closer to the truth
-    :param verdict: one of :data:`VERDICTS`, from ``difference`` (:func:`verdict_of`)
-    """
-
-    policy: str
-    baseline: str
-    policy_rmse: MetricSummary
-    baseline_rmse: MetricSummary
-    difference: MetricSummary
-    verdict: str
-
-    @property
-    def z(self) -> float:
-        """Mean difference in standard errors (inf for a non-zero difference without spread)."""
-        if self.difference.sem > 0:
-            return self.difference.mean / self.difference.sem
-        return 0.0 if self.difference.mean == 0 else math.copysign(math.inf, self.difference.mean)
-
-    def interval(self) -> tuple[float, float] | None:
-        """The two-sided confidence interval of the mean difference, K; None for one scenario."""
-        d = self.difference
-        if d.n < 2:
-            return None
-        c = critical_t(d.n)
-        return (d.mean - c * d.sem, d.mean + c * d.sem)
-
-    def interval_text(self) -> str:
-        """The interval as ``[low, high] K`` (or ``n/a``)."""
-        ci = self.interval()
-        return "n/a" if ci is None else f"[{ci[0]:+.5f}, {ci[1]:+.5f}] K"
-
-    def line(self) -> str:
-        """The verdict as one plain sentence with the numbers it rests on."""
-        p = COLUMN_LABELS.get(self.policy, self.policy)
-        b = COLUMN_LABELS.get(self.baseline, self.baseline).lower()
-        what = {
-            "better": f"{p}'s paths BEAT {b} ones on analysis RMSE",
-            "worse": f"{p}'s paths are WORSE than {b} ones on analysis RMSE",
-            "no_difference": f"{p}'s paths do NOT beat {b} ones on analysis RMSE (no significant difference)",
-            "undecided": f"{p} vs {b}: undecided (a single scenario has no standard error)",
-        }[self.verdict]
-        d = self.difference
-        return (
-            f"{what}: {self.policy_rmse.mean:.5f} ± {self.policy_rmse.sem:.5f} K vs "
-            f"{self.baseline_rmse.mean:.5f} ± {self.baseline_rmse.sem:.5f} K; paired difference "
-            f"{d.mean:+.5f} ± {d.sem:.5f} K ({self.z:+.1f} standard errors, n = {d.n}, "
-            f"{100 * (1 - SIGNIFICANCE_LEVEL):g} % interval {self.interval_text()})"
-        )
-
-    def to_json(self) -> dict[str, Any]:
-        """A JSON-ready dict (with the line and z)."""
-        return {
-            "policy": self.policy,
-            "baseline": self.baseline,
-            "policy_rmse": asdict(self.policy_rmse),
-            "baseline_rmse": asdict(self.baseline_rmse),
-            "difference": asdict(self.difference),
-            "z": self.z if math.isfinite(self.z) else str(self.z),
-            "interval": self.interval(),
-            "significance_level": SIGNIFICANCE_LEVEL,
-            "verdict": self.verdict,
-            "line": self.line(),
-        }
-
-
-def critical_t(n: int, level: float = SIGNIFICANCE_LEVEL) -> float:
-    """Half-width of the two-sided confidence interval of a mean of ``n`` values, in standard errors.
-
-    The Student-t quantile ``t_{1 - level/2, n - 1}`` (1.98 for n = 100, 12.7 for n = 2): with few
-    scenarios the standard error itself is uncertain, and a normal quantile would overstate the
-    evidence.
-
-    :param n: number of paired scenarios, >= 2
-    :param level: two-sided significance level, in (0, 1)
-    """
-    from scipy.stats import t
-
-    _integer("n", n, 2)
-    if not 0 < level < 1:
-        raise ValueError(f"level must lie in (0, 1), got {level}")
-    return float(t.ppf(1 - level / 2, n - 1))
-
-
-def verdict_of(difference: MetricSummary, level: float = SIGNIFICANCE_LEVEL) -> str:
-    """The verdict on a paired difference ``policy - baseline`` of analysis RMSE (lower is better).
-
-    With ``c = critical_t(n, level)``: ``"better"`` when ``mean + c sem < 0`` (the whole confidence
-    interval below zero), ``"worse"`` when ``mean - c sem > 0``, else ``"no_difference"``;
-    ``"undecided"`` for a single scenario (no standard error).
-
-    :param difference: summary of the per-scenario differences, K
-    :param level: two-sided significance level, in (0, 1)
-    :return: one of :data:`VERDICTS`
-    """
-    if difference.n < 2:
-        return "undecided"
-    c = critical_t(difference.n, level)
-    if difference.mean + c * difference.sem < 0:
-        return "better"
-    if difference.mean - c * difference.sem > 0:
-        return "worse"
-    return "no_difference"
-
-
-def compare(
-    policy: str, baseline: str, policy_rmse: Sequence[float], baseline_rmse: Sequence[float]
-) -> Comparison:
-    """Compare two policies scenario by scenario on analysis RMSE.
-
-    :param policy: name of the judged policy
-    :param baseline: name of the baseline
-    :param policy_rmse: the policy's analysis RMSE per scenario, K, shape (n,)
-    :param baseline_rmse: the baseline's, on the same scenarios in the same order, K, shape (n,)
-    :raises ValueError: the two have different lengths or are empty
-    """
-    a = np.asarray(policy_rmse, dtype=np.float64)
-    b = np.asarray(baseline_rmse, dtype=np.float64)
-    if a.shape != b.shape or a.ndim != 1 or a.size == 0:
-        raise ValueError(
-            f"policy_rmse and baseline_rmse must be equal-length 1-D sequences, got {a.shape} and {b.shape}"
-        )
-    difference = MetricSummary.of(a - b)
-    return Comparison(policy, baseline, MetricSummary.of(a), MetricSummary.of(b), difference,
-                      verdict_of(difference))
-
-
 # -- timing ---------------------------------------------------------------------------------------
 
 
@@ -399,139 +291,6 @@ def read_monitor(path: str | Path) -> dict[str, np.ndarray]:
     lengths = np.array([int(row["l"]) for row in rows])
     t = np.array([float(row["t"]) for row in rows])
     return {"r": r, "l": lengths, "t": t, "timesteps": np.cumsum(lengths)}
-
-
-# -- figures --------------------------------------------------------------------------------------
-
-
-def _figure(width: float, height: float) -> Any:
-    # A bare Agg figure: no pyplot state, nothing to close, works headless.
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(width, height), dpi=90)
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def plot_training(
-    monitor: Mapping[str, np.ndarray],
-    eval_timesteps: Sequence[int],
-    eval_rmse: np.ndarray,
-    random_rmse: float,
-    background_rmse: float,
-    path: str | Path,
-    *,
-    reward: str,
-) -> Path:
-    """Training curve: episode returns (monitor) and validation analysis RMSE (callback).
-
-    :param monitor: what :func:`read_monitor` returns
-    :param eval_timesteps: step of each validation evaluation, shape (n_evals,)
-    :param eval_rmse: analysis RMSE per evaluation and validation scenario, K, shape (n_evals, n_val)
-    :param random_rmse: random paths' mean analysis RMSE on the validation scenarios, K
-    :param background_rmse: mean background RMSE of the validation scenarios, K
-    :param path: PNG file to write
-    :param reward: training reward name (axis label)
-    """
-    fig = _figure(9.0, 3.4)
-    ax1, ax2 = fig.subplots(1, 2)
-    steps, returns = monitor["timesteps"], monitor["r"]
-    ax1.plot(steps, returns, ".", ms=2, alpha=0.3, color="tab:blue", label="episode")
-    if len(returns):
-        k = max(1, min(50, len(returns) // 5))
-        smooth = np.convolve(returns, np.ones(k) / k, mode="valid")
-        ax1.plot(steps[k - 1:], smooth, color="tab:blue", lw=2, label=f"mean of {k}")
-    ax1.set_xlabel("training step")
-    ax1.set_ylabel(f"episode return ({reward} reward)")
-    ax1.set_title("training episodes")
-    ax1.legend(loc="lower right", fontsize=8)
-    rmse = np.asarray(eval_rmse, dtype=np.float64)
-    if rmse.size:
-        mean = rmse.mean(axis=1)
-        sem = rmse.std(axis=1, ddof=1) / math.sqrt(rmse.shape[1]) if rmse.shape[1] > 1 else 0 * mean
-        ax2.errorbar(eval_timesteps, mean, yerr=sem, marker="o", color="tab:red", capsize=3, label="D3RQN")
-    ax2.axhline(random_rmse, ls="--", color="k", label="random paths")
-    ax2.axhline(background_rmse, ls=":", color="grey", label="background (no samples)")
-    ax2.set_xlabel("training step")
-    ax2.set_ylabel("analysis RMSE (K)")
-    ax2.set_title(f"validation ({rmse.shape[1] if rmse.ndim == 2 else 0} scenarios)")
-    ax2.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path)
-    return Path(path)
-
-
-def plot_paths(
-    scenario: Any,
-    tracks: Mapping[str, np.ndarray],
-    rmse: Mapping[str, float],
-    barrier: np.ndarray,
-    path: str | Path,
-) -> Path:
-    """Each policy's path over the scenario's truth (last frame), one panel per policy.
-
-    :param scenario: the test scenario
-    :param tracks: policy name -> its samples (SAMPLE_DTYPE, (21,))
-    :param rmse: policy name -> its analysis RMSE on the scenario, K
-    :param barrier: blocked cells, bool (ny, nx)
-    :param path: PNG file to write
-    """
-    from sb3_ocean.envs.rendering import plot_survey
-
-    fig = _figure(4.2 * len(tracks), 3.8)
-    axes = np.atleast_1d(fig.subplots(1, len(tracks)))
-    for ax, (name, t) in zip(axes, tracks.items(), strict=True):
-        plot_survey(scenario, t, ax, barrier=barrier, colorbar=ax is axes[-1],
-                    title=f"{COLUMN_LABELS.get(name, name)}: analysis RMSE {rmse[name]:.4f} K")
-        ax.title.set_fontsize(9)
-    fig.tight_layout()
-    fig.savefig(path)
-    return Path(path)
-
-
-def plot_rmse(
-    summaries: Mapping[str, MetricSummary],
-    comparisons: Sequence[Comparison],
-    background_rmse: float,
-    path: str | Path,
-) -> Path:
-    """Mean analysis RMSE with standard errors per policy, and the paired differences to random.
-
-    :param summaries: policy name -> analysis RMSE summary over the test scenarios, K
-    :param comparisons: D3RQN vs each baseline
-    :param background_rmse: mean background RMSE of the test scenarios, K
-    :param path: PNG file to write
-    """
-    fig = _figure(9.0, 3.2)
-    ax1, ax2 = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1, 1.2]})
-    names = list(summaries)
-    means = np.array([summaries[n].mean for n in names])
-    sems = np.array([summaries[n].sem for n in names])
-    colors = ["tab:red" if n == "d3rqn" else "tab:grey" for n in names]
-    ax1.bar(range(len(names)), means, yerr=sems, capsize=4, color=colors)
-    ax1.axhline(background_rmse, ls=":", color="k", label=f"background {background_rmse:.4f} K")
-    ax1.set_xticks(range(len(names)), [COLUMN_LABELS.get(n, n) for n in names])
-    # The policies differ by a few percent of the RMSE: a zero-based axis would hide the differences.
-    low = min(float((means - sems).min()), background_rmse)
-    high = max(float((means + sems).max()), background_rmse)
-    pad = 0.15 * max(high - low, 1e-6)
-    ax1.set_ylim(low - pad, high + pad)
-    ax1.set_ylabel("analysis RMSE (K), axis not from 0")
-    ax1.set_title(f"test scenarios (n = {summaries[names[0]].n}), mean ± s.e.")
-    ax1.legend(fontsize=8, loc="best")
-    diffs = [c.difference for c in comparisons]
-    half = [0.0 if d.n < 2 else critical_t(d.n) * d.sem for d in diffs]
-    ax2.errorbar([d.mean for d in diffs], range(len(diffs)), xerr=half, fmt="o", color="tab:red", capsize=4)
-    ax2.axvline(0.0, color="k", lw=1)
-    ax2.set_yticks(range(len(diffs)), [f"D3RQN - {COLUMN_LABELS.get(c.baseline, c.baseline)}"
-                                        for c in comparisons])
-    ax2.set_ylim(-0.7, len(diffs) - 0.3)
-    ax2.set_xlabel(f"analysis RMSE difference (K), {100 * (1 - SIGNIFICANCE_LEVEL):g} % interval")
-    ax2.set_title("paired differences (< 0: D3RQN better)")
-    fig.tight_layout()
-    fig.savefig(path)
-    return Path(path)
 
 
 # -- the run --------------------------------------------------------------------------------------

@@ -1,31 +1,7 @@
-"""Compatibility re-export: the evaluation moved to the torch-free :mod:`sb3_ocean.evaluation` layer."""
+"""Compatibility re-export: the evaluation moved to the torch-free :mod:`sb3_ocean.evaluation` layer.
 
-from sb3_ocean.evaluation import (
-    METRICS,
-    SCENARIO_CACHE_SIZE,
-    AssimilationEvaluation,
-    AssimilationEvaluator,
-    MetricSummary,
-    PlannerFactory,
-    ScenarioScore,
-    bind_policy,
-    clear_scenario_cache,
-    episode_seed,
-    eval_scenarios,
-    evaluate_assimilation,
-)
+Every public name of :mod:`sb3_ocean.evaluation` is importable from here, as in 0.1.0.
+"""
 
-__all__ = [
-    "METRICS",
-    "SCENARIO_CACHE_SIZE",
-    "AssimilationEvaluation",
-    "AssimilationEvaluator",
-    "MetricSummary",
-    "PlannerFactory",
-    "ScenarioScore",
-    "bind_policy",
-    "clear_scenario_cache",
-    "episode_seed",
-    "eval_scenarios",
-    "evaluate_assimilation",
-]
+from sb3_ocean.evaluation import *  # noqa: F403
+from sb3_ocean.evaluation import __all__  # noqa: F401

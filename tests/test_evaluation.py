@@ -356,6 +356,9 @@ def test_callback_bad_inputs():
     # A fleet VecEnv answers its config, so no config= is needed there.
     fleet = AssimilationEvalCallback(make_fleet_vec_env(2, default_config(n_vessels=2, scenario_pool_size=1)))
     assert fleet.survey_config.n_vessels == 2
+    # Given a config alone, the callback builds no env of its own: only its evaluator's env is stepped.
+    plain = AssimilationEvalCallback(config=default_config(scenario_pool_size=1), n_eval_scenarios=3)
+    assert plain.eval_env is None and plain.evaluator is None and plain.n_eval_episodes == 3
 
 
 def test_planners_by_name_and_factory_are_deterministic(winter3):
@@ -397,12 +400,12 @@ def test_named_planners_get_the_episode_seed_only_where_they_declare_one(winter3
 
 
 def test_scenario_disk_cache_is_bit_exact(tmp_path, winter3):
-    from sb3_ocean.experiments.evaluation import _eval_scenario
+    from sb3_ocean.evaluation import clear_scenario_cache
 
     first = eval_scenarios("winter", 2, cache_dir=tmp_path)
     files = sorted(tmp_path.glob("winter_*.npz"))
     assert len(files) == 2 and not list(tmp_path.glob(".*"))
-    _eval_scenario.cache_clear()
+    clear_scenario_cache()
     again = eval_scenarios("winter", 2, cache_dir=tmp_path)  # read back from disk
     for a, b, c in zip(first, again, winter3, strict=False):
         assert a is not b
@@ -415,7 +418,7 @@ def test_scenario_disk_cache_is_bit_exact(tmp_path, winter3):
     assert damaged in files
     for content in (b"not a zip", damaged.read_bytes()[:5000]):  # garbage, then a truncated archive
         damaged.write_bytes(content)
-        _eval_scenario.cache_clear()
+        clear_scenario_cache()
         repaired = eval_scenarios("winter", 1, cache_dir=tmp_path)[0]
         assert np.array_equal(repaired.truth, winter3[0].truth, equal_nan=True)
         assert damaged.stat().st_size > 100_000

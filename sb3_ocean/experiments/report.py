@@ -20,7 +20,7 @@ from typing import IO, Any
 import numpy as np
 
 from sb3_ocean.common.utils import atomic_write
-from sb3_ocean.experiments.evaluation import METRICS, MetricSummary
+from sb3_ocean.evaluation import METRICS, MetricSummary
 from sb3_ocean.experiments.grid import CellResult
 from sb3_ocean.experiments.tables import COLUMN_LABELS, TableEntry, build_tables
 from sb3_ocean.registry import setting_of_row

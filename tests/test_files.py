@@ -66,3 +66,16 @@ def test_missing_folder_and_bad_mode() -> None:
         atomic_write("/nonexistent-folder-h4/x.txt", lambda tmp: None)
     with pytest.raises(ValueError, match=r"mode must be permission bits in \[0, 0o777\]"):
         umask_mode(0o1000)
+
+
+def test_checkpoint_and_grid_files_get_the_umask_mode_too(tmp_path) -> None:
+    # One implementation of the atomic rename: checkpoints (common.utils) and grid cells follow it.
+    from sb3_ocean.common.utils import atomic_write_json
+
+    old = os.umask(0o027)
+    try:
+        path = atomic_write_json(tmp_path / "latest_checkpoint.json", {"a": 1})
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o640
+    assert [p.name for p in tmp_path.iterdir()] == ["latest_checkpoint.json"]

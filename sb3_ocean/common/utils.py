@@ -12,10 +12,11 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any, Protocol
+
+from sb3_ocean.ocean import files
 
 #: Suffix of the temporary files written by :func:`atomic_write`; they start with a dot so that
 #: globbing for checkpoints (``ckpt_*.zip``) never matches one.
@@ -54,8 +55,10 @@ def atomic_write(path: str | Path, write: Callable[[IO[bytes]], None]) -> Path:
     """Write a file so that it is either complete or absent, never truncated.
 
     ``write`` receives a binary file opened on a temporary file beside ``path``; it may close the
-    handle itself (SB3's ``save_to_pkl`` does). On success the temporary file is fsynced and renamed
-    onto ``path``; on any exception (or a kill) ``path`` keeps its previous content.
+    handle itself (SB3's ``save_to_pkl`` does). On success the temporary file is fsynced, given the
+    mode the umask asks for and renamed onto ``path`` (:func:`sb3_ocean.ocean.files.atomic_write`, the
+    one implementation of the rename), then the folder is fsynced; on any exception (or a kill)
+    ``path`` keeps its previous content.
 
     :param path: final location of the file; its folder is created if missing
     :param write: callback that writes the whole content to the file it is given
@@ -63,18 +66,15 @@ def atomic_write(path: str | Path, write: Callable[[IO[bytes]], None]) -> Path:
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=TEMP_SUFFIX)
-    try:
-        with os.fdopen(fd, "wb") as handle:
+
+    def fill(tmp: Path) -> None:
+        with open(tmp, "wb") as handle:
             write(handle)
             if not handle.closed:
                 handle.flush()
-        _fsync_file(tmp_name)
-        os.replace(tmp_name, target)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp_name)
-        raise
+        _fsync_file(tmp)
+
+    files.atomic_write(target, fill, suffix=TEMP_SUFFIX)
     _fsync_dir(target.parent)
     return target
 

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import hashlib
-import os
-import tempfile
 import zipfile
 from functools import lru_cache
 from pathlib import Path
@@ -12,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from sb3_ocean.ocean.files import atomic_write
 from sb3_ocean.ocean.scenario import SEASONS, Scenario
 
 #: Generated evaluation scenarios kept per process (about 1.1 MB each on the paper's grid): one
@@ -53,22 +52,19 @@ def _eval_scenario(season: str, index: int, generator: Any, cache_dir: str | Non
 
 def _save_scenario(scenario: Scenario, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".npz", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(
-                f,
-                lon=scenario.grid.lon, lat=scenario.grid.lat, truth=scenario.truth,
-                background=scenario.background, sea=scenario.sea, barrier=scenario.barrier,
-                truth_times_h=scenario.truth_times_h, background_times_h=scenario.background_times_h,
-                season=scenario.season, seed=-1 if scenario.seed is None else scenario.seed,
-                provenance=scenario.provenance,
-            )
-        os.replace(tmp, path)  # atomic: concurrent workers never read a half-written file
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+
+    def write(tmp: Path) -> None:
+        np.savez(
+            tmp,
+            lon=scenario.grid.lon, lat=scenario.grid.lat, truth=scenario.truth,
+            background=scenario.background, sea=scenario.sea, barrier=scenario.barrier,
+            truth_times_h=scenario.truth_times_h, background_times_h=scenario.background_times_h,
+            season=scenario.season, seed=-1 if scenario.seed is None else scenario.seed,
+            provenance=scenario.provenance,
+        )
+
+    # atomic: concurrent workers never read a half-written file
+    atomic_write(path, write, suffix=".npz")
 
 
 def _load_scenario(path: Path) -> Scenario:

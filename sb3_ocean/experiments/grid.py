@@ -24,13 +24,13 @@ import hashlib
 import json
 import os
 import re
-import tempfile
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import IO, Any, TypeVar
 
+from sb3_ocean.common.utils import atomic_write
 from sb3_ocean.envs.settings import load_setting
 from sb3_ocean.evaluation import METRICS, MetricSummary, evaluate_assimilation
 from sb3_ocean.experiments.tables import PAPER_ROWS, TABLE_SEASONS, PaperTable, TableEntry, build_tables
@@ -253,19 +253,12 @@ def write_result(result: CellResult, out_dir: str | Path) -> Path:
     :return: the file written
     """
     path = cell_path(result.cell, out_dir)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(result.to_json(), f, indent=1)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    payload = json.dumps(result.to_json(), indent=1).encode("utf-8")
+
+    def write(f: IO[bytes]) -> None:
+        f.write(payload)
+
+    return atomic_write(path, write)
 
 
 def read_result(cell: GridCell, out_dir: str | Path) -> CellResult | None:

@@ -6,6 +6,7 @@ import argparse
 import os
 import subprocess
 import sys
+import types
 from pathlib import Path
 
 import optuna
@@ -22,26 +23,35 @@ def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentP
 
 
 def test_subcommands_come_from_the_registry() -> None:
-    assert list(cli.SUBCOMMANDS)[:3] == ["train", "optimize", "enjoy"]
-    assert set(_subparsers(cli.build_parser())) == set(cli.SUBCOMMANDS)
+    names = [name.rsplit(".", 1)[1] for name in cli.SUBCOMMANDS]
+    assert names[:3] == ["train", "optimize", "enjoy"]
+    assert list(_subparsers(cli.build_parser())) == names
 
 
-def test_one_function_adds_a_subcommand(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(cli, "SUBCOMMANDS", dict(cli.SUBCOMMANDS))
+def test_one_module_adds_a_subcommand(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    hello = types.ModuleType("hello_command")
 
-    def arguments(parser: argparse.ArgumentParser) -> None:
+    def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+        parser: argparse.ArgumentParser = subparsers.add_parser("hello", help="say hello", description="Hi.")
         parser.add_argument("--count", type=int, default=3, help="how many")
+        return parser
 
-    @cli.subcommand("hello", help="say hello", arguments=arguments)
-    def hello(args: argparse.Namespace) -> int:
-        """Say hello COUNT times."""
+    def run(args: argparse.Namespace) -> int:
         print("hello " * args.count)
         return 0
 
+    hello.add_parser = add_parser  # type: ignore[attr-defined]
+    hello.run = run  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "hello_command", hello)
+    monkeypatch.setattr(cli, "SUBCOMMANDS", [*cli.SUBCOMMANDS, "hello_command"])
     assert "hello" in _subparsers(cli.build_parser())
     assert cli.main(["hello", "--count", "2"]) == 0
-    with pytest.raises(ValueError, match="registered twice"):
-        cli.subcommand("hello", help="again", arguments=arguments)(hello)
+    assert capsys.readouterr().out.split() == ["hello", "hello"]
+    del hello.run
+    with pytest.raises(TypeError, match="hello_command lacks run"):
+        cli.build_parser()
 
 
 @pytest.mark.parametrize("command", ["train", "optimize", "enjoy"])

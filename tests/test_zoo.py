@@ -117,8 +117,8 @@ def test_our_algorithms_are_registered_in_rl_zoo3() -> None:
         assert name in registered
         assert ALGOS[name] is registered[name]
         assert ALGOS[name].__name__ == CLASS_NAMES[name]
-        assert HYPERPARAMS_SAMPLER[name] is zoo._SAMPLERS[name][0]
-        assert HYPERPARAMS_CONVERTER[name] is zoo._SAMPLERS[name][1]
+        assert HYPERPARAMS_SAMPLER[name] is zoo.SAMPLERS[name][0]
+        assert HYPERPARAMS_CONVERTER[name] is zoo.SAMPLERS[name][1]
 
 
 D3QN_TRIAL = {
@@ -150,7 +150,7 @@ def test_d3qn_sampler_values_and_converter_agree() -> None:
 @pytest.mark.parametrize("algo", ["drqn", "d3rqn"])
 def test_recurrent_sampler_adds_window_and_lstm_size(algo: str) -> None:
     params = {**D3QN_TRIAL, "window_length": 8, "lstm_hidden_size": 32}
-    sampler, converter = zoo._SAMPLERS[algo]
+    sampler, converter = zoo.SAMPLERS[algo]
     sampled = sampler(optuna.trial.FixedTrial(params), 0, 1, {})
     assert sampled["window_length"] == 8
     assert sampled["policy_kwargs"] == {"net_arch": [256, 256], "lstm_hidden_size": 32}
@@ -289,7 +289,7 @@ def test_enjoy_loads_our_off_policy_algorithms_without_their_buffer(tmp_path: Pa
     model = algorithm("MlpPolicy", "CartPole-v1", buffer_size=5_000, window_length=3, learning_starts=10)
     model.learn(20)
     model.save(tmp_path / "m.zip")
-    loader = zoo._inference_only(algorithm)
+    loader = zoo.inference_only(algorithm)
     assert loader.__name__ == "D3RQN"
     played = loader.load(tmp_path / "m.zip")
     assert type(played) is algorithm  # the original class, not the loader

@@ -1,0 +1,331 @@
+"""The ``sb3-ocean`` command.
+
+Each subcommand is one module of this package exposing ``add_parser(subparsers) -> ArgumentParser``
+(declares its name, help and options) and ``run(args) -> int`` (runs it, returns the exit status);
+:data:`SUBCOMMANDS` lists the modules, in the order of ``sb3-ocean --help``. Adding a subcommand is
+adding its module to that list. This module holds :func:`main`, the parser, :class:`UsageError` and the
+option helpers the subcommands share.
+
+``train``, ``optimize`` and ``enjoy`` delegate to rl_zoo3 (:mod:`sb3_ocean.zoo`). Their options are
+declared here with units and defaults, checked before anything heavy starts, and forwarded to rl_zoo3.
+Usage errors (unknown algorithm, env id, hyperparameter, missing file) are one line on stderr with
+exit status 2; ``--traceback`` shows the full trace instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import importlib
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from types import ModuleType
+from typing import Any, NoReturn
+
+#: Exit status for usage errors (as argparse uses).
+USAGE_ERROR = 2
+
+DEFAULT_ALGO = "d3rqn"
+DEFAULT_ENV = "sb3_ocean/USVSampling-v0"
+
+#: The subcommand modules, in the order of ``sb3-ocean --help``; each has ``add_parser`` and ``run``.
+SUBCOMMANDS: list[str] = [
+    "sb3_ocean.cli.train",
+    "sb3_ocean.cli.optimize",
+    "sb3_ocean.cli.enjoy",
+    "sb3_ocean.cli.evaluate",
+    "sb3_ocean.cli.scenario",
+    "sb3_ocean.cli.demo",
+]
+
+
+class UsageError(ValueError):
+    """A bad command line or configuration; reported as one line with exit status 2."""
+
+
+class Parser(argparse.ArgumentParser):
+    """``ArgumentParser`` whose errors are one line (no usage dump), exit status 2.
+
+    Defaults to :class:`Formatter`, so a subcommand's ``subparsers.add_parser(...)`` gets it too.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", Formatter)
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(USAGE_ERROR, f"{self.prog}: error: {message}\n")
+
+
+class Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Show defaults after each option's help and keep the description's line breaks."""
+
+
+def subcommand_modules() -> list[ModuleType]:
+    """The modules of :data:`SUBCOMMANDS`, imported (each must define ``add_parser`` and ``run``)."""
+    modules = [importlib.import_module(name) for name in SUBCOMMANDS]
+    for module in modules:
+        missing = [name for name in ("add_parser", "run") if not callable(getattr(module, name, None))]
+        if missing:
+            raise TypeError(f"subcommand module {module.__name__} lacks {' and '.join(missing)}")
+    return modules
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``sb3-ocean`` parser with one sub-parser per module of :data:`SUBCOMMANDS`."""
+    from sb3_ocean import __version__
+
+    parser = Parser(
+        prog="sb3-ocean",
+        description="Train, tune and run survey-vessel sampling agents (D3QN, DRQN, D3RQN) with rl_zoo3.",
+    )
+    parser.add_argument("--version", action="version", version=f"sb3-ocean {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
+    for module in subcommand_modules():
+        child = module.add_parser(sub)
+        child.set_defaults(run_subcommand=module.run)
+        child.add_argument(
+            "--traceback",
+            action="store_true",
+            help="show the full Python traceback on errors (for bug reports)",
+        )
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``sb3-ocean`` console script.
+
+    :param argv: arguments without the program name (default: ``sys.argv[1:]``)
+    :return: exit status (0 success, 2 usage error)
+    """
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help(sys.stderr)
+        return USAGE_ERROR
+    try:
+        status: int = args.run_subcommand(args)
+    except (ValueError, FileNotFoundError) as error:
+        if args.traceback:
+            raise
+        message = " ".join(str(error).split())
+        print(f"sb3-ocean {args.command}: error: {message}", file=sys.stderr)
+        return USAGE_ERROR
+    return status
+
+
+# ---------------------------------------------------------------------------------------------------
+# Shared options and checks
+# ---------------------------------------------------------------------------------------------------
+
+
+def key_value(text: str) -> str:
+    # rl_zoo3 parses "key:value" itself (value eval()ed as Python); only the shape is checked here.
+    key, sep, value = text.partition(":")
+    if not sep or not key.isidentifier() or not value:
+        raise argparse.ArgumentTypeError(f"expected key:value (e.g. learning_rate:5e-4), got {text!r}")
+    return text
+
+
+def add_algo_env(parser: argparse.ArgumentParser, seed: int = -1) -> None:
+    parser.add_argument(
+        "--algo",
+        default=DEFAULT_ALGO,
+        help="algorithm: d3qn, drqn, d3rqn (this package) or any rl_zoo3 name (dqn, qrdqn, ppo, ...)",
+    )
+    parser.add_argument(
+        "--env",
+        default=DEFAULT_ENV,
+        help="gymnasium env id: sb3_ocean/USVSampling-v0, sb3_ocean/USVSamplingBarrier-v0, a fleet setting "
+        "(sb3_ocean/USVFleet2-v0, sb3_ocean/USVFleet2Barrier-v0, sb3_ocean/USVFleet5-v0, "
+        "sb3_ocean/USVFleet5Barrier-v0) or any registered id (CartPole-v1, CartPoleNoVel-v1, ...)",
+    )
+    parser.add_argument(
+        "--env-kwargs",
+        nargs="+",
+        type=key_value,
+        metavar="KEY:VALUE",
+        help="env constructor arguments, overriding the config's env_kwargs (values are Python literals)",
+    )
+    parser.add_argument(
+        "--gym-packages",
+        nargs="+",
+        default=[],
+        metavar="MODULE",
+        help="extra modules to import so that they register env ids (sb3_ocean is always imported)",
+    )
+    parser.add_argument("--device", default="auto", help="PyTorch device: cpu, cuda, cuda:1 or auto")
+    parser.add_argument(
+        "--num-threads",
+        type=int,
+        default=-1,
+        help="PyTorch CPU threads (-1: PyTorch's default; 1 is fastest on CPU)",
+    )
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=seed,
+        help="random seed (-1: draw one and print it)" if seed < 0 else "random seed",
+    )
+    parser.add_argument("--verbose", type=int, default=1, choices=[0, 1, 2], help="0 quiet, 1 info, 2 debug")
+
+
+def add_config(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "-conf",
+        "--conf-file",
+        default=None,
+        help="hyperparameter file (rl_zoo3 YAML keyed by env id); default zoo_configs/<algo>.yml of "
+        "sb3-ocean, or rl_zoo3's own file for algorithms sb3-ocean does not configure",
+    )
+    parser.add_argument(
+        "-params",
+        "--hyperparams",
+        nargs="+",
+        type=key_value,
+        metavar="KEY:VALUE",
+        help="override config entries, e.g. learning_rate:1e-3 batch_size:32 (values are Python literals)",
+    )
+    parser.add_argument(
+        "-n",
+        "--n-timesteps",
+        type=int,
+        default=-1,
+        help="environment steps to train, summed over env slots (a 21-step episode of a 2-vessel fleet "
+        "counts 42); -1: the config's n_timesteps (Table 1: 10,000 episodes)",
+    )
+    parser.add_argument(
+        "-f", "--log-folder", default="logs", help="folder for models, checkpoints and monitor files"
+    )
+    parser.add_argument(
+        "--vec-env",
+        default="dummy",
+        choices=["dummy", "subproc"],
+        help="VecEnv class for n_envs > 1 (not fleets)",
+    )
+    parser.add_argument(
+        "--eval-episodes", type=int, default=5, help="episodes per evaluation (per env slot for fleets)"
+    )
+    parser.add_argument(
+        "--n-eval-envs", type=int, default=1, help="environments (or fleets) used for evaluation"
+    )
+
+
+def check_algo(algo: str) -> None:
+    from rl_zoo3.utils import ALGOS
+
+    if algo not in ALGOS:
+        close = difflib.get_close_matches(algo, list(ALGOS), n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise UsageError(f"unknown algorithm {algo!r}{hint}; available: {', '.join(sorted(ALGOS))}")
+
+
+def check_env(env_id: str, gym_packages: Sequence[str]) -> None:
+    import gymnasium as gym
+
+    for module in gym_packages:
+        try:
+            importlib.import_module(module)
+        except ImportError as error:
+            raise UsageError(f"--gym-packages: cannot import {module!r} ({error})") from error
+    if env_id not in gym.registry:
+        close = difflib.get_close_matches(env_id, list(gym.registry), n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise UsageError(f"unknown env id {env_id!r}{hint}")
+
+
+def check_config(conf_file: str | None, algo: str, env_id: str) -> str | None:
+    import yaml
+
+    from sb3_ocean import zoo
+
+    if conf_file is None:
+        default = zoo.default_config_file(algo)
+        if default is None:
+            return None  # rl_zoo3's own hyperparams/<algo>.yml
+        conf_file = str(default)
+    path = Path(conf_file)
+    if path.suffix not in (".yml", ".yaml", ".py"):
+        # rl_zoo3 also accepts an importable module holding a `hyperparams` dict.
+        try:
+            module = importlib.import_module(conf_file)
+        except ImportError as error:
+            raise UsageError(
+                f"--conf-file {conf_file!r} is neither a .yml/.yaml/.py file nor a module"
+            ) from error
+        if not isinstance(getattr(module, "hyperparams", None), dict):
+            raise UsageError(f"--conf-file module {conf_file!r} has no 'hyperparams' dict")
+        return conf_file
+    if not path.is_file():
+        raise UsageError(f"--conf-file {conf_file} does not exist")
+    if path.suffix == ".py":
+        return conf_file
+    try:
+        content = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as error:
+        raise UsageError(f"--conf-file {conf_file} is not valid YAML: {error}") from error
+    if not isinstance(content, dict):
+        raise UsageError(f"--conf-file {conf_file} must map env ids to hyperparameters")
+    if env_id not in content and "default" not in content:
+        raise UsageError(
+            f"--conf-file {conf_file} has no entry for {env_id!r} and no 'default' entry; "
+            f"it configures: {', '.join(map(str, content))}"
+        )
+    return conf_file
+
+
+def forward(args: argparse.Namespace, flags: Sequence[tuple[str, str]]) -> list[str]:
+    """rl_zoo3 arguments for the attributes ``flags`` names (attribute, rl_zoo3 flag)."""
+    argv: list[str] = []
+    for attribute, flag in flags:
+        value: Any = getattr(args, attribute)
+        if value is None or value is False or value == "":
+            continue
+        if value is True:
+            argv.append(flag)
+        elif isinstance(value, list):
+            if value:
+                argv += [flag, *map(str, value)]
+        else:
+            argv += [flag, str(value)]
+    return argv
+
+
+COMMON_FLAGS = (
+    ("algo", "--algo"),
+    ("env", "--env"),
+    ("env_kwargs", "--env-kwargs"),
+    ("device", "--device"),
+    ("num_threads", "--num-threads"),
+    ("seed", "--seed"),
+    ("verbose", "--verbose"),
+)
+CONFIG_FLAGS = (
+    ("hyperparams", "-params"),
+    ("n_timesteps", "-n"),
+    ("log_folder", "-f"),
+    ("vec_env", "--vec-env"),
+    ("eval_episodes", "--eval-episodes"),
+    ("n_eval_envs", "--n-eval-envs"),
+)
+
+
+def prepare(args: argparse.Namespace) -> list[str]:
+    """Register our algorithms and envs, check algo / env / config, return the shared zoo arguments."""
+    from sb3_ocean import zoo
+
+    zoo.prepare_zoo()
+    check_algo(args.algo)
+    check_env(args.env, args.gym_packages)
+    gym_packages = ["sb3_ocean", *(module for module in args.gym_packages if module != "sb3_ocean")]
+    return [*forward(args, COMMON_FLAGS), "--gym-packages", *gym_packages]
+
+
+def check_storage(storage: str | None, study_name: str | None) -> None:
+    if storage is None:
+        return
+    if not (storage.endswith(".log") or "://" in storage):
+        raise UsageError(f"--storage must be a journal file ending in .log or an RDB URL, got {storage!r}")
+    if study_name is None:
+        raise UsageError("--storage needs --study-name, so that every worker joins the same study")

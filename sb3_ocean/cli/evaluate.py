@@ -1,0 +1,240 @@
+"""``sb3-ocean evaluate``."""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from sb3_ocean.cli import UsageError
+
+if TYPE_CHECKING:
+    from sb3_ocean.experiments.grid import GridCell
+
+
+def _model_spec(text: str) -> tuple[str, str]:
+    algo, sep, path = text.partition(":")
+    if not sep or not algo or not path:
+        raise argparse.ArgumentTypeError(f"expected ALGO:PATH (e.g. d3rqn:logs/best_model.zip), got {text!r}")
+    return algo.lower(), path
+
+
+def _evaluation_rows(settings: Sequence[str]) -> list[tuple[str, str | None]]:
+    """(table row, setting or None) for each --settings entry."""
+    from sb3_ocean.envs.settings import list_settings
+    from sb3_ocean.experiments.tables import PAPER_ROWS
+
+    by_setting = {setting: row for row, setting in PAPER_ROWS.items()}
+    rows: list[tuple[str, str | None]] = []
+    for name in settings:
+        if name in PAPER_ROWS:
+            rows.append((name, None))
+        elif name in by_setting:
+            rows.append((by_setting[name], None))
+        elif Path(name).suffix in (".yml", ".yaml"):
+            if not Path(name).is_file():
+                raise UsageError(f"--settings: file {name} does not exist")
+            rows.append((Path(name).stem, name))
+        else:
+            allowed = [*PAPER_ROWS, *list_settings()]
+            raise UsageError(
+                f"--settings: unknown setting {name!r}; allowed: {', '.join(allowed)} or a YAML path"
+            )
+    if len({row for row, _ in rows}) != len(rows):
+        raise UsageError(f"--settings names one table row twice: {' '.join(settings)}")
+    return rows
+
+
+HELP = "score models and planners by assimilation on held-out scenarios; paper-style tables"
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Declare ``sb3-ocean evaluate`` and its options.
+
+    :param subparsers: the ``sb3-ocean`` parser's subparsers
+    :return: the subcommand's parser
+    """
+    parser: argparse.ArgumentParser = subparsers.add_parser("evaluate", help=HELP, description=run.__doc__)
+    parser.add_argument(
+        "--model",
+        nargs="+",
+        type=_model_spec,
+        default=[],
+        metavar="ALGO:PATH",
+        help="saved models with their algorithm (dqn, d3qn, drqn, d3rqn), e.g. d3rqn:logs/best_model.zip; "
+        "PATH may hold {row}, {setting} and {season}, filled in per table cell",
+    )
+    parser.add_argument(
+        "--planner",
+        nargs="+",
+        default=[],
+        metavar="NAME",
+        help="planners: random, lawnmower, greedy_eta, greedy_variance, genetic",
+    )
+    parser.add_argument(
+        "--settings",
+        nargs="+",
+        default=["single"],
+        metavar="SETTING",
+        help="table rows: the paper's rows (single, single_obs, dual, dual_obs, five, five_obs), "
+        "setting names of envs/ (single_barrier_free, ...) or setting YAML paths",
+    )
+    parser.add_argument(
+        "--seasons",
+        nargs="+",
+        default=["winter"],
+        metavar="SEASON",
+        help="seasons: spring, summer, autumn, winter (one table each)",
+    )
+    parser.add_argument(
+        "--n-scenarios",
+        type=int,
+        default=100,
+        help="held-out scenarios per cell, the first N of the season's evaluation seed stream "
+        "(the paper's 100 groups)",
+    )
+    parser.add_argument(
+        "--seed", type=int, default=0, help="evaluation seed (random starts, sensor noise, random planner)"
+    )
+    parser.add_argument(
+        "--metric",
+        default="analysis_rmse",
+        help="tabulated metric: analysis_rmse (K), reduction_percent (%%), background_rmse (K), "
+        "trace_ratio, dfs, episode_return, illegal_moves, ...",
+    )
+    parser.add_argument("--csv", default=None, metavar="FILE", help="also write the tables as one CSV file")
+    parser.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="also write <season>.md and <season>.csv tables and one JSON file per cell into DIR",
+    )
+    parser.add_argument(
+        "--scenario-cache",
+        default=None,
+        metavar="DIR",
+        help="keep generated scenarios in DIR (about 1.1 MB each) for later runs",
+    )
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run models and planners on held-out scenarios, assimilate their samples, print the tables.
+
+    Each (setting, season, policy) cell surveys the first --n-scenarios scenarios of the season's
+    evaluation seed stream (never seen in training), assimilates the samples into the background and
+    scores the analysis against the truth. One Markdown table per season goes to stdout (mean ± standard
+    error; the best entry of each row in bold; the background RMSE, RMSE_raw, in the caption):
+
+      sb3-ocean evaluate --planner random lawnmower --n-scenarios 100
+      sb3-ocean evaluate --model d3rqn:results/demo/best_model.zip --planner random --csv table.csv
+      sb3-ocean evaluate --model d3rqn:runs/{setting}_{season}/best_model.zip --settings single dual \\
+          --seasons winter summer --planner random --out results/tables
+    """
+    import time
+
+    from sb3_ocean.experiments.grid import evaluate_cell, grid_tables, write_result
+
+    _check_arguments(args)
+    cells = _cells(args, _evaluation_rows(args.settings))
+    results = []
+    for k, cell in enumerate(cells, 1):
+        start = time.perf_counter()
+        result = evaluate_cell(cell, scenario_cache=args.scenario_cache)
+        s = result.summary["analysis_rmse"]
+        print(
+            f"[{k}/{len(cells)}] {cell.season} {cell.row} {cell.policy}: analysis RMSE {s.mean:.5f} "
+            f"± {s.sem:.5f} K ({time.perf_counter() - start:.1f} s)",
+            file=sys.stderr,
+            flush=True,
+        )
+        if args.out is not None:
+            write_result(result, args.out)
+        results.append(result)
+    tables = grid_tables(results, metric=args.metric)
+    for table in tables.values():
+        print(table.to_markdown())
+        if args.out is not None:
+            table.write(args.out)
+    if args.csv is not None:
+        _write_csv(tables, args.csv)
+    return 0
+
+
+def _check_arguments(args: argparse.Namespace) -> None:
+    """Refuse bad --model, --planner, --seasons, --metric, --n-scenarios and --seed values."""
+    from sb3_ocean.experiments.evaluation import METRICS
+    from sb3_ocean.ocean.scenario import SEASONS
+    from sb3_ocean.planners import PLANNERS
+    from sb3_ocean.registry import ALGORITHMS
+
+    if not args.model and not args.planner:
+        raise UsageError("nothing to evaluate: give --model ALGO:PATH and/or --planner NAME")
+    if args.n_scenarios < 1:
+        raise UsageError(f"--n-scenarios must be >= 1, got {args.n_scenarios}")
+    if args.seed < 0:
+        raise UsageError(f"--seed must be >= 0, got {args.seed}")
+    if args.metric not in METRICS:
+        raise UsageError(f"--metric must be one of {', '.join(METRICS)}, got {args.metric!r}")
+    for season in args.seasons:
+        if season not in SEASONS:
+            raise UsageError(f"--seasons: unknown season {season!r}; allowed: {', '.join(SEASONS)}")
+    algos = [algo for algo, _ in args.model]
+    for algo in algos:
+        if algo not in ALGORITHMS:
+            raise UsageError(f"--model: unknown algorithm {algo!r}; allowed: {', '.join(ALGORITHMS)}")
+    if len(set(algos)) != len(algos):
+        raise UsageError("--model: give each algorithm once (it names the table column)")
+    for name in args.planner:
+        if name in ALGORITHMS:
+            raise UsageError(f"--planner {name!r} is an algorithm: give it as --model {name}:PATH")
+        if name not in PLANNERS:
+            close = difflib.get_close_matches(name, PLANNERS, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise UsageError(f"--planner: unknown planner {name!r}{hint}; allowed: {', '.join(PLANNERS)}")
+    if len(set(args.planner)) != len(args.planner):
+        raise UsageError("--planner: give each planner once")
+
+
+def _cells(args: argparse.Namespace, rows: Sequence[tuple[str, str | None]]) -> list[GridCell]:
+    """The grid cells: each season x table row x (model or planner)."""
+    from sb3_ocean.experiments.grid import GridCell
+
+    cells = []
+    for season in args.seasons:
+        for row, setting in rows:
+            fields = {"row": row, "setting": setting if setting is not None else "", "season": season}
+            for algo, template in args.model:
+                path = template.format(**fields) if "{" in template else template
+                if not Path(path).is_file():
+                    raise UsageError(f"--model {algo}: file {path} does not exist")
+                cells.append(
+                    GridCell(
+                        row,
+                        season,
+                        algo,
+                        model_path=path,
+                        n_scenarios=args.n_scenarios,
+                        seed=args.seed,
+                        setting=setting,
+                    )
+                )
+            for name in args.planner:
+                cells.append(
+                    GridCell(row, season, name, n_scenarios=args.n_scenarios, seed=args.seed, setting=setting)
+                )
+    return cells
+
+
+def _write_csv(tables: dict[str, Any], path: str) -> None:
+    """All seasons' tables as one CSV file, a ``season`` column first."""
+    lines: list[str] = []
+    for season, table in tables.items():
+        body = table.to_csv().splitlines()
+        if not lines:
+            lines.append("season," + body[0])
+        lines += [f"{season},{line}" for line in body[1:]]
+    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")

@@ -1,0 +1,142 @@
+"""Our rl_zoo3 hyperparameter files: where they are, what they give a model, which keys they may hold."""
+
+from __future__ import annotations
+
+import difflib
+import inspect
+from pathlib import Path
+from typing import Any
+
+from rl_zoo3.utils import ALGOS
+from stable_baselines3.common.base_class import BaseAlgorithm
+
+
+def zoo_configs_dir() -> Path:
+    """The folder of this package's rl_zoo3 hyperparameter files (``<algo>.yml``).
+
+    The repository's top-level ``zoo_configs/`` in a source checkout, else the copy shipped inside the
+    package (``sb3_ocean/data/zoo_configs``).
+
+    :return: the folder
+    :raises FileNotFoundError: if neither exists
+    """
+    candidates = (
+        Path(__file__).resolve().parents[2] / "zoo_configs",
+        Path(__file__).resolve().parents[1] / "data" / "zoo_configs",
+    )
+    for candidate in candidates:
+        if candidate.is_dir():
+            return candidate
+    raise FileNotFoundError(f"no zoo_configs folder found (looked in {', '.join(map(str, candidates))})")
+
+
+def default_config_file(algo: str) -> Path | None:
+    """Our configuration file for ``algo``, or ``None`` to let rl_zoo3 use its own.
+
+    :param algo: rl_zoo3 algorithm name (``"d3rqn"``, ``"dqn"``, ...)
+    :return: ``zoo_configs/<algo>.yml`` if it exists
+    """
+    try:
+        path = zoo_configs_dir() / f"{algo}.yml"
+    except FileNotFoundError:
+        return None
+    return path if path.is_file() else None
+
+
+def zoo_hyperparameters(algo: str, env_id: str) -> dict[str, Any]:
+    """The constructor keyword arguments our ``zoo_configs/<algo>.yml`` gives ``env_id``.
+
+    For code that builds a model directly (tests, benchmarks, notebooks) from the same entry that
+    ``sb3-ocean train`` uses, so that settings live in one place. ``policy_kwargs`` strings are evaluated
+    in rl_zoo3's own namespace (``nn``, ``th``, ``np``, ``RMSpropTFLike``), ``train_freq`` lists become
+    tuples, and the keys rl_zoo3 consumes itself (``n_timesteps``, ``policy``, ``n_envs``, ...) are left
+    out.
+
+    :param algo: rl_zoo3 algorithm name (``"d3rqn"``, ``"dqn"``, ...)
+    :param env_id: the entry's env id
+    :return: keyword arguments for the algorithm's constructor
+    :raises ValueError: no file for ``algo``, no entry for ``env_id``, or a schedule string
+    """
+    import yaml
+    from rl_zoo3 import exp_manager
+
+    path = default_config_file(algo)
+    if path is None:
+        raise ValueError(f"algo {algo!r} has no zoo_configs file")
+    with path.open(encoding="utf-8") as f:
+        entries = yaml.safe_load(f)
+    if env_id not in entries:
+        raise ValueError(f"env_id {env_id!r} has no entry in {path.name}; entries: {sorted(entries)}")
+    kwargs = {key: value for key, value in entries[env_id].items() if key not in ZOO_KEYS}
+    if isinstance(kwargs.get("policy_kwargs"), str):
+        kwargs["policy_kwargs"] = eval(kwargs["policy_kwargs"], vars(exp_manager))
+    if isinstance(kwargs.get("train_freq"), list):
+        kwargs["train_freq"] = tuple(kwargs["train_freq"])
+    schedules = [key for key, value in kwargs.items() if isinstance(value, str) and value.startswith("lin_")]
+    if schedules:
+        raise ValueError(f"{path.name} [{env_id}]: schedules {schedules} need rl_zoo3; use sb3-ocean train")
+    return kwargs
+
+
+# Keys rl_zoo3 consumes itself before the rest reaches the algorithm constructor.
+ZOO_KEYS = frozenset(
+    {
+        "n_timesteps",
+        "policy",
+        "n_envs",
+        "env_kwargs",
+        "env_wrapper",
+        "vec_env_wrapper",
+        "callback",
+        "frame_stack",
+        "normalize",
+        "monitor_kwargs",
+        "noise_type",
+        "noise_std",
+    }
+)
+# Constructor arguments rl_zoo3 passes itself: a config must not set them too.
+_PASSED_BY_ZOO = frozenset({"env", "tensorboard_log", "seed", "verbose", "device", "_init_setup_model"})
+
+
+def algorithm_arguments(algorithm: type[BaseAlgorithm]) -> frozenset[str]:
+    """Keyword arguments ``algorithm(...)`` accepts, following ``**kwargs`` up the class hierarchy.
+
+    :param algorithm: an SB3 algorithm class
+    :return: the argument names
+    """
+    names: set[str] = set()
+    for cls in algorithm.__mro__:
+        if "__init__" not in vars(cls):
+            continue
+        parameters = inspect.signature(vars(cls)["__init__"]).parameters.values()
+        names.update(p.name for p in parameters if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY))
+        if not any(p.kind is p.VAR_KEYWORD for p in parameters):
+            break
+    names.discard("self")
+    return frozenset(names)
+
+
+def check_hyperparameter_names(algo: str, hyperparams: dict[str, Any], source: str) -> None:
+    """Reject configuration keys that neither rl_zoo3 nor the algorithm understands.
+
+    :param algo: rl_zoo3 algorithm name (a key of ``rl_zoo3.ALGOS``)
+    :param hyperparams: the configuration entry (after ``-params`` overrides)
+    :param source: where the entry came from, for the message
+    :raises ValueError: naming the first unknown key, the closest allowed name and the allowed set
+    """
+    allowed = (algorithm_arguments(ALGOS[algo]) - _PASSED_BY_ZOO) | ZOO_KEYS
+    for key in hyperparams:
+        if key in _PASSED_BY_ZOO:
+            raise ValueError(
+                f"{source}: {key!r} is set by sb3-ocean itself (a command-line option), not by the config"
+            )
+        if key not in allowed:
+            close = difflib.get_close_matches(key, sorted(allowed), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ValueError(
+                f"{source}: unknown hyperparameter {key!r} for {algo}{hint}; "
+                f"allowed: {', '.join(sorted(allowed))}"
+            )
+    if "n_timesteps" not in hyperparams:
+        raise ValueError(f"{source}: 'n_timesteps' is required (environment steps, summed over env slots)")

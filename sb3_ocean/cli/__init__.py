@@ -59,7 +59,17 @@ class Parser(argparse.ArgumentParser):
 
 
 class Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
-    """Show defaults after each option's help and keep the description's line breaks."""
+    """Show defaults after each option's help and keep the description's line breaks.
+
+    No ``(default: ...)`` is added where the help already says what the default is, nor
+    ``(default: None)`` (an option that is simply off unless given).
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        help_text = action.help or ""
+        if action.default is None or "(default" in help_text:
+            return help_text
+        return super()._get_help_string(action)
 
 
 def subcommand_modules() -> list[ModuleType]:
@@ -121,10 +131,23 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def key_value(text: str) -> str:
-    # rl_zoo3 parses "key:value" itself (value eval()ed as Python); only the shape is checked here.
+    """Check one ``key:value`` option: an identifier, a colon and a literal (never code).
+
+    The text is forwarded to rl_zoo3, which parses it again the same way (:mod:`sb3_ocean.zoo.run`).
+
+    :param text: e.g. ``learning_rate:5e-4`` or ``policy_kwargs:dict(net_arch=[64])``
+    :return: ``text``
+    :raises argparse.ArgumentTypeError: naming the key, for a bad shape or a value that is not a literal
+    """
+    from sb3_ocean.common.literals import LiteralError, parse_literal
+
     key, sep, value = text.partition(":")
     if not sep or not key.isidentifier() or not value:
         raise argparse.ArgumentTypeError(f"expected key:value (e.g. learning_rate:5e-4), got {text!r}")
+    try:
+        parse_literal(value, key)
+    except LiteralError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
     return text
 
 
@@ -146,7 +169,8 @@ def add_algo_env(parser: argparse.ArgumentParser, seed: int = -1) -> None:
         nargs="+",
         type=key_value,
         metavar="KEY:VALUE",
-        help="env constructor arguments, overriding the config's env_kwargs (values are Python literals)",
+        help="env constructor arguments, overriding the config's env_kwargs (values are literals: numbers, "
+        "'quoted' strings, True/False/None, lists, dicts; never code)",
     )
     parser.add_argument(
         "--gym-packages",
@@ -185,7 +209,8 @@ def add_config(parser: argparse.ArgumentParser) -> None:
         nargs="+",
         type=key_value,
         metavar="KEY:VALUE",
-        help="override config entries, e.g. learning_rate:1e-3 batch_size:32 (values are Python literals)",
+        help="override config entries, e.g. learning_rate:1e-3 batch_size:32 (values are literals: numbers, "
+        "'quoted' strings, True/False/None, lists, dicts, dict(...), nn.ReLU and the like; never code)",
     )
     parser.add_argument(
         "-n",

@@ -36,10 +36,12 @@ from sb3_ocean.zoo.algorithms import (
 )
 from sb3_ocean.zoo.fleet import FLEET_SETTINGS, FleetEpisodeReport, make_fleet_env
 from sb3_ocean.zoo.hyperparams import (
+    CODE_STRING_KEYS,
     ZOO_KEYS,
     algorithm_arguments,
     check_hyperparameter_names,
     default_config_file,
+    literal_config_values,
     zoo_configs_dir,
     zoo_hyperparameters,
 )
@@ -47,6 +49,7 @@ from sb3_ocean.zoo.manager import RESUME_LOG, OceanExperimentManager, OceanOptio
 from sb3_ocean.zoo.run import inference_only, prepare_zoo, run_enjoy, run_train
 
 __all__ = [
+    "CODE_STRING_KEYS",
     "FLEET_SETTINGS",
     "OCEAN_ALGORITHMS",
     "RESUME_LOG",
@@ -62,6 +65,7 @@ __all__ = [
     "default_config_file",
     "find_resumable_run",
     "inference_only",
+    "literal_config_values",
     "make_fleet_env",
     "prepare_zoo",
     "register_algorithms",

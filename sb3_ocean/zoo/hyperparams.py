@@ -10,6 +10,8 @@ from typing import Any
 from rl_zoo3.utils import ALGOS
 from stable_baselines3.common.base_class import BaseAlgorithm
 
+from sb3_ocean.common.literals import parse_literal
+
 
 def zoo_configs_dir() -> Path:
     """The folder of this package's rl_zoo3 hyperparameter files (``<algo>.yml``).
@@ -47,10 +49,10 @@ def zoo_hyperparameters(algo: str, env_id: str) -> dict[str, Any]:
     """The constructor keyword arguments our ``zoo_configs/<algo>.yml`` gives ``env_id``.
 
     For code that builds a model directly (tests, benchmarks, notebooks) from the same entry that
-    ``sb3-ocean train`` uses, so that settings live in one place. ``policy_kwargs`` strings are evaluated
-    in rl_zoo3's own namespace (``nn``, ``th``, ``np``, ``RMSpropTFLike``), ``train_freq`` lists become
-    tuples, and the keys rl_zoo3 consumes itself (``n_timesteps``, ``policy``, ``n_envs``, ...) are left
-    out.
+    ``sb3-ocean train`` uses, so that settings live in one place. ``policy_kwargs`` strings are parsed as
+    literals (:func:`literal_config_values`: data and the names of activation functions and optimizers
+    such as ``nn.ReLU`` and ``RMSpropTFLike``, never code), ``train_freq`` lists become tuples, and
+    the keys rl_zoo3 consumes itself (``n_timesteps``, ``policy``, ``n_envs``, ...) are left out.
 
     :param algo: rl_zoo3 algorithm name (``"d3rqn"``, ``"dqn"``, ...)
     :param env_id: the entry's env id
@@ -58,7 +60,6 @@ def zoo_hyperparameters(algo: str, env_id: str) -> dict[str, Any]:
     :raises ValueError: no file for ``algo``, no entry for ``env_id``, or a schedule string
     """
     import yaml
-    from rl_zoo3 import exp_manager
 
     path = default_config_file(algo)
     if path is None:
@@ -68,14 +69,34 @@ def zoo_hyperparameters(algo: str, env_id: str) -> dict[str, Any]:
     if env_id not in entries:
         raise ValueError(f"env_id {env_id!r} has no entry in {path.name}; entries: {sorted(entries)}")
     kwargs = {key: value for key, value in entries[env_id].items() if key not in ZOO_KEYS}
-    if isinstance(kwargs.get("policy_kwargs"), str):
-        kwargs["policy_kwargs"] = eval(kwargs["policy_kwargs"], vars(exp_manager))
+    literal_config_values(kwargs, f"{path.name} [{env_id}]")
     if isinstance(kwargs.get("train_freq"), list):
         kwargs["train_freq"] = tuple(kwargs["train_freq"])
     schedules = [key for key, value in kwargs.items() if isinstance(value, str) and value.startswith("lin_")]
     if schedules:
         raise ValueError(f"{path.name} [{env_id}]: schedules {schedules} need rl_zoo3; use sb3-ocean train")
     return kwargs
+
+
+#: Configuration keys whose string values rl_zoo3 would ``eval``: parsed as literals instead.
+CODE_STRING_KEYS = ("policy_kwargs", "replay_buffer_kwargs", "monitor_kwargs", "normalize")
+
+
+def literal_config_values(hyperparams: dict[str, Any], source: str) -> None:
+    """Replace the strings of :data:`CODE_STRING_KEYS` in ``hyperparams`` by the literals they write.
+
+    rl_zoo3 passes such strings to ``eval``; a configuration file could then run code. Here they hold
+    data only (and the names of :data:`sb3_ocean.common.literals.NAMES`).
+
+    :param hyperparams: one configuration entry, changed in place
+    :param source: where the entry came from, for the message
+    :raises ValueError: naming the entry and key of a value that is not a literal
+    """
+    for key in CODE_STRING_KEYS:
+        if isinstance(hyperparams.get(key), str):
+            hyperparams[key] = parse_literal(hyperparams[key], f"{source} {key}")
+    if isinstance(hyperparams.get("replay_buffer_class"), str):
+        raise ValueError(f"{source} replay_buffer_class: a class named by a string is not supported")
 
 
 # Keys rl_zoo3 consumes itself before the rest reaches the algorithm constructor.

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import io
 import json
 import os
 import time
@@ -29,7 +30,7 @@ from sb3_ocean.common.callbacks import (
 )
 from sb3_ocean.common.utils import atomic_write
 from sb3_ocean.zoo.fleet import FLEET_SETTINGS, make_fleet_env
-from sb3_ocean.zoo.hyperparams import check_hyperparameter_names
+from sb3_ocean.zoo.hyperparams import check_hyperparameter_names, literal_config_values
 
 #: File in a run's ``<env>`` folder listing every resumption (JSON lines), for the record and tests.
 RESUME_LOG = "resumed.jsonl"
@@ -128,9 +129,14 @@ class OceanExperimentManager(ExperimentManager):
     def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
         """rl_zoo3's reading, then :func:`check_hyperparameter_names` on the entry.
 
+        rl_zoo3 always prints the hyperparameters; with ``--verbose 0`` they are not printed. String
+        values rl_zoo3 would ``eval`` are parsed as literals (:func:`literal_config_values`).
+
         :return: the hyperparameters and the copy rl_zoo3 saves in ``config.yml``
         """
-        hyperparams, saved_hyperparams = super().read_hyperparameters()
+        quiet = contextlib.redirect_stdout(io.StringIO()) if self.verbose < 1 else contextlib.nullcontext()
+        with quiet:
+            hyperparams, saved_hyperparams = super().read_hyperparameters()
         if self.storage and self.study_name and self.trial_id == 0:
             # rl_zoo3 tests `self.trial_id` for truth, so `--trial-id 0` silently trained the config's
             # values; apply trial 0 the way it applies any other trial (study first, then -params).
@@ -138,7 +144,9 @@ class OceanExperimentManager(ExperimentManager):
             if self.custom_hyperparams is not None:
                 hyperparams.update(self.custom_hyperparams)
             saved_hyperparams = OrderedDict((key, hyperparams[key]) for key in sorted(hyperparams))
-        check_hyperparameter_names(self.algo, hyperparams, f"{self.config} [{self.env_name.gym_id}]")
+        source = f"{self.config} [{self.env_name.gym_id}]"
+        check_hyperparameter_names(self.algo, hyperparams, source)
+        literal_config_values(hyperparams, source)
         return hyperparams, saved_hyperparams
 
     # -- callbacks ----------------------------------------------------------------------------------

@@ -8,11 +8,12 @@ import sys
 from collections.abc import Iterator, Sequence
 from typing import Any
 
-from rl_zoo3.utils import ALGOS
+from rl_zoo3.utils import ALGOS, StoreDict
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_ocean.common.literals import parse_literal
 from sb3_ocean.zoo.algorithms import OCEAN_ALGORITHMS, register_algorithms
 from sb3_ocean.zoo.fleet import FLEET_SETTINGS, FleetEpisodeReport, make_fleet_env
 from sb3_ocean.zoo.manager import OceanExperimentManager, OceanOptions
@@ -38,6 +39,25 @@ def _argv(argv: Sequence[str]) -> Iterator[None]:
         sys.argv = original
 
 
+def _store_literals(
+    action: StoreDict, parser: Any, namespace: Any, values: Sequence[str], option_string: str | None = None
+) -> None:
+    # rl_zoo3's StoreDict passes each value of -params / --env-kwargs to eval(); parse data only.
+    del parser
+    parsed = {}
+    for item in values:
+        key, _, text = item.partition(":")
+        parsed[key] = parse_literal(text, f"{option_string} {key}")
+    setattr(namespace, action.dest, parsed)
+
+
+@contextlib.contextmanager
+def _literal_options() -> Iterator[None]:
+    """While rl_zoo3 parses its command line, ``key:value`` options hold literals only (no eval)."""
+    with _patched(StoreDict, "__call__", _store_literals):
+        yield
+
+
 def prepare_zoo() -> None:
     """Register algorithms and samplers, and import rl_zoo3's own extra envs.
 
@@ -58,7 +78,11 @@ def run_train(zoo_argv: Sequence[str], options: OceanOptions | None = None) -> N
 
     prepare_zoo()
     manager = functools.partial(OceanExperimentManager, ocean=options or OceanOptions())
-    with _patched(rl_zoo3.train, "ExperimentManager", manager), _argv(["sb3-ocean train", *zoo_argv]):
+    with (
+        _patched(rl_zoo3.train, "ExperimentManager", manager),
+        _argv(["sb3-ocean train", *zoo_argv]),
+        _literal_options(),
+    ):
         rl_zoo3.train.train()
 
 
@@ -107,7 +131,7 @@ def run_enjoy(zoo_argv: Sequence[str]) -> None:
     originals = {name: ALGOS[name] for name in inference}
     ALGOS.update(inference)
     try:
-        with _argv(["sb3-ocean enjoy", *zoo_argv]), fleet_test_env():
+        with _argv(["sb3-ocean enjoy", *zoo_argv]), fleet_test_env(), _literal_options():
             rl_zoo3.enjoy.enjoy()
     finally:
         ALGOS.update(originals)

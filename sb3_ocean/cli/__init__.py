@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import difflib
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -343,14 +344,100 @@ def prepare(args: argparse.Namespace) -> list[str]:
     zoo.prepare_zoo()
     check_algo(args.algo)
     check_env(args.env, args.gym_packages)
+    check_device(args.device)
     gym_packages = ["sb3_ocean", *(module for module in args.gym_packages if module != "sb3_ocean")]
     return [*forward(args, COMMON_FLAGS), "--gym-packages", *gym_packages]
 
 
-def check_storage(storage: str | None, study_name: str | None) -> None:
+def check_storage(storage: str | None, study_name: str | None, *, must_exist: bool = False) -> None:
+    """Check --storage and --study-name before rl_zoo3 opens them.
+
+    :param storage: a journal file ending in ``.log`` or an RDB URL, or None
+    :param study_name: the study
+    :param must_exist: the study must already be in the storage (``train --trial-id``)
+    :raises UsageError: for a bad shape, a storage that cannot be opened or a missing study
+    """
     if storage is None:
         return
     if not (storage.endswith(".log") or "://" in storage):
         raise UsageError(f"--storage must be a journal file ending in .log or an RDB URL, got {storage!r}")
     if study_name is None:
         raise UsageError("--storage needs --study-name, so that every worker joins the same study")
+    import optuna
+
+    if storage.endswith(".log"):
+        if must_exist and not Path(storage).is_file():
+            raise UsageError(f"--storage: journal file {storage} does not exist")
+        check_output_folder("--storage", Path(storage).parent or Path("."))
+        opened: Any = optuna.storages.JournalStorage(
+            optuna.storages.journal.JournalFileBackend(storage)  # type: ignore[attr-defined]
+        )
+    else:
+        database = storage.removeprefix("sqlite:///")
+        if must_exist and storage.startswith("sqlite:///") and not Path(database).is_file():
+            raise UsageError(f"--storage: database file {database} does not exist")
+        try:
+            opened = optuna.storages.RDBStorage(storage)
+        except Exception as error:  # SQLAlchemy and driver errors have no common base we may import
+            raise UsageError(
+                f"--storage {storage!r} cannot be opened: {type(error).__name__}: {error}"
+            ) from None
+    if must_exist:
+        names = [summary.study_name for summary in optuna.get_all_study_summaries(opened)]
+        if study_name not in names:
+            raise UsageError(
+                f"--study-name {study_name!r} is not in --storage {storage}; studies there: {names or 'none'}"
+            )
+
+
+def check_device(device: str) -> None:
+    """Refuse a --device PyTorch cannot use here (SB3 would fall back to the CPU without a word).
+
+    :param device: ``auto``, ``cpu``, ``cuda``, ``cuda:N``, ``mps``, ...
+    :raises UsageError: for an unknown device or a CUDA device that does not exist
+    """
+    if device == "auto":
+        return
+    import torch
+
+    try:
+        parsed = torch.device(device)
+    except RuntimeError:
+        raise UsageError(f"--device must be auto, cpu, cuda or cuda:N, got {device!r}") from None
+    if parsed.type == "cuda":
+        count = torch.cuda.device_count()
+        if count == 0:
+            raise UsageError(f"--device {device}: no CUDA device is available here (use cpu or auto)")
+        if parsed.index is not None and parsed.index >= count:
+            raise UsageError(f"--device {device}: no such CUDA device; allowed: cuda:0 to cuda:{count - 1}")
+
+
+def check_output_folder(flag: str, path: str | Path, *, force: bool | None = None) -> None:
+    """Refuse an output folder that is a regular file, cannot be written or (without --force) is not empty.
+
+    :param flag: the option naming the folder, for the message
+    :param path: the folder (it need not exist yet)
+    :param force: None when the folder may hold earlier files (a log folder of several runs); else
+        whether --force was given (an existing non-empty folder is refused without it)
+    :raises UsageError: naming ``flag``
+    """
+    folder = Path(path)
+    if folder.exists() and not folder.is_dir():
+        raise UsageError(f"{flag} {folder} is a file, not a folder")
+    existing = folder
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise UsageError(f"{flag} {folder}: {existing} is a file, not a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise UsageError(f"{flag} {folder}: no permission to write in {existing}")
+    if force is False and folder.is_dir() and any(folder.iterdir()):
+        raise UsageError(f"{flag} {folder} exists and is not empty: give --force to write into it")
+
+
+def check_n_timesteps(n_timesteps: int) -> None:
+    """``-n``: -1 (the config's n_timesteps) or a positive number of environment steps."""
+    if n_timesteps != -1 and n_timesteps < 1:
+        raise UsageError(
+            f"--n-timesteps must be -1 (the config's) or >= 1 environment step, got {n_timesteps}"
+        )

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
+import os
 
-from sb3_ocean.cli import UsageError, add_algo_env, forward, prepare
+from sb3_ocean.cli import UsageError, add_algo_env, check_output_folder, forward, prepare
 
 HELP = "play a trained agent through rl_zoo3"
 
@@ -55,19 +58,30 @@ def run(args: argparse.Namespace) -> int:
 
     from sb3_ocean import zoo
 
+    if args.n_timesteps < 1:
+        raise UsageError(f"--n-timesteps must be >= 1 environment step, got {args.n_timesteps}")
+    if args.n_envs < 1:
+        raise UsageError(f"--n-envs must be >= 1, got {args.n_envs}")
+    if args.reward_log:
+        check_output_folder("--reward-log", args.reward_log)
     shared = prepare(args)
+    env_name = EnvironmentName(args.env)
     try:
-        get_model_path(
-            args.exp_id,
-            args.folder,
-            args.algo,
-            EnvironmentName(args.env),
-            args.load_best,
-            args.load_checkpoint,
-            args.load_last_checkpoint,
-        )
+        # rl_zoo3 prints "Loading latest experiment" when it looks the model up itself, next.
+        with contextlib.redirect_stdout(io.StringIO()):
+            _, _, log_path = get_model_path(
+                args.exp_id,
+                args.folder,
+                args.algo,
+                env_name,
+                args.load_best,
+                args.load_checkpoint,
+                args.load_last_checkpoint,
+            )
     except (AssertionError, ValueError) as error:
         raise UsageError(f"no trained model to play: {error}") from error
+    # rl_zoo3 reads these with yaml.UnsafeLoader: read them as data first, refusing code tags.
+    zoo.check_run_folder(os.path.join(log_path, env_name))
     argv = [
         *shared,
         *forward(

@@ -9,7 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from sb3_ocean.cli import UsageError
+from sb3_ocean.cli import UsageError, check_output_folder
 
 if TYPE_CHECKING:
     from sb3_ocean.experiments.grid import GridCell
@@ -37,6 +37,7 @@ def _evaluation_rows(settings: Sequence[str]) -> list[tuple[str, str | None]]:
         elif Path(name).suffix in (".yml", ".yaml"):
             if not Path(name).is_file():
                 raise UsageError(f"--settings: file {name} does not exist")
+            _check_setting_file(name)
             rows.append((Path(name).stem, name))
         else:
             allowed = [*PAPER_ROWS, *list_settings()]
@@ -118,6 +119,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         metavar="DIR",
         help="keep generated scenarios in DIR (about 1.1 MB each) for later runs",
     )
+    parser.add_argument(
+        "--force", action="store_true", help="write into an existing non-empty --out folder (replacing files)"
+    )
     return parser
 
 
@@ -164,6 +168,20 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_setting_file(path: str) -> None:
+    """Read a --settings YAML once up front, so that a bad file fails before any evaluation."""
+    import yaml
+
+    from sb3_ocean.envs.settings import load_setting
+
+    try:
+        load_setting(path)
+    except yaml.YAMLError as error:
+        raise UsageError(f"--settings: {path} is not valid YAML: {' '.join(str(error).split())}") from None
+    except (ValueError, TypeError) as error:
+        raise UsageError(f"--settings: {error}") from None
+
+
 def _check_arguments(args: argparse.Namespace) -> None:
     """Refuse bad --model, --planner, --seasons, --metric, --n-scenarios and --seed values."""
     from sb3_ocean.experiments.evaluation import METRICS
@@ -197,11 +215,21 @@ def _check_arguments(args: argparse.Namespace) -> None:
             raise UsageError(f"--planner: unknown planner {name!r}{hint}; allowed: {', '.join(PLANNERS)}")
     if len(set(args.planner)) != len(args.planner):
         raise UsageError("--planner: give each planner once")
+    if args.out is not None:
+        check_output_folder("--out", args.out, force=args.force)
+    if args.scenario_cache is not None:
+        check_output_folder("--scenario-cache", args.scenario_cache)
+    if args.csv is not None:
+        if Path(args.csv).is_dir():
+            raise UsageError(f"--csv {args.csv} is a folder, not a file")
+        check_output_folder("--csv", Path(args.csv).parent)
 
 
 def _cells(args: argparse.Namespace, rows: Sequence[tuple[str, str | None]]) -> list[GridCell]:
     """The grid cells: each season x table row x (model or planner)."""
+    from sb3_ocean.common.validation import check_saved_algorithm
     from sb3_ocean.experiments.grid import GridCell
+    from sb3_ocean.registry import algorithm_class
 
     cells = []
     for season in args.seasons:
@@ -211,6 +239,7 @@ def _cells(args: argparse.Namespace, rows: Sequence[tuple[str, str | None]]) -> 
                 path = template.format(**fields) if "{" in template else template
                 if not Path(path).is_file():
                     raise UsageError(f"--model {algo}: file {path} does not exist")
+                check_saved_algorithm(algorithm_class(algo), path)
                 cells.append(
                     GridCell(
                         row,

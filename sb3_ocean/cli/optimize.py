@@ -9,6 +9,8 @@ from sb3_ocean.cli import (
     add_algo_env,
     add_config,
     check_config,
+    check_n_timesteps,
+    check_output_folder,
     check_storage,
     forward,
     prepare,
@@ -84,9 +86,13 @@ def run(args: argparse.Namespace) -> int:
     """
     from sb3_ocean import zoo
 
+    check_n_timesteps(args.n_timesteps)
     shared = prepare(args)
     conf = check_config(args.conf_file, args.algo, args.env)
     check_storage(args.storage, args.study_name)
+    check_output_folder("-f/--log-folder", args.log_folder)
+    if args.optimization_log_path is not None:
+        check_output_folder("--optimization-log-path", args.optimization_log_path)
     argv = [*shared, "-optimize", *forward(args, CONFIG_FLAGS)]
     argv += forward(
         args,

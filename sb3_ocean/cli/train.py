@@ -11,6 +11,8 @@ from sb3_ocean.cli import (
     add_algo_env,
     add_config,
     check_config,
+    check_n_timesteps,
+    check_output_folder,
     check_storage,
     forward,
     key_value,
@@ -106,11 +108,15 @@ def run(args: argparse.Namespace) -> int:
     """
     from sb3_ocean import zoo
 
+    check_n_timesteps(args.n_timesteps)
     shared = prepare(args)
     conf = check_config(args.conf_file, args.algo, args.env)
     if args.trial_id is not None and (args.storage is None or args.study_name is None):
         raise UsageError("--trial-id needs --storage and --study-name")
-    check_storage(args.storage, args.study_name)
+    check_storage(args.storage, args.study_name, must_exist=args.trial_id is not None)
+    check_output_folder("-f/--log-folder", args.log_folder)
+    if args.tensorboard_log:
+        check_output_folder("-tb/--tensorboard-log", args.tensorboard_log)
     if args.save_freq == 0 or args.save_freq < -1:
         raise UsageError(f"--save-freq must be a positive number of steps or -1, got {args.save_freq}")
     if args.resume is not None and args.resume != "latest" and not Path(args.resume).is_dir():

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import io
+import pathlib
 from typing import Any, ClassVar, Literal, TypeVar
 
 import numpy as np
@@ -13,6 +15,12 @@ from stable_baselines3.dqn import DQN
 from stable_baselines3.dqn.policies import DQNPolicy
 from torch.nn import functional as F
 
+from sb3_ocean.common.validation import (
+    check_buffer_size,
+    check_finite_observation,
+    check_saved_algorithm,
+    check_total_timesteps,
+)
 from sb3_ocean.d3qn.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 
 SelfD3QN = TypeVar("SelfD3QN", bound="D3QN")
@@ -104,6 +112,7 @@ class D3QN(DQN):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
+        check_buffer_size(buffer_size)
         if not isinstance(double_q, bool):
             raise ValueError(f"double_q must be True or False, got {double_q!r}")
         if td_loss not in _TD_LOSSES:
@@ -244,7 +253,9 @@ class D3QN(DQN):
         :param reset_num_timesteps: whether to reset the step counter
         :param progress_bar: display a progress bar (tqdm and rich)
         :return: the trained model
+        :raises ValueError: for ``total_timesteps`` < 1, NaN or a fraction (SB3 returns at once)
         """
+        check_total_timesteps(total_timesteps)
         return super().learn(
             total_timesteps=total_timesteps,
             callback=callback,
@@ -253,3 +264,37 @@ class D3QN(DQN):
             reset_num_timesteps=reset_num_timesteps,
             progress_bar=progress_bar,
         )
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """SB3's DQN ``predict`` (epsilon-greedy unless deterministic), refusing non-finite observations.
+
+        :param observation: one observation or a batch (n_envs, *obs_shape)
+        :param state: unused (no recurrent state), passed on
+        :param episode_start: unused, passed on
+        :param deterministic: greedy actions only
+        :return: the actions and ``state``
+        :raises ValueError: naming the observation when it holds NaN or infinity
+        """
+        check_finite_observation(observation)
+        return super().predict(observation, state, episode_start, deterministic)
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfD3QN], path: str | pathlib.Path | io.BufferedIOBase, *args: Any, **kwargs: Any
+    ) -> SelfD3QN:
+        """SB3's ``load``, refusing a file saved by another algorithm of this package or SB3's DQN.
+
+        :param path: the ``.zip`` file (or a file object, not checked)
+        :param args: SB3's ``load`` arguments
+        :param kwargs: SB3's ``load`` keyword arguments
+        :return: the model
+        :raises ValueError: naming the algorithm the file holds
+        """
+        check_saved_algorithm(cls, path)
+        return super().load(path, *args, **kwargs)  # type: ignore[return-value]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import io
+import pathlib
 import warnings
 from typing import Any, ClassVar, TypeVar
 
@@ -15,6 +17,12 @@ from torch.nn import functional as F
 
 from sb3_ocean.common.recurrent.off_policy_algorithm import RecurrentOffPolicyAlgorithm
 from sb3_ocean.common.recurrent.type_aliases import NumpyObs, WindowState
+from sb3_ocean.common.validation import (
+    check_buffer_size,
+    check_finite_observation,
+    check_saved_algorithm,
+    check_total_timesteps,
+)
 from sb3_ocean.drqn.policies import CnnPolicy, DRQNPolicy, MlpPolicy, MultiInputPolicy, RecurrentQNetwork
 
 SelfDRQN = TypeVar("SelfDRQN", bound="DRQN")
@@ -124,6 +132,7 @@ class DRQN(RecurrentOffPolicyAlgorithm):
             raise ValueError(f"target_update_interval must be >= 1, got {target_update_interval}")
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        check_buffer_size(buffer_size)
         super().__init__(
             policy,
             env,
@@ -246,7 +255,9 @@ class DRQN(RecurrentOffPolicyAlgorithm):
         :param episode_start: shape (n_envs,), bool, envs whose episode starts with this observation
         :param deterministic: greedy actions only
         :return: actions (shape (n_envs,), or () for one observation) and the new windows
+        :raises ValueError: naming the observation when it holds NaN or infinity
         """
+        check_finite_observation(observation)
         batch, vectorized = self.policy.observation_batch(observation)
         window = self.policy.advance_window(
             batch, None if state is None else WindowState(*state), episode_start
@@ -285,7 +296,9 @@ class DRQN(RecurrentOffPolicyAlgorithm):
         :param tb_log_name: TensorBoard run name, None for the class name
         :param reset_num_timesteps: start counting steps (and new episodes) from zero
         :param progress_bar: show a progress bar
+        :raises ValueError: for ``total_timesteps`` < 1, NaN or a fraction (SB3 returns at once)
         """
+        check_total_timesteps(total_timesteps)
         return super().learn(
             total_timesteps=total_timesteps,
             callback=callback,
@@ -294,6 +307,21 @@ class DRQN(RecurrentOffPolicyAlgorithm):
             reset_num_timesteps=reset_num_timesteps,
             progress_bar=progress_bar,
         )
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfDRQN], path: str | pathlib.Path | io.BufferedIOBase, *args: Any, **kwargs: Any
+    ) -> SelfDRQN:
+        """SB3's ``load``, refusing a file saved by another algorithm (a D3RQN zip into ``DRQN.load``).
+
+        :param path: the ``.zip`` file (or a file object, not checked)
+        :param args: SB3's ``load`` arguments
+        :param kwargs: SB3's ``load`` keyword arguments
+        :return: the model
+        :raises ValueError: naming the algorithm the file holds
+        """
+        check_saved_algorithm(cls, path)
+        return super().load(path, *args, **kwargs)  # type: ignore[return-value]
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "q_net", "q_net_target"]

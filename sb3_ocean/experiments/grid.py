@@ -30,6 +30,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from sb3_ocean.common.validation import check_saved_algorithm
 from sb3_ocean.experiments.evaluation import METRICS, MetricSummary, evaluate_assimilation
 from sb3_ocean.experiments.tables import PAPER_ROWS, TABLE_SEASONS, PaperTable, TableEntry, build_tables
 from sb3_ocean.ocean.scenario import SEASONS
@@ -157,12 +158,14 @@ def load_model(algorithm: str, path: str) -> Any:
 
     :param algorithm: a key of :data:`ALGORITHMS`
     :param path: the ``.zip`` file
+    :raises ValueError: for an unknown algorithm, a missing file or a file of another algorithm
     """
     if algorithm not in ALGORITHMS:
         raise ValueError(f"algorithm must be one of {list(ALGORITHMS)}, got {algorithm!r}")
     if not Path(path).is_file():
         raise ValueError(f"model_path {path!r} is not a file")
     cls = algorithm_class(algorithm)
+    check_saved_algorithm(cls, path)
     # buffer_size=1: loading re-runs _setup_model, which would otherwise allocate the full buffer.
     return cls.load(path, device="cpu", buffer_size=1)
 

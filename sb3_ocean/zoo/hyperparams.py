@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import difflib
+import importlib
 import inspect
 from pathlib import Path
 from typing import Any
@@ -161,3 +162,79 @@ def check_hyperparameter_names(algo: str, hyperparams: dict[str, Any], source: s
             )
     if "n_timesteps" not in hyperparams:
         raise ValueError(f"{source}: 'n_timesteps' is required (environment steps, summed over env slots)")
+
+
+#: What rl_zoo3 writes into a run folder's ``config.yml`` / ``args.yml`` besides plain YAML.
+_ORDERED_DICT_TAG = "tag:yaml.org,2002:python/object/apply:collections.OrderedDict"
+_TUPLE_TAG = "tag:yaml.org,2002:python/tuple"
+_NAME_TAG_PREFIX = "tag:yaml.org,2002:python/name:"
+
+
+def read_run_yaml(path: str | Path) -> Any:
+    """Read a run folder's ``config.yml`` or ``args.yml`` as data, refusing any code-running tag.
+
+    rl_zoo3 writes these files with ``yaml.dump`` (an ``OrderedDict``, tuples, and classes such as
+    ``nn.ReLU`` as ``!!python/name:``) and reads them back with ``yaml.UnsafeLoader``, which would run
+    an injected ``!!python/object/apply:os.system``. This reader accepts exactly what rl_zoo3 writes:
+    ordered dicts, tuples and the classes of :data:`sb3_ocean.common.literals.NAMES`.
+
+    :param path: the file
+    :return: its content
+    :raises ValueError: naming the file and the refused tag, or for YAML that does not parse
+    """
+    import yaml
+
+    from sb3_ocean.common.literals import allowed_class_paths
+
+    class RunFileLoader(yaml.SafeLoader):
+        """SafeLoader plus the three harmless python tags rl_zoo3 writes."""
+
+    def ordered_dict(loader: yaml.SafeLoader, node: yaml.Node) -> dict[Any, Any]:
+        if not isinstance(node, yaml.SequenceNode) or len(node.value) != 1:
+            raise ValueError(f"{path}: malformed OrderedDict entry at line {node.start_mark.line + 1}")
+        pairs = loader.construct_sequence(node.value[0], deep=True)
+        return {key: value for key, value in pairs}
+
+    def python_tuple(loader: yaml.SafeLoader, node: yaml.Node) -> tuple[Any, ...]:
+        assert isinstance(node, yaml.SequenceNode)
+        return tuple(loader.construct_sequence(node, deep=True))
+
+    def python_name(loader: yaml.SafeLoader, suffix: str, node: yaml.Node) -> Any:
+        del loader
+        if suffix not in allowed_class_paths():
+            raise ValueError(
+                f"{path}: refused tag !!python/name:{suffix} at line {node.start_mark.line + 1}; "
+                "run files may name only activation functions and optimizers"
+            )
+        module, _, name = suffix.rpartition(".")
+        return getattr(importlib.import_module(module), name)
+
+    RunFileLoader.add_constructor(_ORDERED_DICT_TAG, ordered_dict)
+    RunFileLoader.add_constructor(_TUPLE_TAG, python_tuple)
+    RunFileLoader.add_multi_constructor(_NAME_TAG_PREFIX, python_name)
+    try:
+        with open(path, encoding="utf-8") as f:
+            return yaml.load(f, Loader=RunFileLoader)  # SafeLoader plus the three above
+    except yaml.constructor.ConstructorError as error:
+        tag = getattr(error.problem_mark, "line", None)
+        where = "" if tag is None else f" at line {tag + 1}"
+        raise ValueError(
+            f"{path}: refused {error.problem}{where}; run files are read as data only "
+            "(a !!python/... tag could run code: load only run folders you trust)"
+        ) from None
+    except yaml.YAMLError as error:
+        raise ValueError(f"{path} is not valid YAML: {' '.join(str(error).split())}") from None
+
+
+def check_run_folder(stats_path: str | Path) -> None:
+    """Read ``config.yml`` and ``args.yml`` of a run's ``<env>`` folder with :func:`read_run_yaml`.
+
+    Called before rl_zoo3's enjoy reads them with its unsafe loader.
+
+    :param stats_path: ``<run folder>/<env>`` (rl_zoo3's ``stats_path``)
+    :raises ValueError: for a file holding anything but data
+    """
+    for name in ("config.yml", "args.yml"):
+        path = Path(stats_path) / name
+        if path.is_file():
+            read_run_yaml(path)

@@ -13,6 +13,7 @@ from stable_baselines3.common.type_aliases import MaybeCallback
 from sb3_ocean.common.recurrent.buffers import SequenceReplayBuffer
 from sb3_ocean.common.recurrent.policies import RecurrentWindowPolicy
 from sb3_ocean.common.recurrent.type_aliases import NumpyObs, WindowState
+from sb3_ocean.common.validation import check_window_length
 
 
 class RecurrentOffPolicyAlgorithm(OffPolicyAlgorithm):
@@ -35,8 +36,7 @@ class RecurrentOffPolicyAlgorithm(OffPolicyAlgorithm):
     replay_buffer: SequenceReplayBuffer | None  # type: ignore[assignment]
 
     def __init__(self, *args: Any, window_length: int = 21, **kwargs: Any) -> None:
-        if not isinstance(window_length, int | np.integer) or window_length < 1:
-            raise ValueError(f"window_length must be an integer >= 1, got {window_length!r}")
+        check_window_length(window_length)
         self.window_length = int(window_length)
         self._last_window_state: WindowState | None = None
         super().__init__(*args, **kwargs)

@@ -1,0 +1,135 @@
+"""Checks of the algorithms' arguments and inputs that SB3 accepts silently.
+
+SB3 lets ``learn(0)`` or ``learn(nan)`` return at once, builds a replay buffer of size 0 that fails
+only on the first sample, and turns a NaN observation into NaN Q-values and an arbitrary action. The
+algorithms of this package call these checks so such inputs are ``ValueError``s naming the argument.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: Largest window (observations) a recurrent algorithm accepts. The sequence buffer samples
+#: ``batch_size * (window_length + 1)`` observations per update, so a window of 10**6 would need
+#: gigabytes per batch; survey episodes are 21 steps, CartPole's at most 500.
+MAX_WINDOW_LENGTH = 1_000
+
+
+def check_total_timesteps(total_timesteps: Any) -> None:
+    """``learn(total_timesteps)``: a whole number of environment steps >= 1.
+
+    :param total_timesteps: the argument given to ``learn``
+    :raises ValueError: for 0, a negative number, NaN, infinity, a fraction or a non-number
+    """
+    valid = isinstance(total_timesteps, int | np.integer | float | np.floating) and not isinstance(
+        total_timesteps, bool
+    )
+    if valid and isinstance(total_timesteps, float | np.floating):
+        valid = math.isfinite(total_timesteps) and float(total_timesteps).is_integer()
+    if not valid or total_timesteps < 1:
+        raise ValueError(
+            f"total_timesteps must be a whole number of environment steps >= 1, got {total_timesteps!r}"
+        )
+
+
+def check_buffer_size(buffer_size: Any) -> None:
+    """``buffer_size``: a whole number of transitions >= 1.
+
+    :param buffer_size: the constructor argument
+    :raises ValueError: otherwise
+    """
+    if isinstance(buffer_size, bool) or not isinstance(buffer_size, int | np.integer) or buffer_size < 1:
+        raise ValueError(f"buffer_size must be an integer >= 1 transition, got {buffer_size!r}")
+
+
+def check_window_length(window_length: Any) -> None:
+    """``window_length``: a whole number of observations in 1..:data:`MAX_WINDOW_LENGTH`.
+
+    :param window_length: the constructor argument
+    :raises ValueError: otherwise
+    """
+    if (
+        isinstance(window_length, bool)
+        or not isinstance(window_length, int | np.integer)
+        or not 1 <= window_length <= MAX_WINDOW_LENGTH
+    ):
+        raise ValueError(
+            f"window_length must be an integer in 1..{MAX_WINDOW_LENGTH} observations, got {window_length!r}"
+        )
+
+
+def check_finite_observation(observation: Any) -> None:
+    """``predict(observation)``: every value finite (a NaN would pick an arbitrary action).
+
+    :param observation: an array or a dict of arrays (Dict observation spaces)
+    :raises ValueError: naming the observation (and its key) that holds NaN or infinity
+    """
+    parts = observation.items() if isinstance(observation, dict) else [(None, observation)]
+    for key, value in parts:
+        array = np.asarray(value)
+        if np.issubdtype(array.dtype, np.floating) and not np.isfinite(array).all():
+            name = "observation" if key is None else f"observation[{key!r}]"
+            bad = int(np.size(array) - np.isfinite(array).sum())
+            raise ValueError(
+                f"{name} holds {bad} NaN or infinite value(s); predict needs finite observations"
+            )
+
+
+def saved_policy_module(path: str | Path) -> str | None:
+    """The module of the policy class an SB3 ``.zip`` records, read without unpickling anything.
+
+    SB3 writes the policy class into the zip's ``data`` JSON with its ``__module__`` in plain text;
+    each algorithm's policies live in their own module, so the module tells the algorithm apart.
+
+    :param path: the model file (``.zip`` added as SB3 does when missing)
+    :return: e.g. ``"sb3_ocean.d3rqn.policies"``, or None when the file does not record one
+    :raises ValueError: for a file that is not an SB3 model zip
+    """
+    file = Path(path)
+    if not file.is_file() and Path(f"{path}.zip").is_file():
+        file = Path(f"{path}.zip")
+    try:
+        with zipfile.ZipFile(file) as archive:
+            data = json.loads(archive.read("data"))
+    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise ValueError(f"model file {path} is not an SB3 model zip ({error})") from None
+    policy = data.get("policy_class") if isinstance(data, dict) else None
+    module = policy.get("__module__") if isinstance(policy, dict) else None
+    return module if isinstance(module, str) else None
+
+
+def check_saved_algorithm(algorithm: type, path: Any) -> None:
+    """Refuse to load a model saved by another algorithm (e.g. a D3RQN zip into ``D3QN.load``).
+
+    The policy module the zip records is compared with the policy modules of the algorithms of
+    :data:`sb3_ocean.registry.ALGORITHMS`: a file whose policy belongs to another of them is refused.
+    (A policy class of the user's own, from any other module, is not judged.)
+
+    :param algorithm: the class ``load`` is called on (its ``policy_aliases`` name its policies)
+    :param path: the model file; file objects are not checked
+    :raises ValueError: naming the file, the algorithm it was saved by and the class asked for
+    """
+    from sb3_ocean.registry import ALGORITHMS, algorithm_class
+
+    if not isinstance(path, str | Path):
+        return
+    recorded = saved_policy_module(path)
+    if recorded is None or recorded in _policy_modules(algorithm):
+        return
+    for name in ALGORITHMS:
+        if recorded in _policy_modules(algorithm_class(name)):
+            raise ValueError(
+                f"model file {path} holds a {ALGORITHMS[name].class_name} model (policy from {recorded}), "
+                f"not a {algorithm.__name__} one; load it with {ALGORITHMS[name].class_name} "
+                f"(--model {name}:PATH)"
+            )
+
+
+def _policy_modules(algorithm: type) -> set[str]:
+    return {policy.__module__ for policy in getattr(algorithm, "policy_aliases", {}).values()}

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from sb3_ocean.cli import check_device, check_output_folder
+
 HELP = "train D3RQN briefly and compare its paths with random and lawnmower ones by assimilation"
 
 
@@ -56,6 +58,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument("--num-threads", type=int, default=1, help="PyTorch CPU threads (1 is fastest here)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar during training")
     parser.add_argument(
+        "--force", action="store_true", help="write into an existing non-empty --out folder (replacing files)"
+    )
+    parser.add_argument(
         "--verbose",
         type=int,
         default=1,
@@ -80,6 +85,8 @@ def run(args: argparse.Namespace) -> int:
     """
     from sb3_ocean.experiments.demo import DemoConfig, metrics_markdown, run_demo
 
+    check_output_folder("--out", args.out, force=args.force)
+    check_device(args.device)
     config = DemoConfig(
         out_dir=args.out,
         env_id=args.env,

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from sb3_ocean.cli import UsageError
+from sb3_ocean.cli import UsageError, check_output_folder
 
 if TYPE_CHECKING:
     from sb3_ocean.ocean.scenario import Scenario
@@ -96,6 +96,9 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.suffix != ".nc":
         raise UsageError(f"--out must be a netCDF file ending in .nc, got {args.out}")
+    if out.is_dir():
+        raise UsageError(f"--out {out} is a folder, not a file")
+    check_output_folder("--out", out.parent)
     if args.season is not None and args.season not in SEASONS:
         raise UsageError(f"--season must be one of {', '.join(SEASONS)}, got {args.season!r}")
     result, origin = _convert(args, out) if args.truth is not None else _generate(args, out)
@@ -131,7 +134,12 @@ def _convert(args: argparse.Namespace, out: Path) -> tuple[Scenario, str]:
         "background_start": args.background_start,
         "season": args.season,
     }
-    result = convert(inputs, out, **{k: v for k, v in options.items() if v is not None})
+    try:
+        result = convert(inputs, out, **{k: v for k, v in options.items() if v is not None})
+    except ValueError as error:
+        # The reader names its Python keywords; on the command line they are options.
+        message = str(error).replace("as background=", "with --background")
+        raise UsageError(message.replace("set background_start", "set --background-start")) from None
     origin = "converted from " + " and ".join(inputs)
     return result, origin
 

@@ -8,7 +8,9 @@ import functools
 import io
 import json
 import os
+import pickle
 import time
+import zipfile
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,7 +32,7 @@ from sb3_ocean.common.callbacks import (
 )
 from sb3_ocean.common.utils import atomic_write
 from sb3_ocean.zoo.fleet import FLEET_SETTINGS, make_fleet_env
-from sb3_ocean.zoo.hyperparams import check_hyperparameter_names, literal_config_values
+from sb3_ocean.zoo.hyperparams import check_hyperparameter_names, literal_config_values, read_run_yaml
 
 #: File in a run's ``<env>`` folder listing every resumption (JSON lines), for the record and tests.
 RESUME_LOG = "resumed.jsonl"
@@ -80,6 +82,23 @@ def find_resumable_run(log_folder: str | Path, algo: str, env_name: str) -> Path
     return max(runs)[1]
 
 
+def check_resumed_run(run: Path, checkpoint: Checkpoint, algorithm: str, env_id: str) -> None:
+    """Refuse to ``--resume`` a run of another env or algorithm (it would mix two runs' files).
+
+    :param run: the run folder ``<log_folder>/<algo>/<env>_<k>``
+    :param checkpoint: its newest checkpoint
+    :param algorithm: class name of the algorithm asked for (``"D3RQN"``)
+    :param env_id: the env id asked for (compared with the ``env`` of the run's ``args.yml``)
+    :raises ValueError: naming the run's env or algorithm and the one asked for
+    """
+    if checkpoint.algorithm != algorithm:
+        raise ValueError(f"--resume: {run} is a run of {checkpoint.algorithm}, not of {algorithm} (--algo)")
+    for args_file in sorted(run.glob("*/args.yml")):
+        env = (read_run_yaml(args_file) or {}).get("env")
+        if env is not None and env != env_id:
+            raise ValueError(f"--resume: {run} is a run of env {env}, not of {env_id} (--env)")
+
+
 class OceanExperimentManager(ExperimentManager):
     """rl_zoo3's ``ExperimentManager`` with checkpoints, resume, hparams, fleets and key checks.
 
@@ -118,6 +137,7 @@ class OceanExperimentManager(ExperimentManager):
             checkpoint = Checkpoint.latest(run)
             if checkpoint is None:
                 raise ValueError(f"--resume: {run} holds no checkpoint ({'latest_checkpoint.json'} missing)")
+            check_resumed_run(run, checkpoint, ALGOS[algo].__name__, env_id)
             self.checkpoint = checkpoint
             self.save_path = str(run)
             self.params_path = f"{self.save_path}/{self.env_name}"
@@ -241,15 +261,23 @@ class OceanExperimentManager(ExperimentManager):
         }
         if overrides:
             print(f"Resuming with -params overrides: {sorted(overrides)}")
-        model = load_checkpoint(
-            ALGOS[self.algo],
-            checkpoint,
-            env,
-            tensorboard_log=self.tensorboard_log,
-            verbose=self.verbose,
-            device=self.device,
-            **overrides,
-        )
+        try:
+            model = load_checkpoint(
+                ALGOS[self.algo],
+                checkpoint,
+                env,
+                tensorboard_log=self.tensorboard_log,
+                verbose=self.verbose,
+                device=self.device,
+                **overrides,
+            )
+        except (pickle.UnpicklingError, EOFError, zipfile.BadZipFile) as error:
+            env.close()
+            raise ValueError(
+                f"--resume: checkpoint {checkpoint.model_file} of {checkpoint.folder} (or its replay buffer) "
+                f"is truncated or corrupt ({type(error).__name__}: {error}); remove it to resume from an "
+                "older one, or start a new run"
+            ) from None
         self._record_resume(model, checkpoint)
         return model, saved_hyperparams
 

@@ -518,12 +518,12 @@ def test_resume_of_another_env_or_algorithm_is_refused(
     run = Path(str(trained_run["run"]))
     monkeypatch.chdir(run.parent.parent.parent)
     before = {path: path.stat().st_mtime_ns for path in _files(run)}
-    line = _one_line_error(["train", "--algo", "dqn", "--env", "Acrobot-v1", "--resume", str(run)], capsys)
-    assert f"--resume: {run} is a run of env CartPole-v1, not of Acrobot-v1 (--env)" in line
+    line = _one_line_error(["train", "--algo", "dqn", "--env", "CartPoleNoVel-v1", "--resume", str(run)], capsys)
+    assert f"--resume: {run} is a run of env CartPole-v1, not of CartPoleNoVel-v1 (--env)" in line
     line = _one_line_error(["train", "--algo", "qrdqn", "--env", "CartPole-v1", "--resume", str(run)], capsys)
     assert f"--resume: {run} is a run of DQN, not of QRDQN (--algo)" in line
     assert {path: path.stat().st_mtime_ns for path in _files(run)} == before
-    assert not (run.parent / "Acrobot-v1_1").exists()
+    assert not (run.parent / "CartPoleNoVel-v1_1").exists()
 
 
 def test_resume_from_a_truncated_replay_buffer(

@@ -518,7 +518,8 @@ def test_resume_of_another_env_or_algorithm_is_refused(
     run = Path(str(trained_run["run"]))
     monkeypatch.chdir(run.parent.parent.parent)
     before = {path: path.stat().st_mtime_ns for path in _files(run)}
-    line = _one_line_error(["train", "--algo", "dqn", "--env", "CartPoleNoVel-v1", "--resume", str(run)], capsys)
+    other_env = ["train", "--algo", "dqn", "--env", "CartPoleNoVel-v1", "--resume", str(run)]
+    line = _one_line_error(other_env, capsys)
     assert f"--resume: {run} is a run of env CartPole-v1, not of CartPoleNoVel-v1 (--env)" in line
     line = _one_line_error(["train", "--algo", "qrdqn", "--env", "CartPole-v1", "--resume", str(run)], capsys)
     assert f"--resume: {run} is a run of DQN, not of QRDQN (--algo)" in line

@@ -487,7 +487,7 @@ def trained_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
             status = cli.main(
                 [*TRAIN, "-n", "120", "--save-freq", "60", "--seed", "0", "--num-threads", "1",
                  "--verbose", "0", "--eval-freq", "-1", "-f", "logs",
-                 "-params", "learning_starts:50", "buffer_size:500"]
+                 "-params", "learning_starts:50", "buffer_size:500", "train_freq:4", "gradient_steps:1"]
             )  # fmt: skip
     finally:
         os.chdir(cwd)
@@ -547,3 +547,27 @@ def test_resume_from_a_truncated_replay_buffer(
     assert Checkpoint.latest(run) == checkpoint  # the marker still names the same checkpoint
     with zipfile.ZipFile(checkpoint.model_path) as archive:
         assert json.loads(archive.read("data"))["num_timesteps"] == checkpoint.num_timesteps
+
+
+def test_a_resumed_run_advances_the_marker_to_its_end(
+    trained_run: dict[str, object],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    import shutil
+
+    run = tmp_path / "logs" / "dqn" / "CartPole-v1_1"
+    shutil.copytree(Path(str(trained_run["run"])), run)
+    monkeypatch.chdir(tmp_path)
+    argv = [*TRAIN, "-n", "150", "--save-freq", "60", "--verbose", "0", "--eval-freq", "-1"]
+    argv += ["--resume", str(run)]
+    assert cli.main(argv) == 0
+    capsys.readouterr()
+    final = DQN.load(run / "CartPole-v1.zip").num_timesteps
+    assert final >= 150  # whole rollouts of train_freq 4
+    checkpoint = Checkpoint.latest(run)
+    assert checkpoint is not None and checkpoint.num_timesteps == final  # the end, not the 120 before it
+    # resuming the finished run does nothing
+    assert cli.main(argv) == 0
+    assert f"Nothing to do: the checkpoint is at {final} of 150 steps" in capsys.readouterr().out

@@ -402,7 +402,7 @@ def test_window_length_is_bounded(cls: type) -> None:
     with pytest.raises(ValueError, match=f"^window_length must be an integer in 1..{MAX_WINDOW_LENGTH}"):
         cls("MlpPolicy", "CartPole-v1", window_length=10**6)
     assert (
-        cls("MlpPolicy", "CartPole-v1", window_length=MAX_WINDOW_LENGTH, buffer_size=10).window_length == 1000
+        cls("MlpPolicy", "CartPole-v1", window_length=MAX_WINDOW_LENGTH, buffer_size=2000).window_length == 1000
     )
 
 

@@ -401,9 +401,8 @@ def test_buffer_size_zero_is_refused(cls: type) -> None:
 def test_window_length_is_bounded(cls: type) -> None:
     with pytest.raises(ValueError, match=f"^window_length must be an integer in 1..{MAX_WINDOW_LENGTH}"):
         cls("MlpPolicy", "CartPole-v1", window_length=10**6)
-    assert (
-        cls("MlpPolicy", "CartPole-v1", window_length=MAX_WINDOW_LENGTH, buffer_size=2000).window_length == 1000
-    )
+    longest = cls("MlpPolicy", "CartPole-v1", window_length=MAX_WINDOW_LENGTH, buffer_size=2000)
+    assert longest.window_length == 1000
 
 
 @pytest.mark.parametrize("name", ["D3QN", "DRQN", "D3RQN"])

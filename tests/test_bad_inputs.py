@@ -165,6 +165,7 @@ def _fake_run(tmp_path: Path, config: str | None = None, args: str | None = None
         ("config", "a: !!python/name:os.system ''\n", "refused tag !!python/name:os.system"),
         ("config", "a: !!python/object/new:os.system ['touch {pwned}']\n", "python/object/new:os.system"),
         ("args", "env: [CartPole-v1\n", "is not valid YAML"),
+        ("config", "normalize: \"__import__('os').system('touch {pwned}')\"\n", "normalize: "),
     ],
 )
 def test_enjoy_reads_run_files_as_data_before_rl_zoo3(

@@ -232,9 +232,14 @@ def check_run_folder(stats_path: str | Path) -> None:
     Called before rl_zoo3's enjoy reads them with its unsafe loader.
 
     :param stats_path: ``<run folder>/<env>`` (rl_zoo3's ``stats_path``)
-    :raises ValueError: for a file holding anything but data
+    :raises ValueError: for a file holding anything but data, or a ``normalize`` string that is not a
+        literal
     """
     for name in ("config.yml", "args.yml"):
         path = Path(stats_path) / name
         if path.is_file():
-            read_run_yaml(path)
+            content = read_run_yaml(path)
+            # rl_zoo3's enjoy passes a `normalize` string of config.yml to eval: it must be a literal.
+            normalize = content.get("normalize") if isinstance(content, dict) else None
+            if name == "config.yml" and isinstance(normalize, str):
+                parse_literal(normalize, f"{path} normalize")

@@ -69,7 +69,6 @@ LAYERS: dict[str, int] = {
     "experiments": 7,
     "zoo": 8,
     "cli": 8,
-    "cli_reproduce": 8,  # joins cli/ once the command line is a package
 }
 #: The package root (``sb3_ocean/__init__.py``) registers the env ids and exports the algorithms:
 #: importing it (``import sb3_ocean``, ``from sb3_ocean import D3RQN``) counts as the algorithms' layer.
@@ -278,7 +277,9 @@ PRIVATE_READS_ALLOWED: set[tuple[str, str]] = {
     # SB3 keeps the total of the current learn() call only in BaseAlgorithm._total_timesteps.
     ("common/checkpoints.py", "model._total_timesteps"),
     # SB3 keeps the schedules' progress only in BaseAlgorithm._current_progress_remaining.
-    ("zoo.py", "model._current_progress_remaining"),
+    ("zoo/manager.py", "model._current_progress_remaining"),
+    # argparse names the type of add_subparsers() privately; cli/ gives it one public alias.
+    ("cli/__init__.py", "argparse._SubParsersAction"),
 }
 
 

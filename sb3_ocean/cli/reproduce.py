@@ -7,16 +7,28 @@ import os
 import sys
 from pathlib import Path
 
+from sb3_ocean.cli import Subparsers, UsageError
+
 HELP = "train and evaluate the paper's whole grid; tables, figures and a verdict on each claim"
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Declare the options of ``sb3-ocean reproduce``."""
+def add_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
+    """Declare ``sb3-ocean reproduce`` and its options.
+
+    :param subparsers: the ``sb3-ocean`` parser's subparsers
+    :return: the subcommand's parser
+    """
     from sb3_ocean.experiments.grid import BACKENDS
     from sb3_ocean.experiments.reproduce import PROFILES, REWARDS
 
-    parser.add_argument("--profile", default="quick", choices=list(PROFILES),
-                        help="grid size: paper (the whole grid), quick (about an hour on 2 cores), smoke")
+    parser: argparse.ArgumentParser = subparsers.add_parser("reproduce", help=HELP, description=run.__doc__)
+
+    parser.add_argument(
+        "--profile",
+        default="quick",
+        choices=list(PROFILES),
+        help="grid size: paper (the whole grid), quick (about an hour on 2 cores), smoke",
+    )
     parser.add_argument("--rows", nargs="+", help="table rows (default: the profile's)")
     parser.add_argument("--seasons", nargs="+", help="seasons (default: the profile's)")
     parser.add_argument("--algos", nargs="+", help="dqn d3qn drqn d3rqn d3rqn_uni (default: the profile's)")
@@ -24,30 +36,53 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", nargs="+", type=int, help="training seeds (default: the profile's)")
     parser.add_argument("--episodes", type=int, help="training episodes per run, 20 steps each")
     parser.add_argument("--n-scenarios", type=int, help="held-out scenarios per cell")
-    parser.add_argument("--reward", nargs="+", default=["paper"], choices=list(REWARDS),
-                        help="training rewards (each gives its own tables)")
+    parser.add_argument(
+        "--reward",
+        nargs="+",
+        default=["paper"],
+        choices=list(REWARDS),
+        help="training rewards (each gives its own tables)",
+    )
     parser.add_argument("--twin", help="the generator's error model (default: the settings')")
     parser.add_argument("--eval-seed", type=int, default=0, help="evaluation seed, >= 0")
-    parser.add_argument("--checkpoint-every", type=int, default=10_000,
-                        help="environment steps between training checkpoints")
+    parser.add_argument(
+        "--checkpoint-every", type=int, default=10_000, help="environment steps between training checkpoints"
+    )
     parser.add_argument("--out", type=Path, help="results folder (default: results/reproduce/<profile>)")
-    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
-                        help="parallel processes (local) or CPUs of a Ray started here")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="parallel processes (local) or CPUs of a Ray started here",
+    )
     parser.add_argument("--backend", default="local", choices=list(BACKENDS), help="where the work runs")
     parser.add_argument("--address", help="address of a running Ray cluster (with --backend ray)")
     parser.add_argument("--dry-run", action="store_true", help="print the grid and its cost, run nothing")
-    parser.add_argument("--force", action="store_true",
-                        help="continue in a folder made with other settings (mixes their results)")
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="continue in a folder made with other settings (mixes their results)",
+    )
+    return parser
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``sb3-ocean reproduce`` on parsed arguments; bad values raise ValueError (exit status 2)."""
+    """Train DQN, D3QN, DRQN and D3RQN for every (row, season, seed) of the paper, evaluate them beside
+    the planners on held-out scenarios, and write the tables, figures and a verdict on each claim.
+
+    Finished runs and cells are skipped and a killed training resumes, so rerunning the same command
+    continues. docs/reproduce.md has the profiles, outputs and costs:
+
+      sb3-ocean reproduce --profile quick
+      sb3-ocean reproduce --profile paper --dry-run
+      sb3-ocean reproduce --profile paper --backend ray --address ray://head:10001
+    """
     from sb3_ocean.experiments.reproduce import ReproduceConfig, profile_summary, reproduce
 
     if args.workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
     if args.address is not None and args.backend != "ray":
-        raise ValueError("--address needs --backend ray")
+        raise UsageError("--address needs --backend ray")
     out = args.out if args.out is not None else Path("results") / "reproduce" / args.profile
     config = ReproduceConfig(
         out=str(out),
@@ -65,19 +100,29 @@ def run(args: argparse.Namespace) -> int:
         checkpoint_every=args.checkpoint_every,
     )
     print(profile_summary(config), flush=True)
-    print(f"on {args.workers} {args.backend} worker(s): about "
-          f"{_wall_hours(config, args.workers):.1f} h of wall time; results in {out}", flush=True)
+    print(
+        f"on {args.workers} {args.backend} worker(s): about "
+        f"{_wall_hours(config, args.workers):.1f} h of wall time; results in {out}",
+        flush=True,
+    )
     if args.dry_run:
         return 0
     if args.backend == "ray":
         try:
             import ray  # noqa: F401
         except ImportError as error:
-            raise ValueError("--backend ray needs Ray: pip install sb3-ocean[ray]") from error
+            raise UsageError("--backend ray needs Ray: pip install sb3-ocean[ray]") from error
     from sb3_ocean.zoo import zoo_hyperparameters
 
-    reproduce(config, hyperparameters=zoo_hyperparameters, backend=args.backend, n_workers=args.workers,
-              ray_address=args.address, force=args.force, say=lambda line: print(line, flush=True))
+    reproduce(
+        config,
+        hyperparameters=zoo_hyperparameters,
+        backend=args.backend,
+        n_workers=args.workers,
+        ray_address=args.address,
+        force=args.force,
+        say=lambda line: print(line, flush=True),
+    )
     print(f"claims: {out / 'claims.md'}", file=sys.stdout)
     return 0
 

@@ -403,6 +403,54 @@ def convert(in_paths: Sequence[str | Path], out_path: str | Path, **options: Any
     return scenario
 
 
+def read_forecast(
+    forecast: Source,
+    *,
+    variable: str | None = None,
+    box: Box | None = None,
+    resolution: float | None = None,
+    start: str | np.datetime64 | None = None,
+    season: str | None = None,
+    barrier: np.ndarray | None = None,
+) -> Scenario:
+    """Read a forecast alone (no truth) into a scenario, for planning where nothing else is known.
+
+    The forecast is read as :func:`read_scenario` reads a background (same variables, units, grids,
+    regridding and time interpolation) onto the window's background frames (11 twelve-hourly ones) *and*
+    onto its truth frames (21 six-hourly ones), which stand in the ``truth`` slot: the scenario's
+    "truth" is the forecast itself, so it can drive a survey's planning but scores nothing.
+
+    :param forecast: path of a netCDF file or an open :class:`xarray.Dataset`
+    :param variable: the SST variable; None tries :data:`SST_ALIASES`, then :data:`SST_STANDARD_NAMES`
+    :param box: ``(lon_min, lon_max, lat_min, lat_max)``, degrees, cell edges; None: the source's extent
+    :param resolution: target cell size, degrees; None: the source's (see :func:`read_scenario`)
+    :param start: calendar time of the window start; None: the forecast's first time
+    :param season: one of :data:`SEASONS`; None: inferred from the start month
+    :param barrier: cells a vessel may not enter, (ny, nx) of the target grid, or None (land only)
+    :return: the scenario (truth = forecast on the truth frames); provenance names the file
+    :raises ValueError: as :func:`read_scenario` does
+    """
+    options = ReadOptions(
+        variable=variable, box=box, resolution=resolution, start=_parse_time("start", start), season=season
+    )
+    with _opened(forecast, "forecast") as (ds, label):
+        return _read(options, barrier, ds, label, ds, label, same_source=False)
+
+
+def window_start(source: str | Path) -> np.datetime64:
+    """Calendar time of hour 0 of a file's window when no start is given: a scenario file's stored
+    window start, else the first time of its SST variable (what :func:`read_scenario` and
+    :func:`read_forecast` use by default).
+
+    :param source: path of a netCDF file
+    :raises ValueError: the file is missing, unreadable or has no SST variable with a time axis
+    """
+    start = _window_start(Path(source))
+    if start is None:
+        raise ValueError(f"file {str(source)!r}: the scenario file stores no window_start attribute")
+    return start
+
+
 # --------------------------------------------------------------------------------------------------
 # opening sources
 

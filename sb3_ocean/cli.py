@@ -105,6 +105,10 @@ def build_parser() -> argparse.ArgumentParser:
             action="store_true",
             help="show the full Python traceback on errors (for bug reports)",
         )
+    from sb3_ocean import cli_plan
+
+    cli_plan.add_parser(sub).add_argument("--traceback", action="store_true",
+                                          help="show the full Python traceback on errors (for bug reports)")
     return parser
 
 
@@ -120,6 +124,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return USAGE_ERROR
     try:
+        if args.command == "plan":
+            from sb3_ocean import cli_plan
+
+            return cli_plan.run(args)
         return SUBCOMMANDS[args.command].run(args)
     except (ValueError, FileNotFoundError) as error:
         if args.traceback:

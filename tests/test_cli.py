@@ -23,7 +23,8 @@ def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentP
 
 def test_subcommands_come_from_the_registry() -> None:
     assert list(cli.SUBCOMMANDS)[:3] == ["train", "optimize", "enjoy"]
-    assert set(_subparsers(cli.build_parser())) == set(cli.SUBCOMMANDS)
+    # ``plan`` is a subcommand module (sb3_ocean/cli_plan.py: add_parser, run) hooked in beside the table.
+    assert set(_subparsers(cli.build_parser())) == set(cli.SUBCOMMANDS) | {"plan"}
 
 
 def test_one_function_adds_a_subcommand(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -44,7 +45,7 @@ def test_one_function_adds_a_subcommand(monkeypatch: pytest.MonkeyPatch) -> None
         cli.subcommand("hello", help="again", arguments=arguments)(hello)
 
 
-@pytest.mark.parametrize("command", ["train", "optimize", "enjoy"])
+@pytest.mark.parametrize("command", ["train", "optimize", "enjoy", "plan"])
 def test_every_option_is_explained(command: str, capsys: pytest.CaptureFixture[str]) -> None:
     parser = _subparsers(cli.build_parser())[command]
     for action in parser._actions:
@@ -54,7 +55,7 @@ def test_every_option_is_explained(command: str, capsys: pytest.CaptureFixture[s
     assert exit_info.value.code == 0
     text = " ".join(capsys.readouterr().out.split())
     assert "(default: " in text  # defaults are printed beside the options
-    if command != "enjoy":
+    if command in ("train", "optimize"):
         assert "environment steps to train, summed over env slots" in text
 
 

@@ -173,7 +173,7 @@ def start_cells(starts: Sequence[VesselStart], scenario: Scenario) -> tuple[np.n
         if not isinstance(start, VesselStart):
             raise ValueError(f"starts[{v}] must be a VesselStart, got {type(start).__name__}")
         x, y = (float(c) for c in grid.lonlat_to_xy(start.lon, start.lat))
-        where = f"starts[{v}] = ({start.lon:g}, {start.lat:g})"
+        where = f"the start of vessel {v} ({start.lon:g}, {start.lat:g})"
         if not bool(grid.contains_xy(x, y)):
             raise ValueError(
                 f"{where} lies outside the box (lon {grid.lon[0]:g}..{grid.lon[-1]:g}, lat "
@@ -320,7 +320,7 @@ def _check_mobile(evaluator: Any, scenario: Scenario, xy: np.ndarray, headings: 
         if free.all():
             return
     v = int(np.flatnonzero(~free)[0])
-    raise ValueError(f"starts[{v}] is boxed in: no move of {cells:.2f} cells on any heading stays in the "
+    raise ValueError(f"the start of vessel {v} is boxed in: no move of {cells:.2f} cells on any heading stays in the "
                      "box and off land and barriers; allowed: a start with open water around it")
 
 

@@ -29,6 +29,8 @@ from sb3_ocean.experiments.plan import Plan
 FORMATS: dict[str, str] = {".geojson": "geojson", ".json": "geojson", ".gpx": "gpx", ".csv": "csv"}
 PLAN_EXTRA_HINT = "pip install sb3-ocean[plan]"
 CSV_COLUMNS = ("vessel", "sample", "frame", "time", "hours", "lon", "lat", "forecast_sst_c", "posterior_std_k")
+#: The library each format is written with (the ``plan`` extra).
+LIBRARIES: dict[str, str] = {"geojson": "geojson", "gpx": "gpxpy.gpx"}
 COORDINATE_DECIMALS = 6  #: about 0.1 m
 
 
@@ -51,6 +53,15 @@ def _library(name: str) -> Any:
     except ImportError:
         package = name.split(".")[0]
         raise ValueError(f"writing this format needs the {package!r} package: {PLAN_EXTRA_HINT}") from None
+
+
+def require_library(fmt: str) -> None:
+    """Raise the one-line install hint now if writing ``fmt`` needs a library that is missing.
+
+    :param fmt: ``"geojson"``, ``"gpx"`` or ``"csv"``
+    """
+    if fmt in LIBRARIES:
+        _library(LIBRARIES[fmt])
 
 
 def _rows(plan: Plan) -> list[dict[str, Any]]:
@@ -78,7 +89,7 @@ def _rows(plan: Plan) -> list[dict[str, Any]]:
 
 def to_geojson(plan: Plan) -> Any:
     """The plan as a ``geojson.FeatureCollection`` (LineStrings per vessel, then Points per sample)."""
-    geojson = _library("geojson")
+    geojson = _library(LIBRARIES["geojson"])
     rows = _rows(plan)
     features = []
     for v in sorted({r["vessel"] for r in rows}):
@@ -99,7 +110,7 @@ def to_gpx(plan: Plan) -> Any:
     """The plan as a ``gpxpy`` GPX 1.1 document: one route per vessel."""
     import datetime
 
-    gpx_model = _library("gpxpy.gpx")
+    gpx_model = _library(LIBRARIES["gpx"])
     doc = gpx_model.GPX()
     doc.version = "1.1"
     doc.creator = "sb3-ocean plan"

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 HELP = "plan survey waypoints (GeoJSON, GPX, CSV) from a forecast file and start positions"
-DESCRIPTION = """Plan where survey vessels sample over the 5-day window of a forecast, from the forecast alone.
+DESCRIPTION = """Plan where survey vessels sample over the 5-day window of a forecast, from the forecast only.
 
 The plan runs a planner (or a trained model) over the forecast: one sample every 6 h at the given speed,
 21 per vessel. Each waypoint carries its time and the expected analysis error (posterior std) once the
@@ -57,41 +57,81 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "plan", help=HELP, description=DESCRIPTION, formatter_class=_Formatter
     )
     source = parser.add_argument_group("forecast")
-    source.add_argument("--forecast", required=True, metavar="FILE",
-                        help="forecast netCDF file (OISST, GHRSST, CMEMS, ROMS, HYCOM, NEMO shapes, a scenario "
-                        "file)")
+    source.add_argument(
+        "--forecast",
+        required=True,
+        metavar="FILE",
+        help="forecast netCDF file (OISST, GHRSST, CMEMS, ROMS, HYCOM, NEMO shapes, a scenario file)",
+    )
     source.add_argument("--variable", default=None, help="SST variable of --forecast (default: searched)")
-    source.add_argument("--box", nargs=4, type=float, default=None,
-                        metavar=("LON_MIN", "LON_MAX", "LAT_MIN", "LAT_MAX"),
-                        help="planning box, cell edges in degrees (default: the file's extent)")
-    source.add_argument("--resolution", type=float, default=None,
-                        help="planning cell size, degrees (default: the file's)")
-    source.add_argument("--window-start", default=None, metavar="TIME",
-                        help="start of the 5-day window, ISO 8601 (default: the forecast's first time)")
+    source.add_argument(
+        "--box",
+        nargs=4,
+        type=float,
+        default=None,
+        metavar=("LON_MIN", "LON_MAX", "LAT_MIN", "LAT_MAX"),
+        help="planning box, cell edges in degrees (default: the file's extent)",
+    )
+    source.add_argument(
+        "--resolution", type=float, default=None, help="planning cell size, degrees (default: the file's)"
+    )
+    source.add_argument(
+        "--window-start",
+        default=None,
+        metavar="TIME",
+        help="start of the 5-day window, ISO 8601 (default: the forecast's first time)",
+    )
     vessels = parser.add_argument_group("vessels")
-    vessels.add_argument("--start", action="append", required=True, metavar="LON,LAT[,HEADING]",
-                         help="a vessel's position (degrees) and optional compass heading (degrees clockwise "
-                         "from north; default towards the box centre); repeat once per vessel")
-    vessels.add_argument("--speed", default=None,
-                         help="vessel speed with its unit: 10kn, 18km/h, 2.5m/s (default: the paper's 5 cells "
-                         "per 6 h on its 1/10-degree grid, about 5.0 kn)")
+    vessels.add_argument(
+        "--start",
+        action="append",
+        required=True,
+        metavar="LON,LAT[,HEADING]",
+        help="a vessel's position (degrees) and optional compass heading (degrees clockwise "
+        "from north; default towards the box centre); repeat once per vessel",
+    )
+    vessels.add_argument(
+        "--speed",
+        default=None,
+        help="vessel speed with its unit: 10kn, 18km/h, 2.5m/s (default: the paper's 5 cells "
+        "per 6 h on its 1/10-degree grid, about 5.0 kn)",
+    )
     policy = parser.add_argument_group("policy (one of)")
-    policy.add_argument("--planner", default=None, metavar="NAME",
-                        help="random, lawnmower, greedy_eta, greedy_variance or genetic "
-                        "(default greedy_variance)")
-    policy.add_argument("--model", default=None, metavar="ALGO:PATH",
-                        help="a trained model, e.g. d3rqn:runs/best_model.zip (trained for this vessel count)")
+    policy.add_argument(
+        "--planner",
+        default=None,
+        metavar="NAME",
+        help="random, lawnmower, greedy_eta, greedy_variance or genetic (default greedy_variance)",
+    )
+    policy.add_argument(
+        "--model",
+        default=None,
+        metavar="ALGO:PATH",
+        help="a trained model, e.g. d3rqn:runs/best_model.zip (trained for this vessel count)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the random and genetic planners")
     replanning = parser.add_argument_group("re-planning")
-    replanning.add_argument("--observations", default=None, metavar="FILE",
-                            help="CSV of the samples taken so far: time (ISO 8601 or hours since the window "
-                            "start), lon, lat, value (degC), optional vessel")
-    replanning.add_argument("--replan-every", default=None, metavar="DURATION",
-                            help="re-planning interval, e.g. 24h: the plan restarts at the first multiple "
-                            "after the last observation, from the --start positions")
+    replanning.add_argument(
+        "--observations",
+        default=None,
+        metavar="FILE",
+        help="CSV of the samples taken so far: time (ISO 8601 or hours since the window "
+        "start), lon, lat, value (degC), optional vessel",
+    )
+    replanning.add_argument(
+        "--replan-every",
+        default=None,
+        metavar="DURATION",
+        help="re-planning interval, e.g. 24h: the plan restarts at the first multiple "
+        "after the last observation, from the --start positions",
+    )
     output = parser.add_argument_group("output")
-    output.add_argument("--out", default=None, metavar="FILE",
-                        help="waypoints; the suffix picks the format: .geojson/.json, .gpx or .csv")
+    output.add_argument(
+        "--out",
+        default=None,
+        metavar="FILE",
+        help="waypoints; the suffix picks the format: .geojson/.json, .gpx or .csv",
+    )
     output.add_argument("--plot", default=None, metavar="PNG", help="figure of the plan over the forecast")
     return parser
 
@@ -123,8 +163,9 @@ def _check(args: argparse.Namespace) -> None:
             raise ValueError("give --planner NAME or --model ALGO:PATH, not both")
         algo, _, path = args.model.partition(":")
         if algo.lower() not in ALGORITHMS or not path:
-            raise ValueError(f"--model must be ALGO:PATH with ALGO one of {', '.join(ALGORITHMS)}, "
-                             f"got {args.model!r}")
+            raise ValueError(
+                f"--model must be ALGO:PATH with ALGO one of {', '.join(ALGORITHMS)}, got {args.model!r}"
+            )
         if not Path(path).is_file():
             raise ValueError(f"--model: file {path} does not exist")
     else:
@@ -154,8 +195,11 @@ def run(args: argparse.Namespace) -> int:
     speed = None if args.speed is None else parse_speed(args.speed)
     every = None if args.replan_every is None else parse_duration(args.replan_every)
     forecast, start_time = load_forecast(
-        args.forecast, variable=args.variable, box=None if args.box is None else tuple(args.box),
-        resolution=args.resolution, window_start=args.window_start,
+        args.forecast,
+        variable=args.variable,
+        box=None if args.box is None else tuple(args.box),
+        resolution=args.resolution,
+        window_start=args.window_start,
     )
     model = None
     if args.model is not None:
@@ -163,8 +207,13 @@ def run(args: argparse.Namespace) -> int:
 
         algo, _, path = args.model.partition(":")
         model = load_model(algo.lower(), path)
-    options = {"planner": args.planner, "model": model, "speed_kmh": speed, "seed": args.seed,
-               "start_time": start_time}
+    options = {
+        "planner": args.planner,
+        "model": model,
+        "speed_kmh": speed,
+        "seed": args.seed,
+        "start_time": start_time,
+    }
     if args.observations is not None and every is not None:
         observations = read_observations(args.observations, forecast, start_time)
         frame = replan_frame(observations, every, forecast.n_frames)
@@ -178,8 +227,11 @@ def run(args: argparse.Namespace) -> int:
     times = plan.times()
     std = plan.posterior_std
     written = " and ".join(str(p) for p in (args.out, args.plot) if p is not None)
-    print(f"wrote {written}: {plan.n_vessels} vessel(s) x {plan.samples.size // plan.n_vessels} samples "
-          f"({plan.policy}), {str(times.min())[:16]} .. {str(times.max())[:16]} UTC, "
-          f"{plan.speed_kmh:.2f} km/h = {plan.speed_cells:.2f} cells per 6 h; expected posterior std "
-          f"{std.min():.3f}..{std.max():.3f} K (prior {plan.prior_std:.3f} K)", file=sys.stdout)
+    print(
+        f"wrote {written}: {plan.n_vessels} vessel(s) x {plan.samples.size // plan.n_vessels} samples "
+        f"({plan.policy}), {str(times.min())[:16]} .. {str(times.max())[:16]} UTC, "
+        f"{plan.speed_kmh:.2f} km/h = {plan.speed_cells:.2f} cells per 6 h; expected posterior std "
+        f"{std.min():.3f}..{std.max():.3f} K (prior {plan.prior_std:.3f} K)",
+        file=sys.stdout,
+    )
     return 0

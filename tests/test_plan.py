@@ -7,6 +7,7 @@ output from the optional iris-sample-data package), as tests/test_io.py writes t
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 import math
 import time
@@ -15,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
+from test_io import daily, field3, oisst, write
 
 from sb3_ocean import cli
 from sb3_ocean.envs.survey import wet_stencil
@@ -37,7 +39,6 @@ from sb3_ocean.experiments.waypoints import output_format, plan_text, write_plan
 from sb3_ocean.ocean.generator import generate_scenario
 from sb3_ocean.ocean.grid import EARTH_RADIUS_KM, Grid
 from sb3_ocean.ocean.scenario import Scenario
-from test_io import daily, field3, oisst, write
 
 geojson = pytest.importorskip("geojson")
 gpxpy = pytest.importorskip("gpxpy")
@@ -87,8 +88,21 @@ def test_two_vessel_plan_from_an_oisst_file(
     forecast_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "plan.geojson"
-    argv = ["plan", "--forecast", str(forecast_file), "--box", *PAPER_BOX, "--resolution", "0.1",
-            "--start", "125.0,17.0", "--start", "128.0,20.5,180", "--out", str(out)]
+    argv = [
+        "plan",
+        "--forecast",
+        str(forecast_file),
+        "--box",
+        *PAPER_BOX,
+        "--resolution",
+        "0.1",
+        "--start",
+        "125.0,17.0",
+        "--start",
+        "128.0,20.5,180",
+        "--out",
+        str(out),
+    ]
     start = time.perf_counter()
     status, stdout, err = run_cli(argv, capsys)
     elapsed = time.perf_counter() - start
@@ -149,10 +163,16 @@ def test_legs_match_the_speed_within_one_percent_on_square_cells() -> None:
     grid = Grid.from_box(-2.5, 2.5, -2.5, 2.5, 0.1)
     lon2, lat2 = np.meshgrid(grid.lon, grid.lat)
     background = np.stack([27.0 + 0.3 * np.sin(lon2 + 0.05 * t) * np.cos(2 * lat2) for t in range(11)])
-    forecast = Scenario(grid=grid, truth=np.repeat(background[:1], 21, axis=0), background=background,
-                        sea=np.ones(grid.shape, bool), barrier=np.zeros(grid.shape, bool))
-    plan = make_plan(forecast, [VesselStart(0.0, 0.0, 45.0)], planner="greedy_variance",
-                     speed_kmh=parse_speed("5kn"))
+    forecast = Scenario(
+        grid=grid,
+        truth=np.repeat(background[:1], 21, axis=0),
+        background=background,
+        sea=np.ones(grid.shape, bool),
+        barrier=np.zeros(grid.shape, bool),
+    )
+    plan = make_plan(
+        forecast, [VesselStart(0.0, 0.0, 45.0)], planner="greedy_variance", speed_kmh=parse_speed("5kn")
+    )
     rows = plan.vessel(0)
     legs = haversine_km(rows["lon"][:-1], rows["lat"][:-1], rows["lon"][1:], rows["lat"][1:])
     moved = legs > 1e-6
@@ -162,8 +182,9 @@ def test_legs_match_the_speed_within_one_percent_on_square_cells() -> None:
 
 def test_gpx_and_csv_parse_back_to_the_same_waypoints(forecast_file: Path, tmp_path: Path) -> None:
     scenario, start = load_forecast(forecast_file, box=(124, 129, 16, 21), resolution=0.1)
-    plan = make_plan(scenario, [VesselStart(125.0, 17.0), VesselStart(128.0, 17.0)], planner="lawnmower",
-                     start_time=start)
+    plan = make_plan(
+        scenario, [VesselStart(125.0, 17.0), VesselStart(128.0, 17.0)], planner="lawnmower", start_time=start
+    )
     gpx = gpxpy.parse(write_plan(plan, tmp_path / "plan.gpx").read_text(encoding="utf-8"))
     assert gpx.version == "1.1" and len(gpx.routes) == 2
     with write_plan(plan, tmp_path / "plan.csv").open(newline="", encoding="utf-8") as f:
@@ -176,7 +197,7 @@ def test_gpx_and_csv_parse_back_to_the_same_waypoints(forecast_file: Path, tmp_p
         assert [p.longitude for p in route.points] == [float(r["lon"]) for r in mine]
         times = [p.time for p in route.points]
         assert times[0].isoformat() == "2021-01-01T12:00:00+00:00"
-        assert {(b - a).total_seconds() for a, b in zip(times, times[1:], strict=False)} == {6 * 3600.0}
+        assert {(b - a).total_seconds() for a, b in itertools.pairwise(times)} == {6 * 3600.0}
         np.testing.assert_allclose([float(r["lon"]) for r in mine], plan.vessel(v)["lon"], atol=1e-6)
 
 
@@ -192,8 +213,14 @@ def test_the_plan_is_deterministic_and_seeded(forecast_file: Path) -> None:
 
 def test_the_plan_uses_no_truth(forecast_file: Path) -> None:
     scenario, _ = load_forecast(forecast_file, box=(124, 129, 16, 21), resolution=0.1)
-    poisoned = Scenario(grid=scenario.grid, truth=scenario.truth + 5.0, background=scenario.background,
-                        sea=scenario.sea, barrier=scenario.barrier, season=scenario.season)
+    poisoned = Scenario(
+        grid=scenario.grid,
+        truth=scenario.truth + 5.0,
+        background=scenario.background,
+        sea=scenario.sea,
+        barrier=scenario.barrier,
+        season=scenario.season,
+    )
     starts = [VesselStart(125.0, 17.0), VesselStart(128.0, 17.0)]
     a, b = make_plan(scenario, starts), make_plan(poisoned, starts)
     np.testing.assert_array_equal(a.samples, b.samples)
@@ -228,7 +255,7 @@ def test_vessel_starts_parse_and_validate() -> None:
     for bad in ("125.5", "a,b", "1,2,3,4"):
         with pytest.raises(ValueError, match="LON,LAT"):
             VesselStart.parse(bad)
-    with pytest.raises(ValueError, match="VesselStart.lat"):
+    with pytest.raises(ValueError, match=r"VesselStart\.lat"):
         VesselStart(0.0, 95.0)
 
 
@@ -247,15 +274,16 @@ def boxed_in_forecast() -> Scenario:
     sea[20:31, 20:31] = False
     sea[23:28, 23:28] = True  # a 5 x 5 pond inside an island: no 5-cell move leaves it
     background = np.where(sea, 25.0, np.nan) + np.zeros((11, 1, 1))
-    return Scenario(grid=grid, truth=np.repeat(background[:1], 21, axis=0), background=background, sea=sea,
-                    barrier=~sea)
+    return Scenario(
+        grid=grid, truth=np.repeat(background[:1], 21, axis=0), background=background, sea=sea, barrier=~sea
+    )
 
 
 def test_starts_on_land_outside_or_boxed_in_are_refused(forecast_file: Path) -> None:
     scenario, _ = load_forecast(forecast_file, box=(124, 129, 16, 21), resolution=0.1)
     with pytest.raises(ValueError, match=r"vessel 1 \(126.5, 19.5\) lies on land"):
         make_plan(scenario, [VesselStart(125.0, 17.0), VesselStart(126.5, 19.5)])
-    with pytest.raises(ValueError, match="vessel 0 .* lies outside the box"):
+    with pytest.raises(ValueError, match=r"vessel 0 .* lies outside the box"):
         make_plan(scenario, [VesselStart(130.0, 17.0)])
     pond = boxed_in_forecast()
     lon, lat = pond.grid.lon[25], pond.grid.lat[25]
@@ -283,8 +311,18 @@ def test_starts_on_land_outside_or_boxed_in_are_refused(forecast_file: Path) -> 
 def test_cli_errors_are_one_line_with_status_2(
     forecast_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str], expected: str
 ) -> None:
-    argv = ["plan", "--forecast", str(forecast_file), "--box", *PAPER_BOX, "--resolution", "0.1",
-            "--out", str(tmp_path / "p.csv"), *extra]
+    argv = [
+        "plan",
+        "--forecast",
+        str(forecast_file),
+        "--box",
+        *PAPER_BOX,
+        "--resolution",
+        "0.1",
+        "--out",
+        str(tmp_path / "p.csv"),
+        *extra,
+    ]
     status, _, err = run_cli(argv, capsys)
     assert status == cli.USAGE_ERROR
     lines = err.strip().splitlines()
@@ -298,8 +336,10 @@ def test_output_formats_by_suffix(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert output_format("a.gpx") == "gpx" and output_format("a.csv") == "csv"
     with pytest.raises(ValueError, match="suffix must be one of"):
         output_format("plan.kml")
-    status, _, err = run_cli(["plan", "--forecast", str(tmp_path / "none.nc"), "--start", "1,1", "--out",
-                              str(tmp_path / "p.kml")], capsys)
+    status, _, err = run_cli(
+        ["plan", "--forecast", str(tmp_path / "none.nc"), "--start", "1,1", "--out", str(tmp_path / "p.kml")],
+        capsys,
+    )
     assert status == 2 and "suffix must be one of .geojson, .json, .gpx, .csv" in err
 
 
@@ -322,8 +362,14 @@ def test_replan_frame_is_the_next_interval_after_the_samples() -> None:
 
 def test_replanning_assimilates_the_samples_and_plans_the_rest() -> None:
     twin = generate_scenario("winter", 11)
-    forecast = Scenario(grid=twin.grid, truth=twin.background[:1].repeat(21, axis=0),
-                        background=twin.background, sea=twin.sea, barrier=twin.barrier, season=twin.season)
+    forecast = Scenario(
+        grid=twin.grid,
+        truth=twin.background[:1].repeat(21, axis=0),
+        background=twin.background,
+        sea=twin.sea,
+        barrier=twin.barrier,
+        season=twin.season,
+    )
     starts = [VesselStart(125.0, 17.0), VesselStart(128.0, 20.0)]
     first = make_plan(forecast, starts, planner="greedy_eta")
     day1 = first.samples[first.samples["frame"] < 4].copy()
@@ -351,8 +397,11 @@ def test_replanning_assimilates_the_samples_and_plans_the_rest() -> None:
 def test_observations_csv_with_iso_times(forecast_file: Path, tmp_path: Path) -> None:
     scenario, start = load_forecast(forecast_file, box=(124, 129, 16, 21), resolution=0.1)
     path = tmp_path / "obs.csv"
-    path.write_text("time,lon,lat,value\n2021-01-01T12:00:00Z,125.0,17.0,22.4\n"
-                    "2021-01-01T19:30,125.0,17.5,22.3\n12,125.1,18.0,22.1\n", encoding="utf-8")
+    path.write_text(
+        "time,lon,lat,value\n2021-01-01T12:00:00Z,125.0,17.0,22.4\n"
+        "2021-01-01T19:30,125.0,17.5,22.3\n12,125.1,18.0,22.1\n",
+        encoding="utf-8",
+    )
     rows = read_observations(path, scenario, start)
     np.testing.assert_array_equal(rows["frame"], [0, 1, 2])  # 7.5 h snaps to the 6 h frame
     np.testing.assert_array_equal(rows["time_h"], [0.0, 6.0, 12.0])
@@ -371,12 +420,31 @@ def test_cli_replan_from_an_observations_file(
     forecast_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     obs = tmp_path / "day1.csv"
-    obs.write_text("time,lon,lat,value\n" + "".join(
-        f"{6 * k},125.0,{17.0 + 0.5 * k},{22.5 - 0.1 * k}\n" for k in range(4)), encoding="utf-8")
+    obs.write_text(
+        "time,lon,lat,value\n"
+        + "".join(f"{6 * k},125.0,{17.0 + 0.5 * k},{22.5 - 0.1 * k}\n" for k in range(4)),
+        encoding="utf-8",
+    )
     out, png = tmp_path / "day2.geojson", tmp_path / "day2.png"
-    argv = ["plan", "--forecast", str(forecast_file), "--box", *PAPER_BOX, "--resolution", "0.1",
-            "--start", "125.0,19.0,0", "--observations", str(obs), "--replan-every", "24h",
-            "--out", str(out), "--plot", str(png)]
+    argv = [
+        "plan",
+        "--forecast",
+        str(forecast_file),
+        "--box",
+        *PAPER_BOX,
+        "--resolution",
+        "0.1",
+        "--start",
+        "125.0,19.0,0",
+        "--observations",
+        str(obs),
+        "--replan-every",
+        "24h",
+        "--out",
+        str(out),
+        "--plot",
+        str(png),
+    ]
     status, stdout, err = run_cli(argv, capsys)
     assert status == 0, err
     assert "1 vessel(s) x 17 samples" in stdout and "2021-01-02T12:00" in stdout
@@ -405,10 +473,31 @@ def test_the_nemo_sample_file_planned_end_to_end(tmp_path: Path, capsys: pytest.
         for part in parts:
             part.close()
     out = tmp_path / "nemo.csv"
-    argv = ["plan", "--forecast", str(path), "--box", "122", "140", "8", "24", "--resolution", "0.5",
-            "--window-start", "2015-02-01", "--start", "130.5,15.5", "--start", "135.25,20.25",
-            "--speed", "20kn", "--planner", "greedy_variance", "--out", str(out)]
-    status, stdout, err = run_cli(argv, capsys)
+    argv = [
+        "plan",
+        "--forecast",
+        str(path),
+        "--box",
+        "122",
+        "140",
+        "8",
+        "24",
+        "--resolution",
+        "0.5",
+        "--window-start",
+        "2015-02-01",
+        "--start",
+        "130.5,15.5",
+        "--start",
+        "135.25,20.25",
+        "--speed",
+        "20kn",
+        "--planner",
+        "greedy_variance",
+        "--out",
+        str(out),
+    ]
+    status, _, err = run_cli(argv, capsys)
     assert status == 0, err
     with out.open(newline="", encoding="utf-8") as f:
         rows = list(csv.DictReader(f))
@@ -440,8 +529,10 @@ def test_a_forecast_file_with_a_member_dimension_is_not_a_forecast(tmp_path: Pat
     times = daily(8)
     lon2, lat2 = np.meshgrid(lon, lat)
     values = np.stack([field3(times, lon2, lat2, offset) for offset in (0.0, 0.2)])
-    ds = xr.Dataset({"sst": (("member", "time", "lat", "lon"), values, {"units": "degC"})},
-                    coords={"time": times, "lat": lat, "lon": lon, "member": [0, 1]})
+    ds = xr.Dataset(
+        {"sst": (("member", "time", "lat", "lon"), values, {"units": "degC"})},
+        coords={"time": times, "lat": lat, "lon": lon, "member": [0, 1]},
+    )
     path = write(ds, tmp_path / "ensemble.nc")
     with pytest.raises(ValueError, match="dimensions"):
         load_forecast(path)

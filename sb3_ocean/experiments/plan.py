@@ -48,8 +48,14 @@ STEP_H = TRUTH_STEP_H
 #: The paper's speed: 5 cells per 6-hour step on its 1/10-degree grid.
 PAPER_SPEED_CELLS = 5.0
 #: Speed units accepted by :func:`parse_speed`, in km/h per unit.
-SPEED_UNITS: dict[str, float] = {"kn": 1.852, "kt": 1.852, "knots": 1.852, "km/h": 1.0, "kmh": 1.0,
-                                 "m/s": 3.6}
+SPEED_UNITS: dict[str, float] = {
+    "kn": 1.852,
+    "kt": 1.852,
+    "knots": 1.852,
+    "km/h": 1.0,
+    "kmh": 1.0,
+    "m/s": 3.6,
+}
 #: Planners that take a seed (the others are deterministic).
 SEEDED_PLANNERS: tuple[str, ...] = ("random", "genetic")
 #: The planner used when neither a planner nor a model is named.
@@ -83,7 +89,8 @@ def parse_speed(text: str) -> float:
     unit = match.group(2).lower() if match else ""
     if match is None or unit not in SPEED_UNITS:
         raise ValueError(
-            f"speed must be a number with a unit ({', '.join(SPEED_UNITS)}), e.g. 10kn or 18km/h, got {text!r}"
+            f"speed must be a number with a unit ({', '.join(SPEED_UNITS)}), e.g. 10kn or 18km/h, "
+            f"got {text!r}"
         )
     value = float(match.group(1)) * SPEED_UNITS[unit]
     if not 0 < value < 200:
@@ -202,8 +209,12 @@ def planning_scenario(forecast: Scenario, seed: int = 0) -> Scenario:
     if not isinstance(forecast, Scenario):
         raise ValueError(f"forecast must be a Scenario, got {type(forecast).__name__}")
     truth = interpolate_frames(forecast.background, forecast.background_times_h, forecast.truth_times_h)
-    return dataclasses.replace(forecast, truth=truth, seed=int(seed),
-                               provenance=f"planning scenario (forecast only): {forecast.provenance}")
+    return dataclasses.replace(
+        forecast,
+        truth=truth,
+        seed=int(seed),
+        provenance=f"planning scenario (forecast only): {forecast.provenance}",
+    )
 
 
 def load_forecast(
@@ -228,9 +239,11 @@ def load_forecast(
     from sb3_ocean.ocean.io import read_forecast
     from sb3_ocean.ocean.io import window_start as first_time
 
-    scenario = read_forecast(path, variable=variable, box=box, resolution=resolution, start=window_start,
-                             season=season)
-    start = first_time(path) if window_start is None else np.datetime64(window_start, "s")
+    scenario = read_forecast(
+        path, variable=variable, box=box, resolution=resolution, start=window_start, season=season
+    )
+    parsed = as_time(window_start)
+    start = first_time(path) if parsed is None else parsed
     return scenario, start
 
 
@@ -271,18 +284,27 @@ class Plan:
         if self.start_time is None:
             raise ValueError("Plan.start_time is None: the calendar times of the samples are unknown")
         seconds = np.rint(self.samples["time_h"] * 3600.0).astype("timedelta64[s]")
-        return np.datetime64(self.start_time, "s") + seconds
+        return self.start_time + seconds
 
     def vessel(self, v: int) -> np.ndarray:
         """Vessel ``v``'s rows, in time order."""
         return self.samples[self.samples["vessel"] == v]
 
 
-def survey_config(scenario: Scenario, xy: np.ndarray, headings: tuple[float, ...], cells: float) -> SurveyConfig:
+def survey_config(
+    scenario: Scenario, xy: np.ndarray, headings: tuple[float, ...], cells: float
+) -> SurveyConfig:
     """The survey configuration of a plan: the given starts and speed, a noise-free sensor."""
-    return default_config(n_vessels=len(xy), season=scenario.season, split="eval", scenario_pool_size=1,
-                          start_cells=tuple(map(tuple, xy)), start_headings_deg=headings, speed_cells=cells,
-                          obs_error_std=0.0)
+    return default_config(
+        n_vessels=len(xy),
+        season=scenario.season,
+        split="eval",
+        scenario_pool_size=1,
+        start_cells=tuple(map(tuple, xy)),
+        start_headings_deg=headings,
+        speed_cells=cells,
+        obs_error_std=0.0,
+    )
 
 
 def check_policy(planner: str | None, model: Any) -> str:
@@ -295,15 +317,18 @@ def check_policy(planner: str | None, model: Any) -> str:
         return type(model).__name__
     name = DEFAULT_PLANNER if planner is None else planner
     if name in TRUTH_AWARE_PLANNERS:
-        raise ValueError(f"planner {name!r} reads the truth, which a plan does not have; allowed: "
-                         f"{', '.join(p for p in PLANNERS if p not in TRUTH_AWARE_PLANNERS)}")
+        raise ValueError(
+            f"planner {name!r} reads the truth, which a plan does not have; allowed: "
+            f"{', '.join(p for p in PLANNERS if p not in TRUTH_AWARE_PLANNERS)}"
+        )
     if name not in PLANNERS:
         raise ValueError(f"planner must be one of {', '.join(PLANNERS)}, got {name!r}")
     return name
 
 
-def _check_mobile(evaluator: Any, scenario: Scenario, xy: np.ndarray, headings: tuple[float, ...],
-                  cells: float, seed: int) -> None:
+def _check_mobile(
+    evaluator: Any, scenario: Scenario, xy: np.ndarray, headings: tuple[float, ...], cells: float, seed: int
+) -> None:
     """Raise if a vessel cannot make its first move on any of the 24 headings (boxed in)."""
     from sb3_ocean.experiments.evaluation import AssimilationEvaluator
 
@@ -312,28 +337,40 @@ def _check_mobile(evaluator: Any, scenario: Scenario, xy: np.ndarray, headings: 
     # The 7 moves of a heading span +-45 degrees: headings 0, 105, 210 and 315 degrees cover all 24.
     for turn in (0.0, 105.0, 210.0, 315.0):
         rotated = tuple((h + turn) % 360.0 for h in headings)
-        probe = evaluator if turn == 0.0 else AssimilationEvaluator(
-            [scenario], config=survey_config(scenario, xy, rotated, cells), seed=seed)
+        probe = (
+            evaluator
+            if turn == 0.0
+            else AssimilationEvaluator(
+                [scenario], config=survey_config(scenario, xy, rotated, cells), seed=seed
+            )
+        )
         obs, _ = probe.env.reset(seed=seed, options={"scenario_index": 0})
         batch = np.atleast_2d(np.stack(list(obs.values())) if isinstance(obs, dict) else obs)
         free |= batch[:, legal].any(axis=1)
         if free.all():
             return
     v = int(np.flatnonzero(~free)[0])
-    raise ValueError(f"the start of vessel {v} is boxed in: no move of {cells:.2f} cells on any heading stays in the "
-                     "box and off land and barriers; allowed: a start with open water around it")
+    raise ValueError(
+        f"the start of vessel {v} is boxed in: no move of {cells:.2f} cells on any heading stays in the "
+        "box and off land and barriers; allowed: a start with open water around it"
+    )
 
 
 def _policy_for(name: str, model: Any, env: Any, seed: int) -> Any:
     from sb3_ocean.experiments.evaluation import bind_policy
 
     if model is not None:
-        expected = env.observation_space(env.possible_agents[0]) if hasattr(env, "possible_agents") \
+        expected = (
+            env.observation_space(env.possible_agents[0])
+            if hasattr(env, "possible_agents")
             else env.observation_space
+        )
         space = getattr(model, "observation_space", None)
         if space is not None and getattr(space, "shape", None) != expected.shape:
-            raise ValueError(f"model observes shape {space.shape} but this plan's env gives {expected.shape} "
-                             "(vessel count or observation options differ from training)")
+            raise ValueError(
+                f"model observes shape {space.shape} but this plan's env gives {expected.shape} "
+                "(vessel count or observation options differ from training)"
+            )
         return model
     return bind_policy(name, env, {"seed": seed} if name in SEEDED_PLANNERS else {})
 
@@ -352,8 +389,16 @@ def posterior_std(
 
     xb = interpolate_frames(scenario.background, scenario.background_times_h, scenario.truth_times_h)
     members = analysis_members(scenario, config, ensemble)
-    result = analysis(xb, scenario.grid, scenario.truth_times_h, samples, config, sea=scenario.sea,
-                      compute_variance=True, ensemble=members)
+    result = analysis(
+        xb,
+        scenario.grid,
+        scenario.truth_times_h,
+        samples,
+        config,
+        sea=scenario.sea,
+        compute_variance=True,
+        ensemble=members,
+    )
     assert result.variance is not None
     t = result.variance.shape[0]
     index, weight = bilinear_weights(scenario.grid, samples["x"], samples["y"])
@@ -362,8 +407,9 @@ def posterior_std(
     return np.sqrt(np.maximum(values, 0.0))
 
 
-def _run_survey(scenario: Scenario, starts: Sequence[VesselStart], speed_kmh: float, name: str, model: Any,
-                seed: int) -> tuple[np.ndarray, float]:
+def _run_survey(
+    scenario: Scenario, starts: Sequence[VesselStart], speed_kmh: float, name: str, model: Any, seed: int
+) -> tuple[np.ndarray, float]:
     """Run the policy over ``scenario`` from ``starts``; returns the tracks and the speed in cells."""
     from sb3_ocean.experiments.evaluation import AssimilationEvaluator
 
@@ -381,6 +427,22 @@ def default_assimilation(scenario: Scenario) -> AssimilationConfig:
     """The B and R a plan's posterior std uses by default: the survey env's for the scenario's season
     (:func:`~sb3_ocean.envs.assimilation_reward.assimilation_config_for`; R = 0.1 K)."""
     return assimilation_config_for(default_config(season=scenario.season, obs_error_std=0.0))
+
+
+def as_time(value: str | np.datetime64 | None) -> np.datetime64 | None:
+    """An ISO 8601 string or datetime64 as datetime64[s] (None stays None).
+
+    :raises ValueError: naming the value when it is not a time
+    """
+    if value is None:
+        return None
+    try:
+        parsed = np.datetime64(str(value).removesuffix("Z"), "s")
+    except ValueError:
+        raise ValueError(f"time must be ISO 8601 such as 2021-01-05T00:00, got {value!r}") from None
+    if np.isnat(parsed):
+        raise ValueError(f"time must be a valid ISO 8601 time, got {value!r}")
+    return parsed
 
 
 def _check_seed(seed: Any) -> int:
@@ -426,17 +488,24 @@ def make_plan(
     scenario = planning_scenario(forecast, seed)
     tracks, cells = _run_survey(scenario, starts, speed, name, model, seed)
     config = default_assimilation(scenario) if assimilation is None else assimilation
-    return Plan(samples=tracks, posterior_std=posterior_std(scenario, tracks, config, ensemble),
-                prior_std=config.sigma_b, speed_kmh=speed, speed_cells=cells, policy=name,
-                start_time=None if start_time is None else np.datetime64(start_time, "s"),
-                grid=scenario.grid)
+    return Plan(
+        samples=tracks,
+        posterior_std=posterior_std(scenario, tracks, config, ensemble),
+        prior_std=config.sigma_b,
+        speed_kmh=speed,
+        speed_cells=cells,
+        policy=name,
+        start_time=as_time(start_time),
+        grid=scenario.grid,
+    )
 
 
 # -- re-planning -------------------------------------------------------------------------------------
 
 
-def observation_samples(scenario: Scenario, time_h: Any, lon: Any, lat: Any, value: Any,
-                        vessel: Any = None) -> np.ndarray:
+def observation_samples(
+    scenario: Scenario, time_h: Any, lon: Any, lat: Any, value: Any, vessel: Any = None
+) -> np.ndarray:
     """Samples taken at sea as SAMPLE_DTYPE rows on the scenario's frames (each time snapped to the
     nearest 6-hourly frame, at most 3 h away).
 
@@ -461,8 +530,9 @@ def observation_samples(scenario: Scenario, time_h: Any, lon: Any, lat: Any, val
     outside = (frame < 0) | (frame >= times.size) | (t < times[0] - 1e-9) | (t > times[-1] + 1e-9)
     if outside.any():
         k = int(np.flatnonzero(outside)[0])
-        raise ValueError(f"observations[{k}]: time {t[k]:g} h lies outside the window "
-                         f"[{times[0]:g}, {times[-1]:g}] h")
+        raise ValueError(
+            f"observations[{k}]: time {t[k]:g} h lies outside the window [{times[0]:g}, {times[-1]:g}] h"
+        )
     x, y = grid.lonlat_to_xy(lon_, lat_)
     inside = grid.contains_xy(x, y)
     if not inside.all():
@@ -472,8 +542,10 @@ def observation_samples(scenario: Scenario, time_h: Any, lon: Any, lat: Any, val
     wet = (scenario.sea.reshape(-1)[index] | (weight == 0)).all(axis=1)
     if not wet.all():
         k = int(np.flatnonzero(~wet)[0])
-        raise ValueError(f"observations[{k}] at ({lon_[k]:g}, {lat_[k]:g}) lies on or next to land "
-                         "(its bilinear stencil touches a land cell)")
+        raise ValueError(
+            f"observations[{k}] at ({lon_[k]:g}, {lat_[k]:g}) lies on or next to land "
+            "(its bilinear stencil touches a land cell)"
+        )
     rows = empty_samples(m)
     rows["vessel"] = 0 if vessel is None else np.asarray(vessel, dtype=np.int32)
     rows["frame"] = frame
@@ -504,8 +576,10 @@ def read_observations(path: str | Path, scenario: Scenario, start_time: np.datet
         fields = [c.strip().lower() for c in reader.fieldnames or []]
         missing = [c for c in ("time", "lon", "lat", "value") if c not in fields]
         if missing:
-            raise ValueError(f"observations file {str(path)!r}: missing column(s) {missing}; "
-                             "required: time, lon, lat, value (optional: vessel)")
+            raise ValueError(
+                f"observations file {str(path)!r}: missing column(s) {missing}; "
+                "required: time, lon, lat, value (optional: vessel)"
+            )
         columns: dict[str, list[float]] = {c: [] for c in ("time", "lon", "lat", "value", "vessel")}
         for line, raw in enumerate(reader, start=2):
             row = {str(k).strip().lower(): (v or "").strip() for k, v in raw.items()}
@@ -518,8 +592,14 @@ def read_observations(path: str | Path, scenario: Scenario, start_time: np.datet
                 raise ValueError(f"observations file {str(path)!r} line {line}: {err}") from None
     if not columns["time"]:
         raise ValueError(f"observations file {str(path)!r} has no rows")
-    return observation_samples(scenario, columns["time"], columns["lon"], columns["lat"], columns["value"],
-                               np.asarray(columns["vessel"], dtype=np.int64))
+    return observation_samples(
+        scenario,
+        columns["time"],
+        columns["lon"],
+        columns["lat"],
+        columns["value"],
+        np.asarray(columns["vessel"], dtype=np.int64),
+    )
 
 
 def _hours(text: str, start_time: np.datetime64 | None) -> float:
@@ -533,7 +613,7 @@ def _hours(text: str, start_time: np.datetime64 | None) -> float:
         raise ValueError(f"time {text!r} is neither ISO 8601 nor hours since the window start") from None
     if start_time is None:
         raise ValueError(f"time {text!r} is a calendar time but the window start is unknown")
-    return float((when - np.datetime64(start_time, "s")) / np.timedelta64(1, "h"))
+    return float((when - start_time) / np.timedelta64(1, "h"))
 
 
 def replan_frame(observations: np.ndarray, every_h: float, n_frames: int = TRUTH_FRAMES) -> int:
@@ -548,10 +628,12 @@ def replan_frame(observations: np.ndarray, every_h: float, n_frames: int = TRUTH
     if not every_h > 0 or abs(steps - round(steps)) > 1e-9:
         raise ValueError(f"replan interval must be a positive multiple of {STEP_H:g} h, got {every_h:g} h")
     last = float(np.max(observations["time_h"]))
-    frame = int(round((math.floor(last / every_h + 1e-9) + 1) * round(steps)))
+    frame = (math.floor(last / every_h + 1e-9) + 1) * round(steps)
     if frame >= n_frames - 1:
-        raise ValueError(f"the samples reach {last:g} h: the next re-plan at {frame * STEP_H:g} h leaves no "
-                         f"step of the {(n_frames - 1) * STEP_H:g} h window to plan")
+        raise ValueError(
+            f"the samples reach {last:g} h: the next re-plan at {frame * STEP_H:g} h leaves no "
+            f"step of the {(n_frames - 1) * STEP_H:g} h window to plan"
+        )
     return frame
 
 
@@ -569,10 +651,18 @@ def remaining_scenario(forecast: Scenario, fields: np.ndarray, frame: int, seed:
     rest = fields[frame:]
     padded = np.concatenate([rest, np.repeat(rest[-1:], frame, axis=0)])
     times = forecast.truth_times_h - forecast.truth_times_h[0]
-    return Scenario(grid=forecast.grid, truth=padded, background=padded, sea=forecast.sea,
-                    barrier=forecast.barrier, truth_times_h=times, background_times_h=times,
-                    season=forecast.season, seed=int(seed),
-                    provenance=f"re-plan from frame {frame}: {forecast.provenance}")
+    return Scenario(
+        grid=forecast.grid,
+        truth=padded,
+        background=padded,
+        sea=forecast.sea,
+        barrier=forecast.barrier,
+        truth_times_h=times,
+        background_times_h=times,
+        season=forecast.season,
+        seed=int(seed),
+        provenance=f"re-plan from frame {frame}: {forecast.provenance}",
+    )
 
 
 def replan(
@@ -627,21 +717,38 @@ def replan(
     if observations.size == 0:
         raise ValueError("observations is empty: re-planning needs the samples taken so far")
     if observations["frame"].max() >= frame:
-        raise ValueError(f"observations reach frame {int(observations['frame'].max())}: all must be before "
-                         f"the re-plan frame {frame}")
+        raise ValueError(
+            f"observations reach frame {int(observations['frame'].max())}: all must be before "
+            f"the re-plan frame {frame}"
+        )
     speed = paper_speed_kmh() if speed_kmh is None else float(speed_kmh)
     base = planning_scenario(forecast, seed)
     config = default_assimilation(base) if assimilation is None else assimilation
     members = analysis_members(base, config, ensemble)
-    xa = analysis(base.truth, base.grid, base.truth_times_h, observations, config, sea=base.sea,
-                  compute_variance=False, ensemble=members).mean
+    xa = analysis(
+        base.truth,
+        base.grid,
+        base.truth_times_h,
+        observations,
+        config,
+        sea=base.sea,
+        compute_variance=False,
+        ensemble=members,
+    ).mean
     rest = remaining_scenario(base, xa, frame, seed)
     tracks, cells = _run_survey(rest, positions, speed, name, model, seed)
     tracks = tracks[tracks["frame"] <= n - 1 - frame].copy()
     tracks["frame"] += frame
     tracks["time_h"] = base.truth_times_h[tracks["frame"]]
     with_obs = np.concatenate([observations, tracks]).astype(SAMPLE_DTYPE)
-    std = posterior_std(base, with_obs, config, ensemble)[observations.size:]
-    return Plan(samples=tracks, posterior_std=std, prior_std=config.sigma_b, speed_kmh=speed,
-                speed_cells=cells, policy=name,
-                start_time=None if start_time is None else np.datetime64(start_time, "s"), grid=base.grid)
+    std = posterior_std(base, with_obs, config, ensemble)[observations.size :]
+    return Plan(
+        samples=tracks,
+        posterior_std=std,
+        prior_std=config.sigma_b,
+        speed_kmh=speed,
+        speed_cells=cells,
+        policy=name,
+        start_time=as_time(start_time),
+        grid=base.grid,
+    )

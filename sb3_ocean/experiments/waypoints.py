@@ -28,7 +28,17 @@ from sb3_ocean.experiments.plan import Plan
 #: Output formats by file suffix.
 FORMATS: dict[str, str] = {".geojson": "geojson", ".json": "geojson", ".gpx": "gpx", ".csv": "csv"}
 PLAN_EXTRA_HINT = "pip install sb3-ocean[plan]"
-CSV_COLUMNS = ("vessel", "sample", "frame", "time", "hours", "lon", "lat", "forecast_sst_c", "posterior_std_k")
+CSV_COLUMNS = (
+    "vessel",
+    "sample",
+    "frame",
+    "time",
+    "hours",
+    "lon",
+    "lat",
+    "forecast_sst_c",
+    "posterior_std_k",
+)
 #: The library each format is written with (the ``plan`` extra).
 LIBRARIES: dict[str, str] = {"geojson": "geojson", "gpx": "gpxpy.gpx"}
 COORDINATE_DECIMALS = 6  #: about 0.1 m
@@ -73,17 +83,19 @@ def _rows(plan: Plan) -> list[dict[str, Any]]:
         picked = picked[np.argsort(plan.samples["frame"][picked], kind="stable")]
         for k, i in enumerate(picked):
             s = plan.samples[i]
-            rows.append({
-                "vessel": v,
-                "sample": k,
-                "frame": int(s["frame"]),
-                "time": None if times is None else str(times[i]) + "Z",
-                "hours": float(s["time_h"]),
-                "lon": round(float(s["lon"]), COORDINATE_DECIMALS),
-                "lat": round(float(s["lat"]), COORDINATE_DECIMALS),
-                "forecast_sst_c": round(float(s["background"]), 4),
-                "posterior_std_k": round(float(plan.posterior_std[i]), 5),
-            })
+            rows.append(
+                {
+                    "vessel": v,
+                    "sample": k,
+                    "frame": int(s["frame"]),
+                    "time": None if times is None else str(times[i]) + "Z",
+                    "hours": float(s["time_h"]),
+                    "lon": round(float(s["lon"]), COORDINATE_DECIMALS),
+                    "lat": round(float(s["lat"]), COORDINATE_DECIMALS),
+                    "forecast_sst_c": round(float(s["background"]), 4),
+                    "posterior_std_k": round(float(plan.posterior_std[i]), 5),
+                }
+            )
     return rows
 
 
@@ -94,15 +106,27 @@ def to_geojson(plan: Plan) -> Any:
     features = []
     for v in sorted({r["vessel"] for r in rows}):
         track = [r for r in rows if r["vessel"] == v]
-        features.append(geojson.Feature(
-            geometry=geojson.LineString([(r["lon"], r["lat"]) for r in track]),
-            properties={"vessel": v, "kind": "track", "policy": plan.policy, "speed_kmh": round(plan.speed_kmh, 3),
-                        "start": track[0]["time"], "end": track[-1]["time"], "samples": len(track)},
-        ))
+        features.append(
+            geojson.Feature(
+                geometry=geojson.LineString([(r["lon"], r["lat"]) for r in track]),
+                properties={
+                    "vessel": v,
+                    "kind": "track",
+                    "policy": plan.policy,
+                    "speed_kmh": round(plan.speed_kmh, 3),
+                    "start": track[0]["time"],
+                    "end": track[-1]["time"],
+                    "samples": len(track),
+                },
+            )
+        )
     for r in rows:
         properties = {k: r[k] for k in CSV_COLUMNS if k not in ("lon", "lat")}
-        features.append(geojson.Feature(geometry=geojson.Point((r["lon"], r["lat"])),
-                                        properties={"kind": "sample", **properties}))
+        features.append(
+            geojson.Feature(
+                geometry=geojson.Point((r["lon"], r["lat"])), properties={"kind": "sample", **properties}
+            )
+        )
     return geojson.FeatureCollection(features)
 
 
@@ -121,10 +145,18 @@ def to_gpx(plan: Plan) -> Any:
             when = None
             if r["time"] is not None:
                 when = datetime.datetime.fromisoformat(r["time"].removesuffix("Z")).replace(
-                    tzinfo=datetime.timezone.utc)
-            route.points.append(gpx_model.GPXRoutePoint(
-                latitude=r["lat"], longitude=r["lon"], time=when, name=f"USV {v} sample {r['sample']}",
-                comment=f"posterior std {r['posterior_std_k']:.3f} K, forecast {r['forecast_sst_c']:.2f} degC"))
+                    tzinfo=datetime.timezone.utc
+                )
+            route.points.append(
+                gpx_model.GPXRoutePoint(
+                    latitude=r["lat"],
+                    longitude=r["lon"],
+                    time=when,
+                    name=f"USV {v} sample {r['sample']}",
+                    comment=f"posterior std {r['posterior_std_k']:.3f} K, "
+                    f"forecast {r['forecast_sst_c']:.2f} degC",
+                )
+            )
         doc.routes.append(route)
     return doc
 
@@ -206,8 +238,14 @@ def plot_plan(plan: Plan, scenario: Any, path: str | Path) -> Path:
     ax = fig.add_subplot(1, 1, 1)
     frame = int(plan.samples["frame"].min())
     when = "" if plan.start_time is None else f", {str(plan.times()[np.argmin(plan.samples['frame'])])[:16]}"
-    plot_survey(scenario, plan.samples, ax, frame=frame, field="background",
-                title=f"{plan.policy} plan; forecast frame {frame}{when}")
+    plot_survey(
+        scenario,
+        plan.samples,
+        ax,
+        frame=frame,
+        field="background",
+        title=f"{plan.policy} plan; forecast frame {frame}{when}",
+    )
     ax.legend(loc="upper right", fontsize=7)
     fig.tight_layout()
     fig.savefig(path)

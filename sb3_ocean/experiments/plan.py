@@ -58,6 +58,8 @@ SPEED_UNITS: dict[str, float] = {
 }
 #: Planners that take a seed (the others are deterministic).
 SEEDED_PLANNERS: tuple[str, ...] = ("random", "genetic")
+#: Planners that plan by the analysis error variance: they take the plan's error model (``assimilation=``).
+ASSIMILATING_PLANNERS: tuple[str, ...] = ("greedy_variance", "genetic")
 #: The planner used when neither a planner nor a model is named.
 DEFAULT_PLANNER = "greedy_variance"
 
@@ -356,7 +358,7 @@ def _check_mobile(
     )
 
 
-def _policy_for(name: str, model: Any, env: Any, seed: int) -> Any:
+def _policy_for(name: str, model: Any, env: Any, seed: int, assimilation: AssimilationConfig) -> Any:
     from sb3_ocean.experiments.evaluation import bind_policy
 
     if model is not None:
@@ -372,7 +374,10 @@ def _policy_for(name: str, model: Any, env: Any, seed: int) -> Any:
                 "(vessel count or observation options differ from training)"
             )
         return model
-    return bind_policy(name, env, {"seed": seed} if name in SEEDED_PLANNERS else {})
+    kwargs: dict[str, Any] = {"seed": seed} if name in SEEDED_PLANNERS else {}
+    if name in ASSIMILATING_PLANNERS:
+        kwargs["assimilation"] = assimilation
+    return bind_policy(name, env, kwargs)
 
 
 def posterior_std(
@@ -408,7 +413,13 @@ def posterior_std(
 
 
 def _run_survey(
-    scenario: Scenario, starts: Sequence[VesselStart], speed_kmh: float, name: str, model: Any, seed: int
+    scenario: Scenario,
+    starts: Sequence[VesselStart],
+    speed_kmh: float,
+    name: str,
+    model: Any,
+    seed: int,
+    assimilation: AssimilationConfig,
 ) -> tuple[np.ndarray, float]:
     """Run the policy over ``scenario`` from ``starts``; returns the tracks and the speed in cells."""
     from sb3_ocean.experiments.evaluation import AssimilationEvaluator
@@ -418,7 +429,7 @@ def _run_survey(
     config = survey_config(scenario, xy, headings, cells)
     evaluator = AssimilationEvaluator([scenario], config=config, seed=seed)
     _check_mobile(evaluator, scenario, xy, headings, cells, seed)
-    policy = _policy_for(name, model, evaluator.env, seed)
+    policy = _policy_for(name, model, evaluator.env, seed, assimilation)
     tracks, _, _, _ = evaluator.run_episode(policy, 0, deterministic=True)
     return tracks, cells
 
@@ -474,8 +485,9 @@ def make_plan(
     :param speed_kmh: vessel speed, km/h; None: the paper's (:func:`paper_speed_kmh`)
     :param seed: seed of seeded planners and of ensemble members drawn from the forecast, >= 0
     :param start_time: calendar time of hour 0 (for the waypoints' times), or None
-    :param assimilation: error model of the expected posterior std; default the survey's
-        (:func:`~sb3_ocean.envs.assimilation_reward.assimilation_config_for`)
+    :param assimilation: the plan's error model: B and R of the expected posterior std and of the
+        planners that plan by the analysis variance (:data:`ASSIMILATING_PLANNERS`); default
+        :func:`default_assimilation`
     :param ensemble: the user's members on the forecast frames (N, Tb, ny, nx) for an ensemble or hybrid
         ``assimilation``
     :return: the :class:`Plan`
@@ -486,8 +498,8 @@ def make_plan(
     seed = _check_seed(seed)
     speed = paper_speed_kmh() if speed_kmh is None else float(speed_kmh)
     scenario = planning_scenario(forecast, seed)
-    tracks, cells = _run_survey(scenario, starts, speed, name, model, seed)
     config = default_assimilation(scenario) if assimilation is None else assimilation
+    tracks, cells = _run_survey(scenario, starts, speed, name, model, seed, config)
     return Plan(
         samples=tracks,
         posterior_std=posterior_std(scenario, tracks, config, ensemble),
@@ -736,7 +748,7 @@ def replan(
         ensemble=members,
     ).mean
     rest = remaining_scenario(base, xa, frame, seed)
-    tracks, cells = _run_survey(rest, positions, speed, name, model, seed)
+    tracks, cells = _run_survey(rest, positions, speed, name, model, seed, config)
     tracks = tracks[tracks["frame"] <= n - 1 - frame].copy()
     tracks["frame"] += frame
     tracks["time_h"] = base.truth_times_h[tracks["frame"]]

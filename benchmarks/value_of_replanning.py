@@ -60,8 +60,15 @@ def paired(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
 
 def forecast_of(twin: Scenario) -> Scenario:
     """The twin's forecast alone (what a vessel has at sea): its truth slot is not used by a plan."""
-    return Scenario(grid=twin.grid, truth=twin.truth, background=twin.background, sea=twin.sea,
-                    barrier=twin.barrier, season=twin.season, seed=twin.seed)
+    return Scenario(
+        grid=twin.grid,
+        truth=twin.truth,
+        background=twin.background,
+        sea=twin.sea,
+        barrier=twin.barrier,
+        season=twin.season,
+        seed=twin.seed,
+    )
 
 
 def starts_for(twin: Scenario, n: int, rng: np.random.Generator) -> list[VesselStart]:
@@ -70,7 +77,9 @@ def starts_for(twin: Scenario, n: int, rng: np.random.Generator) -> list[VesselS
     picked = pack_starts(cells, n, 10.0, rng.permutation(len(cells)))
     assert picked is not None
     lon, lat = twin.grid.xy_to_lonlat(picked[:, 0], picked[:, 1])
-    return [VesselStart(float(a), float(b), float(15 * rng.integers(24))) for a, b in zip(lon, lat, strict=True)]
+    return [
+        VesselStart(float(a), float(b), float(15 * rng.integers(24))) for a, b in zip(lon, lat, strict=True)
+    ]
 
 
 def measure(twin: Scenario, planned: np.ndarray, noise: np.ndarray) -> np.ndarray:
@@ -126,7 +135,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--twins", nargs="+", default=["paper"], choices=TWINS)
     parser.add_argument("--planners", nargs="+", default=["greedy_eta", "greedy_variance"], choices=PLANNERS)
     parser.add_argument("--vessels", type=int, default=2, help="vessels per survey")
-    parser.add_argument("--every", type=float, default=24.0, help="re-planning interval, hours (multiple of 6)")
+    parser.add_argument(
+        "--every", type=float, default=24.0, help="re-planning interval, hours (multiple of 6)"
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of starts, headings and sensor noise")
     parser.add_argument("--out", type=Path, default=None, help="write per-scenario values as JSON here")
     args = parser.parse_args(argv)
@@ -137,29 +148,48 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--every must be a multiple of 6 h between 6 and 114, got {args.every}")
 
     cpu = platform.processor() or platform.machine()
-    print(f"# value of re-planning every {args.every:g} h: {args.n_scenarios} held-out {args.season} "
-          f"scenarios, {args.vessels} vessels; python {sys.version.split()[0]}, {os.cpu_count()} cores, {cpu}")
-    result: dict = {"season": args.season, "n_scenarios": args.n_scenarios, "every_h": args.every,
-                    "vessels": args.vessels, "seed": args.seed, "twins": {}}
+    print(
+        f"# value of re-planning every {args.every:g} h: {args.n_scenarios} held-out {args.season} "
+        f"scenarios, {args.vessels} vessels; python {sys.version.split()[0]}, {os.cpu_count()} cores, {cpu}"
+    )
+    result: dict = {
+        "season": args.season,
+        "n_scenarios": args.n_scenarios,
+        "every_h": args.every,
+        "vessels": args.vessels,
+        "seed": args.seed,
+        "twins": {},
+    }
     for twin_name in args.twins:
         generator = GeneratorConfig(twin=twin_name)
         config = twin_assimilation_config(generator, args.season, OBS_ERROR_STD)
         twins = eval_scenarios(args.season, args.n_scenarios, generator)
         entry: dict = {"assimilation": config.covariance, "planners": {}}
         print(f"\n## twin {twin_name} (B {config.covariance})")
-        print("| planner | background RMSE K | open loop K | re-planned K | re-planned - open loop mK (95 %) | s |")
+        print(
+            "| planner | background RMSE K | open loop K | re-planned K | re-planned - open loop mK (95 %) | s |"
+        )
         print("|---|---|---|---|---|---|")
         for planner in args.planners:
             t0 = time.perf_counter()
-            rows = [survey_pair(t, planner, args.vessels, every_frames, config, args.seed + i)
-                    for i, t in enumerate(twins)]
+            rows = [
+                survey_pair(t, planner, args.vessels, every_frames, config, args.seed + i)
+                for i, t in enumerate(twins)
+            ]
             background, open_loop, closed = (np.array(c) for c in zip(*rows, strict=True))
             seconds = time.perf_counter() - t0
             mean, half = paired(closed, open_loop)
-            entry["planners"][planner] = {"background_rmse": background.tolist(), "open_loop": open_loop.tolist(),
-                                          "replanned": closed.tolist(), "seconds": round(seconds, 1)}
-            print(f"| {planner} | {background.mean():.4f} | {open_loop.mean():.4f} | {closed.mean():.4f} | "
-                  f"{1000 * mean:+.1f} +- {1000 * half:.1f} | {seconds:.0f} |", flush=True)
+            entry["planners"][planner] = {
+                "background_rmse": background.tolist(),
+                "open_loop": open_loop.tolist(),
+                "replanned": closed.tolist(),
+                "seconds": round(seconds, 1),
+            }
+            print(
+                f"| {planner} | {background.mean():.4f} | {open_loop.mean():.4f} | {closed.mean():.4f} | "
+                f"{1000 * mean:+.1f} +- {1000 * half:.1f} | {seconds:.0f} |",
+                flush=True,
+            )
         result["twins"][twin_name] = entry
         if args.out is not None:
             args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -76,6 +76,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "--resolution", type=float, default=None, help="planning cell size, degrees (default: the file's)"
     )
     source.add_argument(
+        "--ensemble",
+        default=None,
+        metavar="FILE",
+        help="ensemble forecast netCDF (a member dimension): the B of the expected posterior std becomes "
+        "the members' localized covariance",
+    )
+    source.add_argument(
         "--window-start",
         default=None,
         metavar="TIME",
@@ -151,7 +158,11 @@ def _check(args: argparse.Namespace) -> None:
     for flag, name in (("--out", args.out), ("--plot", args.plot)):
         if name is not None and not Path(name).resolve().parent.is_dir():
             raise ValueError(f"{flag}: folder {str(Path(name).parent)!r} does not exist")
-    for flag, name in (("--forecast", args.forecast), ("--observations", args.observations)):
+    for flag, name in (
+        ("--forecast", args.forecast),
+        ("--observations", args.observations),
+        ("--ensemble", args.ensemble),
+    ):
         if name is not None and not Path(name).is_file():
             raise ValueError(f"{flag}: file {name} does not exist")
     if (args.observations is None) != (args.replan_every is None):
@@ -180,7 +191,9 @@ def run(args: argparse.Namespace) -> int:
     """
     from sb3_ocean.experiments.plan import (
         VesselStart,
+        ensemble_assimilation,
         load_forecast,
+        load_members,
         make_plan,
         parse_speed,
         planning_scenario,
@@ -207,7 +220,12 @@ def run(args: argparse.Namespace) -> int:
 
         algo, _, path = args.model.partition(":")
         model = load_model(algo.lower(), path)
+    ensemble = None
+    if args.ensemble is not None:
+        ensemble = load_members(args.ensemble, forecast, start_time, args.variable)
     options = {
+        "ensemble": ensemble,
+        "assimilation": None if ensemble is None else ensemble_assimilation(forecast),
         "planner": args.planner,
         "model": model,
         "speed_kmh": speed,

@@ -25,6 +25,7 @@ from sb3_ocean.experiments.plan import (
     VesselStart,
     cell_size_km,
     load_forecast,
+    load_members,
     make_plan,
     observation_samples,
     paper_speed_kmh,
@@ -536,3 +537,59 @@ def test_a_forecast_file_with_a_member_dimension_is_not_a_forecast(tmp_path: Pat
     path = write(ds, tmp_path / "ensemble.nc")
     with pytest.raises(ValueError, match="dimensions"):
         load_forecast(path)
+
+
+def ensemble_file(path: Path, offsets: tuple[float, ...] = (-0.2, 0.0, 0.2)) -> Path:
+    """An OISST-shaped ensemble: sst(member, time, lat, lon), each member the analytic field plus a
+    constant offset (so the members' spread is the offsets' everywhere)."""
+    lon, lat = np.arange(120.125, 132.0, 0.25), np.arange(12.125, 24.0, 0.25)
+    times = daily(8) + np.timedelta64(12, "h")
+    lon2, lat2 = np.meshgrid(lon, lat)
+    values = np.stack([field3(times, lon2, lat2, 0.3 + offset) for offset in offsets])
+    ds = xr.Dataset(
+        {"sst": (("member", "time", "lat", "lon"), values, {"units": "degC"})},
+        coords={"member": np.arange(len(offsets)), "time": times, "lat": lat, "lon": lon},
+    )
+    return write(ds, path)
+
+
+def test_ensemble_members_are_read_onto_the_forecast_frames(forecast_file: Path, tmp_path: Path) -> None:
+    scenario, start = load_forecast(forecast_file, box=(124, 129, 16, 21), resolution=0.1)
+    members = load_members(ensemble_file(tmp_path / "ens.nc"), scenario, start)
+    assert members.shape == (3, 11, 50, 50)
+    sea = scenario.sea
+    for k, offset in enumerate((-0.2, 0.0, 0.2)):
+        # Linear field, linear regridding: each member is the forecast plus its offset, exactly.
+        np.testing.assert_allclose(members[k][:, sea], scenario.background[:, sea] + offset, atol=1e-9)
+    with pytest.raises(ValueError, match="no member dimension"):
+        load_members(forecast_file, scenario, start)
+
+
+def test_cli_plan_with_an_ensemble_b(
+    forecast_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    ens = ensemble_file(tmp_path / "ens.nc")
+    base = [
+        "plan",
+        "--forecast",
+        str(forecast_file),
+        "--box",
+        *PAPER_BOX,
+        "--resolution",
+        "0.1",
+        "--start",
+        "125.0,17.0",
+        "--planner",
+        "lawnmower",
+    ]
+    stds = []
+    for extra, name in (([], "static.csv"), (["--ensemble", str(ens)], "ensemble.csv")):
+        status, _, err = run_cli([*base, *extra, "--out", str(tmp_path / name)], capsys)
+        assert status == 0, err
+        with (tmp_path / name).open(newline="", encoding="utf-8") as f:
+            rows = list(csv.DictReader(f))
+        stds.append(np.array([float(r["posterior_std_k"]) for r in rows]))
+    static, ensemble = stds
+    # The members spread by 0.2 K (std of -0.2, 0, 0.2), less than the static prior's 0.22 K.
+    assert np.all(ensemble < 0.2) and np.all(ensemble > 0)
+    assert np.all(ensemble < static)

@@ -249,6 +249,39 @@ def load_forecast(
     return scenario, start
 
 
+def load_members(
+    path: str | Path, forecast: Scenario, start_time: np.datetime64, variable: str | None = None
+) -> np.ndarray:
+    """Read an ensemble file (a member dimension) onto the forecast's grid and frames.
+
+    :param path: the ensemble netCDF file
+    :param forecast: the forecast scenario (its grid and background frames)
+    :param start_time: calendar time of hour 0 of the window
+    :param variable: the SST variable, or None to search the known names
+    :return: members, degC, (N, Tb, ny, nx)
+    """
+    from sb3_ocean.ocean.io import read_members
+
+    times = forecast.background_times_h
+    steps = np.diff(times)
+    if not np.allclose(steps, steps[0]):
+        raise ValueError("the forecast's frames must be evenly spaced to read an ensemble onto them")
+    return read_members(
+        path,
+        forecast.grid,
+        start=start_time,
+        variable=variable,
+        step_h=float(steps[0]),
+        n_frames=int(times.size),
+    )
+
+
+def ensemble_assimilation(scenario: Scenario) -> AssimilationConfig:
+    """The plan's error model with a user ensemble: B is the members' localized sample covariance
+    (``covariance="ensemble"``), R the default's."""
+    return dataclasses.replace(default_assimilation(scenario), covariance="ensemble")
+
+
 # -- plans ---------------------------------------------------------------------------------------------
 
 
@@ -489,7 +522,8 @@ def make_plan(
         planners that plan by the analysis variance (:data:`ASSIMILATING_PLANNERS`); default
         :func:`default_assimilation`
     :param ensemble: the user's members on the forecast frames (N, Tb, ny, nx) for an ensemble or hybrid
-        ``assimilation``
+        ``assimilation`` (:func:`load_members`); they set the expected posterior std, while the variance
+        planners, which cannot take members, plan under :func:`default_assimilation`
     :return: the :class:`Plan`
     :raises ValueError: one line naming the bad argument (a start on land, outside the box or boxed in, a
         truth-aware planner, a speed the grid cannot express)
@@ -499,7 +533,9 @@ def make_plan(
     speed = paper_speed_kmh() if speed_kmh is None else float(speed_kmh)
     scenario = planning_scenario(forecast, seed)
     config = default_assimilation(scenario) if assimilation is None else assimilation
-    tracks, cells = _run_survey(scenario, starts, speed, name, model, seed, config)
+    # The variance planners draw their own members: with a user ensemble they plan under the static B.
+    planning = config if ensemble is None else default_assimilation(scenario)
+    tracks, cells = _run_survey(scenario, starts, speed, name, model, seed, planning)
     return Plan(
         samples=tracks,
         posterior_std=posterior_std(scenario, tracks, config, ensemble),
@@ -748,7 +784,8 @@ def replan(
         ensemble=members,
     ).mean
     rest = remaining_scenario(base, xa, frame, seed)
-    tracks, cells = _run_survey(rest, positions, speed, name, model, seed, config)
+    planning = config if ensemble is None else default_assimilation(base)
+    tracks, cells = _run_survey(rest, positions, speed, name, model, seed, planning)
     tracks = tracks[tracks["frame"] <= n - 1 - frame].copy()
     tracks["frame"] += frame
     tracks["time_h"] = base.truth_times_h[tracks["frame"]]

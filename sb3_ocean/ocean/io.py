@@ -437,6 +437,58 @@ def read_forecast(
         return _read(options, barrier, ds, label, ds, label, same_source=False)
 
 
+#: Names of an ensemble file's member dimension, tried in order by :func:`read_members`.
+MEMBER_DIMS: tuple[str, ...] = ("member", "realization", "ensemble", "number", "ens", "member_id")
+
+
+def read_members(
+    source: Source,
+    grid: Grid,
+    *,
+    start: str | np.datetime64,
+    variable: str | None = None,
+    step_h: float | None = None,
+    n_frames: int | None = None,
+) -> np.ndarray:
+    """Read an ensemble forecast (an SST variable with a member dimension) onto a grid's frames.
+
+    Each member is read as a background is (:func:`read_scenario`: units, surface level, regridding onto
+    ``grid``, linear time interpolation) at the background frames of the window starting at ``start``.
+
+    :param source: path of a netCDF file or an open Dataset; the member dimension is one of
+        :data:`MEMBER_DIMS`
+    :param grid: the target grid (the forecast's)
+    :param start: calendar time of the window start
+    :param variable: the SST variable; None searches the known names
+    :param step_h: hours between frames; None: 12 h (the forecast's frames)
+    :param n_frames: frames; None: 11
+    :return: members, degC, (N, n_frames, ny, nx), NaN on land
+    :raises ValueError: no member dimension, fewer than 2 members, or any reading error (naming the file)
+    """
+    origin = _parse_time("start", start)
+    if origin is None:
+        raise ValueError("start must be the window's calendar start time, got None")
+    opts = ReadOptions(variable=variable, background_step_h=step_h, n_background_frames=n_frames)
+    offsets = _frames(opts.background_step_h, opts.n_background_frames, FORECAST_STEP_H, FORECAST_FRAMES, None)
+    with _opened(source, "ensemble") as (ds, label):
+        name = _find_variable(ds, opts.variable, label)
+        dims = [str(d) for d in ds[name].dims if str(d).lower() in MEMBER_DIMS]
+        if not dims:
+            raise ValueError(
+                f"{label}: {name!r} has no member dimension; dims {list(map(str, ds[name].dims))}, "
+                f"allowed member dimension names: {', '.join(MEMBER_DIMS)}"
+            )
+        n = int(ds.sizes[dims[0]])
+        if n < 2:
+            raise ValueError(f"{label}: {n} member along {dims[0]!r}; a covariance needs at least 2")
+        members = []
+        for k in range(n):
+            src = _locate(ds.isel({dims[0]: k}), name, f"{label} member {k}")
+            regrid = _regridder_onto(_native(src, _grid_box(grid)), grid, label)
+            members.append(_resample(src, regrid, origin, offsets, "ensemble window"))
+    return np.stack(members)
+
+
 def window_start(source: str | Path) -> np.datetime64:
     """Calendar time of hour 0 of a file's window when no start is given: a scenario file's stored
     window start, else the first time of its SST variable (what :func:`read_scenario` and

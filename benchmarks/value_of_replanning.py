@@ -167,7 +167,8 @@ def main(argv: list[str] | None = None) -> int:
         entry: dict = {"assimilation": config.covariance, "planners": {}}
         print(f"\n## twin {twin_name} (B {config.covariance})")
         print(
-            "| planner | background RMSE K | open loop K | re-planned K | re-planned - open loop mK (95 %) | s |"
+            "| planner | background RMSE K | open loop K | re-planned K "
+            "| re-planned - open loop mK (95 %) | s |"
         )
         print("|---|---|---|---|---|---|")
         for planner in args.planners:

@@ -469,7 +469,9 @@ def read_members(
     if origin is None:
         raise ValueError("start must be the window's calendar start time, got None")
     opts = ReadOptions(variable=variable, background_step_h=step_h, n_background_frames=n_frames)
-    offsets = _frames(opts.background_step_h, opts.n_background_frames, FORECAST_STEP_H, FORECAST_FRAMES, None)
+    offsets = _frames(
+        opts.background_step_h, opts.n_background_frames, FORECAST_STEP_H, FORECAST_FRAMES, None
+    )
     with _opened(source, "ensemble") as (ds, label):
         name = _find_variable(ds, opts.variable, label)
         dims = [str(d) for d in ds[name].dims if str(d).lower() in MEMBER_DIMS]

@@ -55,6 +55,11 @@ def haversine_km(lon1: np.ndarray, lat1: np.ndarray, lon2: np.ndarray, lat2: np.
     return 2 * EARTH_RADIUS_KM * np.arcsin(np.sqrt(a))
 
 
+def plan_args(forecast_file: Path, *extra: str) -> list[str]:
+    """``sb3-ocean plan`` on the forecast file over the paper's box at 1/10 degree, then ``extra``."""
+    return ["plan", "--forecast", str(forecast_file), "--box", *PAPER_BOX, "--resolution", "0.1", *extra]
+
+
 def run_cli(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
     try:
         status = cli.main(argv)
@@ -89,21 +94,7 @@ def test_two_vessel_plan_from_an_oisst_file(
     forecast_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "plan.geojson"
-    argv = [
-        "plan",
-        "--forecast",
-        str(forecast_file),
-        "--box",
-        *PAPER_BOX,
-        "--resolution",
-        "0.1",
-        "--start",
-        "125.0,17.0",
-        "--start",
-        "128.0,20.5,180",
-        "--out",
-        str(out),
-    ]
+    argv = plan_args(forecast_file, "--start", "125.0,17.0", "--start", "128.0,20.5,180", "--out", str(out))
     start = time.perf_counter()
     status, stdout, err = run_cli(argv, capsys)
     elapsed = time.perf_counter() - start
@@ -312,18 +303,7 @@ def test_starts_on_land_outside_or_boxed_in_are_refused(forecast_file: Path) -> 
 def test_cli_errors_are_one_line_with_status_2(
     forecast_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str], expected: str
 ) -> None:
-    argv = [
-        "plan",
-        "--forecast",
-        str(forecast_file),
-        "--box",
-        *PAPER_BOX,
-        "--resolution",
-        "0.1",
-        "--out",
-        str(tmp_path / "p.csv"),
-        *extra,
-    ]
+    argv = plan_args(forecast_file, "--out", str(tmp_path / "p.csv"), *extra)
     status, _, err = run_cli(argv, capsys)
     assert status == cli.USAGE_ERROR
     lines = err.strip().splitlines()
@@ -427,14 +407,8 @@ def test_cli_replan_from_an_observations_file(
         encoding="utf-8",
     )
     out, png = tmp_path / "day2.geojson", tmp_path / "day2.png"
-    argv = [
-        "plan",
-        "--forecast",
-        str(forecast_file),
-        "--box",
-        *PAPER_BOX,
-        "--resolution",
-        "0.1",
+    argv = plan_args(
+        forecast_file,
         "--start",
         "125.0,19.0,0",
         "--observations",
@@ -445,7 +419,7 @@ def test_cli_replan_from_an_observations_file(
         str(out),
         "--plot",
         str(png),
-    ]
+    )
     status, stdout, err = run_cli(argv, capsys)
     assert status == 0, err
     assert "1 vessel(s) x 17 samples" in stdout and "2021-01-02T12:00" in stdout
@@ -569,19 +543,7 @@ def test_cli_plan_with_an_ensemble_b(
     forecast_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     ens = ensemble_file(tmp_path / "ens.nc")
-    base = [
-        "plan",
-        "--forecast",
-        str(forecast_file),
-        "--box",
-        *PAPER_BOX,
-        "--resolution",
-        "0.1",
-        "--start",
-        "125.0,17.0",
-        "--planner",
-        "lawnmower",
-    ]
+    base = plan_args(forecast_file, "--start", "125.0,17.0", "--planner", "lawnmower")
     stds = []
     for extra, name in (([], "static.csv"), (["--ensemble", str(ens)], "ensemble.csv")):
         status, _, err = run_cli([*base, *extra, "--out", str(tmp_path / name)], capsys)

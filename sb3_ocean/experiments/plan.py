@@ -446,23 +446,17 @@ def posterior_std(
 
 
 def _run_survey(
-    scenario: Scenario,
-    starts: Sequence[VesselStart],
-    speed_kmh: float,
-    name: str,
-    model: Any,
-    seed: int,
-    assimilation: AssimilationConfig,
+    scenario: Scenario, starts: Sequence[VesselStart], opts: PlanOptions, planning: AssimilationConfig
 ) -> tuple[np.ndarray, float]:
     """Run the policy over ``scenario`` from ``starts``; returns the tracks and the speed in cells."""
     from sb3_ocean.experiments.evaluation import AssimilationEvaluator
 
-    cells = speed_cells(speed_kmh, scenario.grid)
+    cells = speed_cells(opts.speed, scenario.grid)
     xy, headings = start_cells(starts, scenario)
     config = survey_config(scenario, xy, headings, cells)
-    evaluator = AssimilationEvaluator([scenario], config=config, seed=seed)
-    _check_mobile(evaluator, scenario, xy, headings, cells, seed)
-    policy = _policy_for(name, model, evaluator.env, seed, assimilation)
+    evaluator = AssimilationEvaluator([scenario], config=config, seed=opts.seed)
+    _check_mobile(evaluator, scenario, xy, headings, cells, opts.seed)
+    policy = _policy_for(opts.policy, opts.model, evaluator.env, opts.seed, planning)
     tracks, _, _, _ = evaluator.run_episode(policy, 0, deterministic=True)
     return tracks, cells
 
@@ -489,63 +483,96 @@ def as_time(value: str | np.datetime64 | None) -> np.datetime64 | None:
     return parsed
 
 
-def _check_seed(seed: Any) -> int:
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
-    return int(seed)
+@dataclass(frozen=True)
+class PlanOptions:
+    """How a plan is made, validated on construction (the keywords of :func:`make_plan` and :func:`replan`).
 
-
-def make_plan(
-    forecast: Scenario,
-    starts: Sequence[VesselStart],
-    *,
-    planner: str | None = None,
-    model: Any = None,
-    speed_kmh: float | None = None,
-    seed: int = 0,
-    start_time: str | np.datetime64 | None = None,
-    assimilation: AssimilationConfig | None = None,
-    ensemble: np.ndarray | None = None,
-) -> Plan:
-    """Plan a survey over the forecast alone (open loop: the whole window from the starts).
-
-    :param forecast: a scenario whose background is the forecast, e.g. from :func:`load_forecast`
-    :param starts: one :class:`VesselStart` per vessel
     :param planner: a planner name of :data:`~sb3_ocean.planners.base.PLANNERS` except the truth-aware
         ones; None with no model: :data:`DEFAULT_PLANNER`
     :param model: a trained model with SB3's ``predict`` (trained for this vessel count), exclusive
         with ``planner``
-    :param speed_kmh: vessel speed, km/h; None: the paper's (:func:`paper_speed_kmh`)
+    :param speed_kmh: vessel speed, km/h, > 0; None: the paper's (:func:`paper_speed_kmh`)
     :param seed: seed of seeded planners and of ensemble members drawn from the forecast, >= 0
     :param start_time: calendar time of hour 0 (for the waypoints' times), or None
     :param assimilation: the plan's error model: B and R of the expected posterior std and of the
-        planners that plan by the analysis variance (:data:`ASSIMILATING_PLANNERS`); default
+        planners that plan by the analysis variance (:data:`ASSIMILATING_PLANNERS`); None:
         :func:`default_assimilation`
     :param ensemble: the user's members on the forecast frames (N, Tb, ny, nx) for an ensemble or hybrid
         ``assimilation`` (:func:`load_members`); they set the expected posterior std, while the variance
         planners, which cannot take members, plan under :func:`default_assimilation`
+    """
+
+    planner: str | None = None
+    model: Any = None
+    speed_kmh: float | None = None
+    seed: int = 0
+    start_time: str | np.datetime64 | None = None
+    assimilation: AssimilationConfig | None = None
+    ensemble: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        check_policy(self.planner, self.model)
+        seed = self.seed
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"PlanOptions.seed must be an integer >= 0, got {seed!r}")
+        speed = self.speed_kmh
+        if speed is not None and (isinstance(speed, bool) or not 0 < float(speed) < 200):
+            raise ValueError(f"PlanOptions.speed_kmh must be None or in (0, 200) km/h, got {speed!r}")
+        if self.assimilation is not None and not isinstance(self.assimilation, AssimilationConfig):
+            raise ValueError(
+                f"PlanOptions.assimilation must be an AssimilationConfig or None, "
+                f"got {type(self.assimilation).__name__}"
+            )
+        object.__setattr__(self, "seed", int(seed))
+        object.__setattr__(self, "start_time", as_time(self.start_time))
+
+    @property
+    def policy(self) -> str:
+        """The planner's name, or the model's class name."""
+        return check_policy(self.planner, self.model)
+
+    @property
+    def speed(self) -> float:
+        """The speed, km/h (the paper's when none is given)."""
+        return paper_speed_kmh() if self.speed_kmh is None else float(self.speed_kmh)
+
+    def error_models(self, scenario: Scenario) -> tuple[AssimilationConfig, AssimilationConfig]:
+        """``(B of the posterior std, B the variance planners plan under)`` for ``scenario``."""
+        config = default_assimilation(scenario) if self.assimilation is None else self.assimilation
+        # The variance planners draw their own members: with a user ensemble they plan under the static B.
+        return config, config if self.ensemble is None else default_assimilation(scenario)
+
+    def plan(self, scenario: Scenario, tracks: np.ndarray, std: np.ndarray, cells: float) -> Plan:
+        """The :class:`Plan` of planned ``tracks`` with their posterior ``std``."""
+        config, _ = self.error_models(scenario)
+        return Plan(
+            samples=tracks,
+            posterior_std=std,
+            prior_std=config.sigma_b,
+            speed_kmh=self.speed,
+            speed_cells=cells,
+            policy=self.policy,
+            start_time=as_time(self.start_time),
+            grid=scenario.grid,
+        )
+
+
+def make_plan(forecast: Scenario, starts: Sequence[VesselStart], **options: Any) -> Plan:
+    """Plan a survey over the forecast alone (open loop: the whole window from the starts).
+
+    :param forecast: a scenario whose background is the forecast, e.g. from :func:`load_forecast`
+    :param starts: one :class:`VesselStart` per vessel
+    :param options: the fields of :class:`PlanOptions` (planner or model, speed_kmh, seed, start_time,
+        assimilation, ensemble)
     :return: the :class:`Plan`
     :raises ValueError: one line naming the bad argument (a start on land, outside the box or boxed in, a
         truth-aware planner, a speed the grid cannot express)
     """
-    name = check_policy(planner, model)
-    seed = _check_seed(seed)
-    speed = paper_speed_kmh() if speed_kmh is None else float(speed_kmh)
-    scenario = planning_scenario(forecast, seed)
-    config = default_assimilation(scenario) if assimilation is None else assimilation
-    # The variance planners draw their own members: with a user ensemble they plan under the static B.
-    planning = config if ensemble is None else default_assimilation(scenario)
-    tracks, cells = _run_survey(scenario, starts, speed, name, model, seed, planning)
-    return Plan(
-        samples=tracks,
-        posterior_std=posterior_std(scenario, tracks, config, ensemble),
-        prior_std=config.sigma_b,
-        speed_kmh=speed,
-        speed_cells=cells,
-        policy=name,
-        start_time=as_time(start_time),
-        grid=scenario.grid,
-    )
+    opts = PlanOptions(**options)
+    scenario = planning_scenario(forecast, opts.seed)
+    config, planning = opts.error_models(scenario)
+    tracks, cells = _run_survey(scenario, starts, opts, planning)
+    return opts.plan(scenario, tracks, posterior_std(scenario, tracks, config, opts.ensemble), cells)
 
 
 # -- re-planning -------------------------------------------------------------------------------------
@@ -719,13 +746,7 @@ def replan(
     positions: Sequence[VesselStart],
     *,
     frame: int,
-    planner: str | None = None,
-    model: Any = None,
-    speed_kmh: float | None = None,
-    seed: int = 0,
-    start_time: str | np.datetime64 | None = None,
-    assimilation: AssimilationConfig | None = None,
-    ensemble: np.ndarray | None = None,
+    **options: Any,
 ) -> Plan:
     """Plan the rest of the window from the vessels' reported positions, over the forecast corrected by
     the samples taken so far.
@@ -744,20 +765,13 @@ def replan(
         :func:`read_observations`), all before ``frame``
     :param positions: each vessel's position at the re-plan time (and heading)
     :param frame: the truth frame the re-plan starts at, 1..19 (:func:`replan_frame`)
-    :param planner: see :func:`make_plan`
-    :param model: see :func:`make_plan`
-    :param speed_kmh: see :func:`make_plan`
-    :param seed: see :func:`make_plan`
-    :param start_time: see :func:`make_plan`
-    :param assimilation: see :func:`make_plan`
-    :param ensemble: see :func:`make_plan`
+    :param options: the fields of :class:`PlanOptions`, as for :func:`make_plan`
     :return: the plan of frames ``frame .. 20`` (times and frames those of the whole window)
     """
     from sb3_ocean.assimilation.metrics import analysis_members
     from sb3_ocean.ocean.samples import check_samples
 
-    name = check_policy(planner, model)
-    seed = _check_seed(seed)
+    opts = PlanOptions(**options)
     n = forecast.truth_times_h.size
     if isinstance(frame, bool) or not isinstance(frame, (int, np.integer)) or not 1 <= frame <= n - 2:
         raise ValueError(f"frame must be an integer in [1, {n - 2}], got {frame!r}")
@@ -769,10 +783,9 @@ def replan(
             f"observations reach frame {int(observations['frame'].max())}: all must be before "
             f"the re-plan frame {frame}"
         )
-    speed = paper_speed_kmh() if speed_kmh is None else float(speed_kmh)
-    base = planning_scenario(forecast, seed)
-    config = default_assimilation(base) if assimilation is None else assimilation
-    members = analysis_members(base, config, ensemble)
+    base = planning_scenario(forecast, opts.seed)
+    config, planning = opts.error_models(base)
+    members = analysis_members(base, config, opts.ensemble)
     xa = analysis(
         base.truth,
         base.grid,
@@ -783,21 +796,10 @@ def replan(
         compute_variance=False,
         ensemble=members,
     ).mean
-    rest = remaining_scenario(base, xa, frame, seed)
-    planning = config if ensemble is None else default_assimilation(base)
-    tracks, cells = _run_survey(rest, positions, speed, name, model, seed, planning)
+    tracks, cells = _run_survey(remaining_scenario(base, xa, frame, opts.seed), positions, opts, planning)
     tracks = tracks[tracks["frame"] <= n - 1 - frame].copy()
     tracks["frame"] += frame
     tracks["time_h"] = base.truth_times_h[tracks["frame"]]
     with_obs = np.concatenate([observations, tracks]).astype(SAMPLE_DTYPE)
-    std = posterior_std(base, with_obs, config, ensemble)[observations.size :]
-    return Plan(
-        samples=tracks,
-        posterior_std=std,
-        prior_std=config.sigma_b,
-        speed_kmh=speed,
-        speed_cells=cells,
-        policy=name,
-        start_time=as_time(start_time),
-        grid=base.grid,
-    )
+    std = posterior_std(base, with_obs, config, opts.ensemble)[observations.size :]
+    return opts.plan(base, tracks, std, cells)

@@ -555,3 +555,39 @@ def test_cli_plan_with_an_ensemble_b(
     # The members spread by 0.2 K (std of -0.2, 0, 0.2), less than the static prior's 0.22 K.
     assert np.all(ensemble < 0.2) and np.all(ensemble > 0)
     assert np.all(ensemble < static)
+
+
+def test_a_saved_model_plans_and_a_wrong_vessel_count_is_refused(
+    forecast_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from sb3_ocean import D3QN
+    from sb3_ocean.envs import USVSamplingEnv
+
+    model = D3QN(
+        "MlpPolicy", USVSamplingEnv(scenario_pool_size=1), buffer_size=100, learning_starts=10, seed=0
+    )
+    path = tmp_path / "d3qn.zip"
+    model.save(path)
+    out = tmp_path / "model.csv"
+    status, stdout, err = run_cli(
+        plan_args(forecast_file, "--start", "125,17", "--model", f"d3qn:{path}", "--out", str(out)), capsys
+    )
+    assert status == 0, err
+    assert "(D3QN)" in stdout
+    with out.open(newline="", encoding="utf-8") as f:
+        assert len(list(csv.DictReader(f))) == 21
+    status, _, err = run_cli(
+        plan_args(
+            forecast_file,
+            "--start",
+            "125,17",
+            "--start",
+            "128,17",
+            "--model",
+            f"d3qn:{path}",
+            "--out",
+            str(out),
+        ),
+        capsys,
+    )
+    assert status == 2 and "model observes shape (48,) but this plan's env gives (50,)" in err

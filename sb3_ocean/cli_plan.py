@@ -32,7 +32,13 @@ _DURATION = re.compile(r"^\s*([0-9]*\.?[0-9]+)\s*(h|d)?\s*$", re.IGNORECASE)
 
 
 class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
-    """Defaults after each option's help; the description's line breaks kept."""
+    """Defaults after each option's help (unless None or False: the help says what happens then); the
+    description's line breaks kept."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if action.default is None or action.default is False:
+            return action.help
+        return super()._get_help_string(action)
 
 
 def parse_duration(text: str) -> float:

@@ -557,6 +557,7 @@ def test_cli_plan_with_an_ensemble_b(
     assert np.all(ensemble < static)
 
 
+@pytest.mark.slow  # imports torch and builds a D3QN: about 30 s on a loaded 2-core machine
 def test_a_saved_model_plans_and_a_wrong_vessel_count_is_refused(
     forecast_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -22,8 +22,8 @@ import time
 
 import torch
 
-from sb3_ocean.experiments import reproduce as rp
 from sb3_ocean.evaluation import evaluate_assimilation
+from sb3_ocean.experiments import reproduce as rp
 from sb3_ocean.registry import PAPER_ALGORITHMS, algorithm_class, setting_of_row
 from sb3_ocean.zoo import zoo_hyperparameters
 

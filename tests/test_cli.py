@@ -54,7 +54,7 @@ def test_one_module_adds_a_subcommand(
         cli.build_parser()
 
 
-@pytest.mark.parametrize("command", ["train", "optimize", "enjoy"])
+@pytest.mark.parametrize("command", ["train", "optimize", "enjoy", "plan"])
 def test_every_option_is_explained(command: str, capsys: pytest.CaptureFixture[str]) -> None:
     parser = _subparsers(cli.build_parser())[command]
     for action in parser._actions:
@@ -64,7 +64,7 @@ def test_every_option_is_explained(command: str, capsys: pytest.CaptureFixture[s
     assert exit_info.value.code == 0
     text = " ".join(capsys.readouterr().out.split())
     assert "(default: " in text  # defaults are printed beside the options
-    if command != "enjoy":
+    if command in ("train", "optimize"):
         assert "environment steps to train, summed over env slots" in text
 
 

@@ -43,6 +43,7 @@ SUBCOMMANDS: list[str] = [
     "sb3_ocean.cli.scenario",
     "sb3_ocean.cli.demo",
     "sb3_ocean.cli.reproduce",
+    "sb3_ocean.cli.plan",
 ]
 
 

@@ -8,6 +8,7 @@ that ``from sb3_ocean.ocean.io import read_scenario`` keeps working.
 from sb3_ocean.ocean.netcdf import CELSIUS_UNITS as CELSIUS_UNITS
 from sb3_ocean.ocean.netcdf import KELVIN_OFFSET as KELVIN_OFFSET
 from sb3_ocean.ocean.netcdf import KELVIN_UNITS as KELVIN_UNITS
+from sb3_ocean.ocean.netcdf import MEMBER_DIMS as MEMBER_DIMS
 from sb3_ocean.ocean.netcdf import NOMINAL_START as NOMINAL_START
 from sb3_ocean.ocean.netcdf import SCENARIO_FORMAT as SCENARIO_FORMAT
 from sb3_ocean.ocean.netcdf import SCENARIO_FORMAT_ATTR as SCENARIO_FORMAT_ATTR
@@ -19,6 +20,10 @@ from sb3_ocean.ocean.netcdf import Box as Box
 from sb3_ocean.ocean.netcdf import ReadOptions as ReadOptions
 from sb3_ocean.ocean.netcdf import Source as Source
 from sb3_ocean.ocean.netcdf import convert as convert
+from sb3_ocean.ocean.netcdf import first_time as first_time
 from sb3_ocean.ocean.netcdf import infer_season as infer_season
+from sb3_ocean.ocean.netcdf import read_forecast as read_forecast
+from sb3_ocean.ocean.netcdf import read_members as read_members
 from sb3_ocean.ocean.netcdf import read_scenario as read_scenario
+from sb3_ocean.ocean.netcdf import window_start as window_start
 from sb3_ocean.ocean.netcdf import write_scenario as write_scenario

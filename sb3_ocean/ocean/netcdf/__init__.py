@@ -23,7 +23,15 @@ from sb3_ocean.ocean.netcdf.cf import (
     SST_STANDARD_NAMES,
 )
 from sb3_ocean.ocean.netcdf.options import ReadOptions, infer_season
-from sb3_ocean.ocean.netcdf.read import Source, read_scenario
+from sb3_ocean.ocean.netcdf.read import (
+    MEMBER_DIMS,
+    Source,
+    first_time,
+    read_forecast,
+    read_members,
+    read_scenario,
+    window_start,
+)
 from sb3_ocean.ocean.netcdf.write import convert, write_scenario
 from sb3_ocean.ocean.regrid import Box
 
@@ -31,6 +39,7 @@ __all__ = [
     "CELSIUS_UNITS",
     "KELVIN_OFFSET",
     "KELVIN_UNITS",
+    "MEMBER_DIMS",
     "NOMINAL_START",
     "SCENARIO_FORMAT",
     "SCENARIO_FORMAT_ATTR",
@@ -42,7 +51,11 @@ __all__ = [
     "ReadOptions",
     "Source",
     "convert",
+    "first_time",
     "infer_season",
+    "read_forecast",
+    "read_members",
     "read_scenario",
+    "window_start",
     "write_scenario",
 ]

@@ -174,6 +174,109 @@ def window_start(path: str | Path) -> np.datetime64 | None:
         return np.datetime64(times[0], "s")
 
 
+def read_forecast(
+    forecast: Source,
+    *,
+    variable: str | None = None,
+    box: Box | None = None,
+    resolution: float | None = None,
+    start: str | np.datetime64 | None = None,
+    season: str | None = None,
+    barrier: np.ndarray | None = None,
+) -> Scenario:
+    """Read a forecast alone (no truth) into a scenario, for planning where nothing else is known.
+
+    The forecast is read as :func:`read_scenario` reads a background (same variables, units, grids,
+    regridding and time interpolation) onto the window's background frames (11 twelve-hourly ones) *and*
+    onto its truth frames (21 six-hourly ones), which stand in the ``truth`` slot: the scenario's
+    "truth" is the forecast itself, so it can drive a survey's planning but scores nothing.
+
+    :param forecast: path of a netCDF file or an open :class:`xarray.Dataset`
+    :param variable: the SST variable; None tries :data:`SST_ALIASES`, then :data:`SST_STANDARD_NAMES`
+    :param box: ``(lon_min, lon_max, lat_min, lat_max)``, degrees, cell edges; None: the source's extent
+    :param resolution: target cell size, degrees; None: the source's (see :func:`read_scenario`)
+    :param start: calendar time of the window start; None: the forecast's first time
+    :param season: one of :data:`SEASONS`; None: inferred from the start month
+    :param barrier: cells a vessel may not enter, (ny, nx) of the target grid, or None (land only)
+    :return: the scenario (truth = forecast on the truth frames); provenance names the file
+    :raises ValueError: as :func:`read_scenario` does
+    """
+    options = ReadOptions(
+        variable=variable, box=box, resolution=resolution, start=parse_time("start", start), season=season
+    )
+    with _opened(forecast, "forecast") as (ds, label):
+        return _read(options, barrier, ds, label, ds, label, same_source=False)
+
+
+#: Names of an ensemble file's member dimension, tried in order by :func:`read_members`.
+MEMBER_DIMS: tuple[str, ...] = ("member", "realization", "ensemble", "number", "ens", "member_id")
+
+
+def read_members(
+    source: Source,
+    grid: Grid,
+    *,
+    start: str | np.datetime64,
+    variable: str | None = None,
+    step_h: float | None = None,
+    n_frames: int | None = None,
+) -> np.ndarray:
+    """Read an ensemble forecast (an SST variable with a member dimension) onto a grid's frames.
+
+    Each member is read as a background is (:func:`read_scenario`: units, surface level, regridding onto
+    ``grid``, linear time interpolation) at the background frames of the window starting at ``start``.
+
+    :param source: path of a netCDF file or an open Dataset; the member dimension is one of
+        :data:`MEMBER_DIMS`
+    :param grid: the target grid (the forecast's)
+    :param start: calendar time of the window start
+    :param variable: the SST variable; None searches the known names
+    :param step_h: hours between frames; None: 12 h (the forecast's frames)
+    :param n_frames: frames; None: 11
+    :return: members, degC, (N, n_frames, ny, nx), NaN on land
+    :raises ValueError: no member dimension, fewer than 2 members, or any reading error (naming the file)
+    """
+    origin = parse_time("start", start)
+    if origin is None:
+        raise ValueError("start must be the window's calendar start time, got None")
+    opts = ReadOptions(variable=variable, background_step_h=step_h, n_background_frames=n_frames)
+    offsets = _frames(
+        opts.background_step_h, opts.n_background_frames, FORECAST_STEP_H, FORECAST_FRAMES, None
+    )
+    box = _grid_box(grid)
+    with _opened(source, "ensemble") as (ds, label):
+        name = find_variable(ds, opts.variable, label)
+        dims = [str(d) for d in ds[name].dims if str(d).lower() in MEMBER_DIMS]
+        if not dims:
+            raise ValueError(
+                f"{label}: {name!r} has no member dimension; dims {list(map(str, ds[name].dims))}, "
+                f"allowed member dimension names: {', '.join(MEMBER_DIMS)}"
+            )
+        n = int(ds.sizes[dims[0]])
+        if n < 2:
+            raise ValueError(f"{label}: {n} member along {dims[0]!r}; a covariance needs at least 2")
+        members = []
+        for k in range(n):
+            src = locate_field(ds.isel({dims[0]: k}), name, f"{label} member {k}")
+            native = native_grid(src.lon, src.lat, _centre(box), label, name)
+            regrid = regridder_onto(native, grid, label)
+            members.append(_resample(src, regrid, origin, offsets, "ensemble window"))
+    return np.stack(members)
+
+
+def first_time(path: str | Path) -> np.datetime64:
+    """Calendar time of hour 0 of a file when no start is given (:func:`window_start`), refusing a
+    scenario file that stores none.
+
+    :param path: a scenario file or a product
+    :raises ValueError: unreadable, or a scenario file without a ``window_start`` attribute
+    """
+    start = window_start(path)
+    if start is None:
+        raise ValueError(f"file {str(path)!r}: the scenario file stores no window_start attribute")
+    return start
+
+
 # --------------------------------------------------------------------------------------------------
 # opening sources
 

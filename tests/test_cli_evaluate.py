@@ -112,7 +112,7 @@ def test_evaluate_a_saved_model_per_setting_and_season(
         (["--planner", "random", "random"], "give each planner once"),
         (["--model", "ppo:x.zip"], "unknown algorithm 'ppo'"),
         (["--model", "d3rqn:missing.zip"], "file missing.zip does not exist"),
-        (["--model", "d3rqn"], "expected ALGO:PATH"),
+        (["--model", "d3rqn"], "expected [NAME=]ALGO:PATH"),
         (["--planner", "random", "--seasons", "monsoon"], "unknown season 'monsoon'"),
         (["--planner", "random", "--settings", "triple"], "unknown setting 'triple'"),
         (["--planner", "random", "--settings", "single", "single_barrier_free"], "one table row twice"),

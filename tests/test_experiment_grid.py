@@ -18,7 +18,6 @@ from sb3_ocean.experiments.grid import (
     experiment_grid,
     grid_tables,
     load_model,
-    main,
     read_result,
     run_grid,
 )
@@ -177,15 +176,23 @@ def test_ray_backend(tmp_path, dqn_path):
     assert all(cell_path(c, tmp_path / "ray").is_file() for c in cells)
 
 
-def test_command_line_writes_tables(tmp_path, dqn_path, capsys):
+def test_evaluate_runs_the_grid_engine_with_two_models_of_one_algorithm(tmp_path, dqn_path, capsys):
+    from sb3_ocean import cli
+
     out = tmp_path / "grid"
-    code = main([
-        "--policies", "random", "--model", f"dqn={dqn_path}", "--rows", "single", "--seasons", "autumn",
-        "--n-scenarios", "1", "--out", str(out), "--workers", "1",
+    code = cli.main([
+        "evaluate", "--planner", "random", "--model", f"first=dqn:{dqn_path}", f"second=dqn:{dqn_path}",
+        "--settings", "single", "--seasons", "autumn", "--n-scenarios", "1", "--out", str(out),
     ])
     assert code == 0
-    md = (out / "tables" / "autumn.md").read_text()
+    md = (out / "autumn.md").read_text()
     assert md.startswith("Table 5. Autumn") and "over 1 scenarios" in md
-    assert (out / "tables" / "autumn.csv").read_text().startswith("platform,dqn,dqn_sem,random,random_sem")
-    assert len(list(out.glob("*.json"))) == 2
-    assert "analysis RMSE" in capsys.readouterr().out
+    assert "| Random | first | second |" in md
+    header, row = (out / "autumn.csv").read_text().splitlines()
+    assert header == "platform,random,random_sem,first,first_sem,second,second_sem"
+    values = row.split(",")
+    assert values[3] == values[5]  # one model under two names: the same numbers
+    assert len(list(out.glob("*.json"))) == 3
+    capsys.readouterr()
+    assert cli.main(["evaluate", "--model", f"a=dqn:{dqn_path}", f"a=dqn:{dqn_path}"]) == 2
+    assert "two models name one table column" in capsys.readouterr().err

@@ -166,3 +166,21 @@ def test_runs_take_the_zoo_configs_with_table_1s_exploration_in_episodes() -> No
             assert kwargs["policy_kwargs"] == {"net_arch": [64]}
     # The variant's overrides never leak into the stored hyperparameters.
     assert dict(runs[0].hyperparameters)["policy_kwargs"] == {"net_arch": [64]}
+
+
+def test_the_command_line_prints_the_cost_and_refuses_bad_input(tmp_path: Path, capsys) -> None:
+    from sb3_ocean import cli
+
+    out = tmp_path / "paper"
+    assert cli.main(["reproduce", "--profile", "paper", "--dry-run", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "360 training runs" in printed and "estimated cost" in printed
+    assert not out.exists()  # a dry run writes nothing
+    for argv, message in [
+        (["--rows", "triple"], "rows: unknown entry 'triple'"),
+        (["--workers", "0"], "--workers must be >= 1"),
+        (["--address", "ray://x:1"], "--address needs --backend ray"),
+        (["--algos", "ppo"], "algos: unknown entry 'ppo'"),
+    ]:
+        assert cli.main(["reproduce", "--profile", "smoke", "--dry-run", *argv]) == 2
+        assert message in capsys.readouterr().err

@@ -15,11 +15,15 @@ if TYPE_CHECKING:
     from sb3_ocean.experiments.grid import GridCell
 
 
-def _model_spec(text: str) -> tuple[str, str]:
-    algo, sep, path = text.partition(":")
-    if not sep or not algo or not path:
-        raise argparse.ArgumentTypeError(f"expected ALGO:PATH (e.g. d3rqn:logs/best_model.zip), got {text!r}")
-    return algo.lower(), path
+def _model_spec(text: str) -> tuple[str, str, str]:
+    """``[NAME=]ALGO:PATH`` -> (column name, algorithm, path); the name defaults to the algorithm."""
+    head, sep, path = text.partition(":")
+    name, eq, algo = head.rpartition("=")
+    if not sep or not algo or not path or (eq and not name):
+        raise argparse.ArgumentTypeError(
+            f"expected [NAME=]ALGO:PATH (e.g. d3rqn:logs/best_model.zip or seed1=d3rqn:s1.zip), got {text!r}"
+        )
+    return (name or algo).lower(), algo.lower(), path
 
 
 def _evaluation_rows(settings: Sequence[str]) -> list[tuple[str, str | None]]:
@@ -64,9 +68,11 @@ def add_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
         nargs="+",
         type=_model_spec,
         default=[],
-        metavar="ALGO:PATH",
+        metavar="[NAME=]ALGO:PATH",
         help="saved models with their algorithm (dqn, d3qn, drqn, d3rqn), e.g. d3rqn:logs/best_model.zip; "
-        "PATH may hold {row}, {setting} and {season}, filled in per table cell",
+        "NAME= names the table column (default: the algorithm), so two models of one algorithm can be "
+        "compared (s0=d3rqn:a.zip s1=d3rqn:b.zip); PATH may hold {row}, {setting} and {season}, filled in "
+        "per table cell",
     )
     parser.add_argument(
         "--planner",
@@ -122,6 +128,10 @@ def add_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     parser.add_argument(
         "--force", action="store_true", help="write into an existing non-empty --out folder (replacing files)"
     )
+    parser.add_argument("--workers", type=int, default=1, help="cells evaluated in parallel (processes)")
+    parser.add_argument(
+        "--backend", default="local", choices=["local", "ray"], help="local processes or Ray (sb3-ocean[ray])"
+    )
     return parser
 
 
@@ -138,26 +148,32 @@ def run(args: argparse.Namespace) -> int:
       sb3-ocean evaluate --model d3rqn:runs/{setting}_{season}/best_model.zip --settings single dual \\
           --seasons winter summer --planner random --out results/tables
     """
+    import functools
     import time
 
-    from sb3_ocean.experiments.grid import evaluate_cell, grid_tables, write_result
+    from sb3_ocean.experiments.grid import evaluate_cell, grid_tables, run_parallel, write_result
 
     _check_arguments(args)
     cells = _cells(args, _evaluation_rows(args.settings))
-    results = []
-    for k, cell in enumerate(cells, 1):
-        start = time.perf_counter()
-        result = evaluate_cell(cell, scenario_cache=args.scenario_cache)
-        s = result.summary["analysis_rmse"]
+    start = time.perf_counter()
+    done = 0
+
+    def report(result: Any) -> None:
+        nonlocal done
+        done += 1
+        s, cell = result.summary["analysis_rmse"], result.cell
         print(
-            f"[{k}/{len(cells)}] {cell.season} {cell.row} {cell.policy}: analysis RMSE {s.mean:.5f} "
-            f"± {s.sem:.5f} K ({time.perf_counter() - start:.1f} s)",
+            f"[{done}/{len(cells)}] {cell.season} {cell.row} {cell.column}: analysis RMSE {s.mean:.5f} "
+            f"± {s.sem:.5f} K ({result.elapsed_s:.1f} s; {time.perf_counter() - start:.0f} s in all)",
             file=sys.stderr,
             flush=True,
         )
         if args.out is not None:
             write_result(result, args.out)
-        results.append(result)
+
+    # The grid's engine: the same cells and runner as `sb3-ocean reproduce`.
+    work = functools.partial(evaluate_cell, scenario_cache=args.scenario_cache)
+    results = run_parallel(work, cells, backend=args.backend, n_workers=args.workers, on_result=report)
     tables = grid_tables(results, metric=args.metric)
     for table in tables.values():
         print(table.to_markdown())
@@ -200,12 +216,22 @@ def _check_arguments(args: argparse.Namespace) -> None:
     for season in args.seasons:
         if season not in SEASONS:
             raise UsageError(f"--seasons: unknown season {season!r}; allowed: {', '.join(SEASONS)}")
-    algos = [algo for algo, _ in args.model]
-    for algo in algos:
+    for _, algo, _ in args.model:
         if algo not in ALGORITHMS:
             raise UsageError(f"--model: unknown algorithm {algo!r}; allowed: {', '.join(ALGORITHMS)}")
-    if len(set(algos)) != len(algos):
-        raise UsageError("--model: give each algorithm once (it names the table column)")
+    names = [name for name, _, _ in args.model]
+    if len(set(names)) != len(names):
+        raise UsageError("--model: two models name one table column; give them NAME=ALGO:PATH")
+    for name in names:
+        if name in PLANNERS:
+            raise UsageError(f"--model: column name {name!r} is a planner's; choose another NAME")
+    if args.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    if args.backend == "ray":
+        import importlib.util
+
+        if importlib.util.find_spec("ray") is None:
+            raise UsageError("--backend ray needs Ray: pip install sb3-ocean[ray]")
     for name in args.planner:
         if name in ALGORITHMS:
             raise UsageError(f"--planner {name!r} is an algorithm: give it as --model {name}:PATH")
@@ -235,10 +261,10 @@ def _cells(args: argparse.Namespace, rows: Sequence[tuple[str, str | None]]) -> 
     for season in args.seasons:
         for row, setting in rows:
             fields = {"row": row, "setting": setting if setting is not None else "", "season": season}
-            for algo, template in args.model:
+            for name, algo, template in args.model:
                 path = template.format(**fields) if "{" in template else template
                 if not Path(path).is_file():
-                    raise UsageError(f"--model {algo}: file {path} does not exist")
+                    raise UsageError(f"--model {name}: file {path} does not exist")
                 check_saved_algorithm(algorithm_class(algo), path)
                 cells.append(
                     GridCell(
@@ -249,6 +275,7 @@ def _cells(args: argparse.Namespace, rows: Sequence[tuple[str, str | None]]) -> 
                         n_scenarios=args.n_scenarios,
                         seed=args.seed,
                         setting=setting,
+                        label=None if name == algo else name,
                     )
                 )
             for name in args.planner:

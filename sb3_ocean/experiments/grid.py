@@ -10,15 +10,13 @@ there, so an interrupted grid resumes where it stopped.
 Backends: ``"local"`` (a process pool; one worker runs in-process) and ``"ray"`` (one Ray task per
 cell; ``pip install sb3-ocean[ray]``).
 
-Command line (the paper's Tables 3-6 for the given policies)::
-
-    python -m sb3_ocean.experiments.grid --policies random lawnmower \\
-        --model d3rqn=runs/d3rqn/{setting}_{season}/best_model.zip --n-scenarios 100 --out results/grid
+Command line: ``sb3-ocean evaluate`` (saved models and planners, ``--workers``, ``--backend``) and
+``sb3-ocean reproduce`` (train and evaluate the whole grid) build their cells here and run them with
+:func:`run_parallel`.
 """
 
 from __future__ import annotations
 
-import argparse
 import functools
 import hashlib
 import json
@@ -470,51 +468,3 @@ def grid_tables(results: Iterable[CellResult], metric: str = "analysis_rmse") ->
     :param metric: the tabulated metric
     """
     return build_tables((r.table_entry() for r in results), metric=metric)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the paper's grid from the command line and write one Markdown and CSV table per season.
-
-    :param argv: arguments (default ``sys.argv[1:]``)
-    """
-    parser = argparse.ArgumentParser(
-        prog="python -m sb3_ocean.experiments.grid", description="The paper's experiment grid and tables."
-    )
-    parser.add_argument("--policies", nargs="*", default=["random"], help="planner names")
-    parser.add_argument("--model", action="append", default=[], metavar="ALGO=TEMPLATE",
-                        help="algorithm and model path template with {row}, {setting}, {season}")
-    parser.add_argument("--rows", nargs="*", default=list(PAPER_ROWS), help="table rows")
-    parser.add_argument("--seasons", nargs="*", default=list(TABLE_SEASONS), help="seasons")
-    parser.add_argument("--n-scenarios", type=int, default=100, help="scenarios per cell")
-    parser.add_argument("--seed", type=int, default=0, help="evaluation seed")
-    parser.add_argument("--out", default="results/grid", help="result folder (cell JSON, tables/)")
-    parser.add_argument("--backend", choices=BACKENDS, default="local")
-    parser.add_argument("--workers", type=int, default=None, help="parallel workers")
-    parser.add_argument("--no-scenario-cache", action="store_true",
-                        help="do not keep generated scenarios in <out>/scenarios")
-    args = parser.parse_args(argv)
-    models = {}
-    for item in args.model:
-        algorithm, sep, template = item.partition("=")
-        if not sep:
-            parser.error(f"--model must be ALGO=TEMPLATE, got {item!r}")
-        models[algorithm] = template
-    cells = experiment_grid(args.policies, models=models, rows=args.rows, seasons=args.seasons,
-                            n_scenarios=args.n_scenarios, seed=args.seed)
-
-    def report(r: CellResult) -> None:
-        s = r.summary["analysis_rmse"]
-        print(f"{r.cell.season:7s} {r.cell.row:11s} {r.cell.policy:16s} analysis RMSE {s.mean:.5f} "
-              f"± {s.sem:.5f} K  ({r.elapsed_s:.1f} s)", flush=True)
-
-    results = run_grid(cells, args.out, backend=args.backend, n_workers=args.workers, on_result=report,
-                       scenario_cache=not args.no_scenario_cache)
-    tables = grid_tables(results)
-    for table in tables.values():
-        md, _ = table.write(Path(args.out) / "tables")
-        print(f"\n{table.to_markdown()}(written to {md})")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

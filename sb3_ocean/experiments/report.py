@@ -230,8 +230,19 @@ def claims_markdown(combined: Mapping[tuple[str, str, str, str], ColumnValues]) 
         "",
     ]
     for reward in rewards:
-        lines += [f"## Reward `{reward}`", "", "(a) D3RQN < DRQN < D3QN, and DQN < random < background:", ""]
-        for a, b in (("d3rqn", "drqn"), ("drqn", "d3qn"), ("dqn", "random"), ("random", "background")):
+        lines += [
+            f"## Reward `{reward}`",
+            "",
+            "(a) D3RQN < DRQN < D3QN (< DQN), and DQN < random < background:",
+            "",
+        ]
+        for a, b in (
+            ("d3rqn", "drqn"),
+            ("drqn", "d3qn"),
+            ("d3qn", "dqn"),
+            ("dqn", "random"),
+            ("random", "background"),
+        ):
             if a in columns and (b in columns or b == "background"):
                 c = paired(combined, reward, a, b)
                 if c is not None:

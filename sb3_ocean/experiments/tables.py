@@ -34,6 +34,7 @@ COLUMN_LABELS: dict[str, str] = {
     "greedy_variance": "Greedy (variance)",
     "genetic": "GA",
     "oracle": "Oracle (truth-aware)",
+    "d3rqn_uni": "D3RQN (1-dir. LSTM)",
 }
 #: The paper's table number of each season.
 PAPER_TABLE_NUMBERS: dict[str, int] = {"spring": 3, "summer": 4, "autumn": 5, "winter": 6}

@@ -190,8 +190,9 @@ def add_algo_env(parser: argparse.ArgumentParser, seed: int = -1) -> None:
     parser.add_argument(
         "--num-threads",
         type=int,
-        default=-1,
-        help="PyTorch CPU threads (-1: PyTorch's default; 1 is fastest on CPU)",
+        default=1,
+        help="PyTorch CPU threads per process (-1: PyTorch's default, all cores; one thread is fastest "
+        "on CPU and leaves the cores to parallel runs)",
     )
     parser.add_argument(
         "--seed",

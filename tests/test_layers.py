@@ -57,6 +57,7 @@ def imported_roots(source: str) -> set[str]:
 #: own layer and the layers below it. ``common`` sits under the algorithms it serves.
 LAYERS: dict[str, int] = {
     "registry": 0,
+    "checks": 0,
     "ocean": 1,
     "assimilation": 1,
     "envs": 2,

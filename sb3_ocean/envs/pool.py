@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from sb3_ocean.checks import check_items
 from sb3_ocean.envs.config import SurveyConfig
 from sb3_ocean.envs.settings import barrier_mask
 from sb3_ocean.envs.survey import SurveyData, check_starts, pad_width, scenario_grid, start_stencils
@@ -43,12 +44,13 @@ class ScenarioPool:
         self.config = config
         self._pad = pad_width(config)
         if scenarios is not None:
-            scenarios = list(scenarios)
-            if not scenarios:
-                raise ValueError("scenarios must hold at least one Scenario (or be None for the generator)")
+            scenarios = check_items(
+                "scenarios",
+                scenarios,
+                Scenario,
+                "scenarios must hold at least one Scenario (or be None for the generator)",
+            )
             for i, s in enumerate(scenarios):
-                if not isinstance(s, Scenario):
-                    raise ValueError(f"scenarios[{i}] must be a Scenario, got {type(s).__name__}")
                 if s.grid.shape != scenarios[0].grid.shape or not (
                     np.allclose(s.grid.lon, scenarios[0].grid.lon)
                     and np.allclose(s.grid.lat, scenarios[0].grid.lat)

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from sb3_ocean.assimilation import AssimilationConfig, assimilate
+from sb3_ocean.checks import check_items
 from sb3_ocean.envs.assimilation_reward import assimilation_config_for
 from sb3_ocean.envs.config import SurveyConfig
 from sb3_ocean.envs.core import resolve_config
@@ -141,12 +142,12 @@ class AssimilationEvaluator:
         else:
             if isinstance(scenarios, Scenario):
                 raise ValueError("scenarios must be a sequence of Scenario objects, not one Scenario")
-            scenarios = list(scenarios)
-            if not scenarios:
-                raise ValueError("scenarios is empty: give at least one Scenario, or None for the eval seeds")
-            for i, s in enumerate(scenarios):
-                if not isinstance(s, Scenario):
-                    raise ValueError(f"scenarios[{i}] must be a Scenario, got {type(s).__name__}")
+            scenarios = check_items(
+                "scenarios",
+                scenarios,
+                Scenario,
+                "scenarios is empty: give at least one Scenario, or None for the eval seeds",
+            )
         # The env samples the same scenarios the assimilation scores: the "eval" split only labels them.
         self.config = config.replace(split="eval", scenario_pool_size=len(scenarios))
         self.scenarios: tuple[Scenario, ...] = tuple(scenarios)
@@ -212,9 +213,7 @@ class AssimilationEvaluator:
                 refused += int(info["refused"])
             else:
                 agents = list(env.agents)
-                obs, rewards, dones, _, infos = env.step(
-                    {a: int(actions[v]) for v, a in enumerate(agents)}
-                )
+                obs, rewards, dones, _, infos = env.step({a: int(actions[v]) for v, a in enumerate(agents)})
                 total += sum(rewards.values()) / n
                 refused += sum(int(infos[a]["refused"]) for a in agents)
                 collided += sum(int(infos[a]["collided"]) for a in agents)
@@ -287,8 +286,9 @@ class AssimilationEvaluator:
             if keep_tracks:
                 kept.append(tracks)
         timings = {"scenarios": self.setup_time_s, "episodes": t_episodes, "assimilation": t_assim}
-        return AssimilationEvaluation(rows=tuple(rows), tracks=tuple(kept) if keep_tracks else None,
-                                      timings_s=timings)
+        return AssimilationEvaluation(
+            rows=tuple(rows), tracks=tuple(kept) if keep_tracks else None, timings_s=timings
+        )
 
 
 def evaluate_assimilation(

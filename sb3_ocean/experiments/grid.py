@@ -28,6 +28,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import IO, Any, TypeVar
 
+from sb3_ocean.checks import check_items
 from sb3_ocean.common.utils import atomic_write
 from sb3_ocean.common.validation import check_saved_algorithm
 from sb3_ocean.envs.settings import load_setting
@@ -398,12 +399,7 @@ def run_grid(
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
-    cells = list(cells)
-    if not cells:
-        raise ValueError("cells is empty: nothing to run")
-    for i, c in enumerate(cells):
-        if not isinstance(c, GridCell):
-            raise ValueError(f"cells[{i}] must be a GridCell, got {type(c).__name__}")
+    cells = check_items("cells", cells, GridCell, "cells is empty: nothing to run")
     if len(set(cells)) != len(cells):
         raise ValueError("cells holds the same cell more than once")
     check_workers(n_workers)

@@ -173,6 +173,14 @@ class Comparison:
         )
 
 
+def _pooled(a: str, b: str, diffs: list[np.ndarray]) -> Comparison | None:
+    if not diffs:
+        return None
+    values = np.concatenate(diffs)
+    mean, low, high = t_interval(values)
+    return Comparison(a, b, mean, low, high, int(values.size))
+
+
 def paired(
     combined: Mapping[tuple[str, str, str, str], ColumnValues],
     reward: str,
@@ -191,11 +199,7 @@ def paired(
         other = combined.get((reward, row, season, b))
         if other is not None:
             diffs.append(cv.values["analysis_rmse"] - other.values["analysis_rmse"])
-    if not diffs:
-        return None
-    values = np.concatenate(diffs)
-    mean, low, high = t_interval(values)
-    return Comparison(a, b, mean, low, high, int(values.size))
+    return _pooled(a, b, diffs)
 
 
 def platforms_comparison(
@@ -209,11 +213,7 @@ def platforms_comparison(
                 other = combined.get((reward, dual, season, column))
                 if other is not None:
                     diffs.append(cv.values["analysis_rmse"] - other.values["analysis_rmse"])
-    if not diffs:
-        return None
-    values = np.concatenate(diffs)
-    mean, low, high = t_interval(values)
-    return Comparison(f"{column} (5 USVs)", f"{column} (2 USVs)", mean, low, high, int(values.size))
+    return _pooled(f"{column} (5 USVs)", f"{column} (2 USVs)", diffs)
 
 
 def claims_markdown(combined: Mapping[tuple[str, str, str, str], ColumnValues]) -> str:

@@ -436,3 +436,26 @@ def test_random_corruptions_read_or_raise_a_one_line_value_error(tmp_path: Path,
         assert "corrupt.nc" in message or "truth" in message or "background" in message
     else:
         assert isinstance(scenario, Scenario) and np.isfinite(scenario.truth[:, scenario.sea]).all()
+
+
+def test_the_scenario_command_resamples_daily_files_onto_the_frames(tmp_path: Path, capsys) -> None:
+    from sb3_ocean import cli
+
+    truth, background = tmp_path / "daily.nc", tmp_path / "daily_bg.nc"
+    product(daily(7)).to_netcdf(truth)
+    product(daily(7), offset=0.3).to_netcdf(background)
+    out = tmp_path / "s.nc"
+    argv = ["scenario", "--truth", str(truth), "--background", str(background), "--start", "2021-01-02"]
+    assert cli.main([*argv, "--frame-step", "6", "--frames", "21", "--out", str(out)]) == 0
+    written = read_scenario(out)
+    np.testing.assert_array_equal(written.truth_times_h, 6.0 * np.arange(21))
+    np.testing.assert_allclose(written.truth, expected(written, EPOCH + np.timedelta64(1, "D")), atol=1e-6)
+    # A 3-hourly window of 41 frames is as long as the background's: read; 42 is not, and the message
+    # names the option.
+    assert cli.main([*argv, "--frame-step", "3", "--frames", "41", "--out", str(tmp_path / "t.nc")]) == 0
+    assert read_scenario(tmp_path / "t.nc").n_frames == 41
+    capsys.readouterr()
+    assert cli.main([*argv, "--frame-step", "3", "--frames", "42", "--out", str(tmp_path / "u.nc")]) == 2
+    err = capsys.readouterr().err
+    assert "error:" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "u.nc").exists()

@@ -77,6 +77,21 @@ def add_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
         default=None,
         help="time of the first background frame, ISO (default --start; earlier: a lagged forecast)",
     )
+    convert.add_argument(
+        "--frame-step",
+        type=float,
+        default=None,
+        metavar="HOURS",
+        help="hours between truth frames; 3-hourly or daily data are interpolated linearly in time onto "
+        "them (default 6, the env's)",
+    )
+    convert.add_argument(
+        "--frames",
+        type=int,
+        default=None,
+        help="truth frames (default 21, the env's 5-day window); the window, step x (frames - 1), must stay "
+        "as long as the background's",
+    )
     return parser
 
 
@@ -133,12 +148,15 @@ def _convert(args: argparse.Namespace, out: Path) -> tuple[Scenario, str]:
         "start": args.start,
         "background_start": args.background_start,
         "season": args.season,
+        "truth_step_h": args.frame_step,
+        "n_truth_frames": args.frames,
     }
     try:
         result = convert(inputs, out, **{k: v for k, v in options.items() if v is not None})
     except ValueError as error:
         # The reader names its Python keywords; on the command line they are options.
         message = str(error).replace("as background=", "with --background")
+        message = message.replace("truth_step_h", "--frame-step").replace("n_truth_frames", "--frames")
         raise UsageError(message.replace("set background_start", "set --background-start")) from None
     origin = "converted from " + " and ".join(inputs)
     return result, origin
@@ -158,6 +176,8 @@ def _generate(args: argparse.Namespace, out: Path) -> tuple[Scenario, str]:
             ("--box", args.box),
             ("--resolution", args.resolution),
             ("--background-start", args.background_start),
+            ("--frame-step", args.frame_step),
+            ("--frames", args.frames),
         )
         if value is not None
     ]

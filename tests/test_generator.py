@@ -327,3 +327,17 @@ def test_presets_cover_the_seasons() -> None:
 def test_generate_scenario_rejects_bad_input(season: str, seed: int, config: object, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         generate_scenario(season, seed, config)  # type: ignore[arg-type]
+
+
+def test_a_grid_beyond_the_size_limit_is_refused_at_once(monkeypatch) -> None:
+    from sb3_ocean.ocean import generator as g
+
+    with pytest.raises(ValueError, match=r"25,000,000 cells, above the limit of 250,000 .*SB3_OCEAN_MAX_GRID"):
+        g.GeneratorConfig(resolution=0.001)
+    g.GeneratorConfig(resolution=0.01)  # 250,000 cells: at the limit
+    monkeypatch.setenv(g.MAX_GRID_CELLS_ENV, "1000")
+    with pytest.raises(ValueError, match="above the limit of 1,000"):
+        g.GeneratorConfig(resolution=0.1)  # the paper's 2,500 cells
+    monkeypatch.setenv(g.MAX_GRID_CELLS_ENV, "many")
+    with pytest.raises(ValueError, match="SB3_OCEAN_MAX_GRID_CELLS must be an integer"):
+        g.GeneratorConfig()

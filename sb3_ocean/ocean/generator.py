@@ -149,6 +149,33 @@ _ERROR_FIELDS: dict[str, str] = {
     "displacement_time_scale_h": "displacement_time_scale_h",
 }
 
+#: Default ceiling on the generator's grid, cells (the paper's grid is 2,500): a finer grid costs memory
+#: and time in proportion (:data:`GENERATOR_BYTES_PER_CELL`), so a mistyped resolution is refused at
+#: once instead of running for minutes into swap. Raise it with the environment variable
+#: :data:`MAX_GRID_CELLS_ENV`.
+MAX_GRID_CELLS = 250_000
+MAX_GRID_CELLS_ENV = "SB3_OCEAN_MAX_GRID_CELLS"
+#: Working memory of one generated scenario per grid cell, bytes (padded advection domain, 21 frames,
+#: float64 fields and their FFTs): the peak traced allocation at 0.1 and 0.05 degrees, 2.1-2.3 kB.
+GENERATOR_BYTES_PER_CELL = 2_300
+
+
+def max_grid_cells() -> int:
+    """The grid-size limit: :data:`MAX_GRID_CELLS`, or the integer in ``$SB3_OCEAN_MAX_GRID_CELLS``."""
+    import os
+
+    text = os.environ.get(MAX_GRID_CELLS_ENV)
+    if text is None:
+        return MAX_GRID_CELLS
+    try:
+        value = int(text)
+    except ValueError:
+        raise ValueError(f"{MAX_GRID_CELLS_ENV} must be an integer number of cells, got {text!r}") from None
+    if value < 16:
+        raise ValueError(f"{MAX_GRID_CELLS_ENV} must be >= 16 cells, got {value}")
+    return value
+
+
 @dataclass(frozen=True)
 class GeneratorConfig:
     """Settings of the embedded generator; the defaults are the paper's box and ``docs/ocean.md``'s recipe.
@@ -226,6 +253,16 @@ class GeneratorConfig:
                     f"GeneratorConfig.resolution must divide the {name} span ({span} degrees) into a whole "
                     f"number >= 4 of cells, got {cells:.6g}"
                 )
+        n_cells = round((self.lon_max - self.lon_min) / self.resolution) * round(
+            (self.lat_max - self.lat_min) / self.resolution
+        )
+        if n_cells > max_grid_cells():
+            raise ValueError(
+                f"GeneratorConfig.resolution {self.resolution} gives {n_cells:,} cells, above the limit of "
+                f"{max_grid_cells():,} (about {n_cells * GENERATOR_BYTES_PER_CELL / 2**30:.1f} GiB of "
+                f"working memory); choose a coarser resolution or a smaller box, or raise the limit with the "
+                f"environment variable {MAX_GRID_CELLS_ENV}"
+            )
         for name in (
             "anomaly_length_km",
             "streamfunction_length_km",

@@ -332,7 +332,8 @@ def test_generate_scenario_rejects_bad_input(season: str, seed: int, config: obj
 def test_a_grid_beyond_the_size_limit_is_refused_at_once(monkeypatch) -> None:
     from sb3_ocean.ocean import generator as g
 
-    with pytest.raises(ValueError, match=r"25,000,000 cells, above the limit of 250,000 .*SB3_OCEAN_MAX_GRID"):
+    message = r"25,000,000 cells, above the limit of 250,000 .*SB3_OCEAN_MAX_GRID"
+    with pytest.raises(ValueError, match=message):
         g.GeneratorConfig(resolution=0.001)
     g.GeneratorConfig(resolution=0.01)  # 250,000 cells: at the limit
     monkeypatch.setenv(g.MAX_GRID_CELLS_ENV, "1000")

@@ -571,3 +571,26 @@ def test_a_resumed_run_advances_the_marker_to_its_end(
     # resuming the finished run does nothing
     assert cli.main(argv) == 0
     assert f"Nothing to do: the checkpoint is at {final} of 150 steps" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"speed_cells": 200}, r"speed_cells must be <= 100.0 cells per 6-hour step"),
+        ({"speed_cells": 1e9}, r"speed_cells must be <= 100.0"),
+        ({"speed_cells": 80}, r"speed_cells must be at most the grid's diagonal, 69.3 cells \(50 x 50\)"),
+    ],
+)
+def test_a_speed_no_move_can_take_is_refused(kwargs: dict, message: str) -> None:
+    from sb3_ocean.envs import USVSamplingEnv
+
+    with pytest.raises(ValueError, match=message):
+        USVSamplingEnv(**kwargs)
+
+
+def test_an_unbounded_scenario_count_is_refused_before_any_generation() -> None:
+    from sb3_ocean.evaluation import MAX_EVAL_SCENARIOS, evaluate_assimilation
+
+    with pytest.raises(ValueError, match=r"n_scenarios must be at most 10,000 .* got 1,000,000,000"):
+        evaluate_assimilation("random", setting="single_barrier_free", n_scenarios=10**9)
+    assert MAX_EVAL_SCENARIOS == 10_000

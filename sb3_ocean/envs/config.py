@@ -24,6 +24,11 @@ def paper_grid() -> Grid:
     return Grid.from_box(*PAPER_BOX, PAPER_RESOLUTION_DEG)
 
 
+#: Largest vessel speed, cells per step: the move and segment tables grow with the speed, and a
+#: vessel this fast crosses any grid the envs are meant for in one step.
+MAX_SPEED_CELLS = 100.0
+
+
 def _positive(name: str, value: Any, *, integer: bool = False, allow_zero: bool = False) -> None:
     kind = int if integer else (int, float)
     if isinstance(value, bool) or not isinstance(value, kind):
@@ -140,6 +145,11 @@ class SurveyConfig:
                     )
             object.__setattr__(self, "start_headings_deg", headings)
         _positive("speed_cells", self.speed_cells)
+        if self.speed_cells > MAX_SPEED_CELLS:
+            raise ValueError(
+                f"SurveyConfig.speed_cells must be <= {MAX_SPEED_CELLS} cells per 6-hour step (the move "
+                f"tables grow with it; the paper's is 5), got {self.speed_cells}"
+            )
         _positive("sensor_angle_deg", self.sensor_angle_deg)
         if self.sensor_angle_deg > 360:
             raise ValueError(

@@ -332,6 +332,12 @@ class Survey:
         self.grid = grid
         self.n = config.n_vessels
         ny, nx = grid.shape
+        diagonal = math.hypot(nx - 1, ny - 1)
+        if config.speed_cells > diagonal:
+            raise ValueError(
+                f"SurveyConfig.speed_cells must be at most the grid's diagonal, {diagonal:.1f} cells "
+                f"({nx} x {ny}): every move would leave the box, got {config.speed_cells}"
+            )
         self.pad = pad_width(config)
         self.width = nx + 2 * self.pad
         self._step, segment = move_tables(float(config.speed_cells))
@@ -582,7 +588,11 @@ class Survey:
         self._moves, self._cell = self._tabulate(*state, self.frame)
 
     def _tabulate(
-        self, pos: np.ndarray, heading_now: np.ndarray, last_index: np.ndarray, last_weight: np.ndarray,
+        self,
+        pos: np.ndarray,
+        heading_now: np.ndarray,
+        last_index: np.ndarray,
+        last_weight: np.ndarray,
         frame: int,
     ) -> tuple[Moves, np.ndarray]:
         """The 7 moves of b states for the frame after ``frame``, and each state's nearest cell (b, 2)."""

@@ -15,10 +15,16 @@ from sb3_ocean.evaluation.evaluator import (
     episode_seed,
     evaluate_assimilation,
 )
-from sb3_ocean.evaluation.scenarios import SCENARIO_CACHE_SIZE, clear_scenario_cache, eval_scenarios
+from sb3_ocean.evaluation.scenarios import (
+    MAX_EVAL_SCENARIOS,
+    SCENARIO_CACHE_SIZE,
+    clear_scenario_cache,
+    eval_scenarios,
+)
 from sb3_ocean.evaluation.scores import METRICS, AssimilationEvaluation, MetricSummary, ScenarioScore
 
 __all__ = [
+    "MAX_EVAL_SCENARIOS",
     "METRICS",
     "SCENARIO_CACHE_SIZE",
     "AssimilationEvaluation",

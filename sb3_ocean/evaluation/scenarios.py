@@ -18,14 +18,25 @@ from sb3_ocean.ocean.scenario import SEASONS, Scenario
 SCENARIO_CACHE_SIZE = 128
 
 
+#: Most scenarios one evaluation generates (the paper uses 100 per season; each costs about 0.2-0.5 s
+#: and 1.1 MB in the cache), so that a mistyped count is refused at once rather than running for days.
+MAX_EVAL_SCENARIOS = 10_000
+
+
 def check_count(name: str, value: Any) -> int:
-    """``value`` as an int when it is a positive integer; else a ValueError naming ``name``.
+    """``value`` as an int when it is an integer in [1, :data:`MAX_EVAL_SCENARIOS`]; else a ValueError
+    naming ``name`` and the range.
 
     :param name: the argument's name, for the message
     :param value: the value given
     """
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
         raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    if value > MAX_EVAL_SCENARIOS:
+        raise ValueError(
+            f"{name} must be at most {MAX_EVAL_SCENARIOS:,} (scenarios are generated one by one, about 0.3 s "
+            f"each), got {value:,}; evaluate in several runs of distinct seeds for more"
+        )
     return int(value)
 
 
@@ -56,10 +67,16 @@ def _save_scenario(scenario: Scenario, path: Path) -> None:
     def write(tmp: Path) -> None:
         np.savez(
             tmp,
-            lon=scenario.grid.lon, lat=scenario.grid.lat, truth=scenario.truth,
-            background=scenario.background, sea=scenario.sea, barrier=scenario.barrier,
-            truth_times_h=scenario.truth_times_h, background_times_h=scenario.background_times_h,
-            season=scenario.season, seed=-1 if scenario.seed is None else scenario.seed,
+            lon=scenario.grid.lon,
+            lat=scenario.grid.lat,
+            truth=scenario.truth,
+            background=scenario.background,
+            sea=scenario.sea,
+            barrier=scenario.barrier,
+            truth_times_h=scenario.truth_times_h,
+            background_times_h=scenario.background_times_h,
+            season=scenario.season,
+            seed=-1 if scenario.seed is None else scenario.seed,
             provenance=scenario.provenance,
         )
 
@@ -73,10 +90,16 @@ def _load_scenario(path: Path) -> Scenario:
     with np.load(path) as z:
         seed = int(z["seed"])
         return Scenario(
-            grid=Grid(lon=z["lon"], lat=z["lat"]), truth=z["truth"], background=z["background"],
-            sea=z["sea"], barrier=z["barrier"], truth_times_h=z["truth_times_h"],
-            background_times_h=z["background_times_h"], season=str(z["season"]),
-            seed=None if seed < 0 else seed, provenance=str(z["provenance"]),
+            grid=Grid(lon=z["lon"], lat=z["lat"]),
+            truth=z["truth"],
+            background=z["background"],
+            sea=z["sea"],
+            barrier=z["barrier"],
+            truth_times_h=z["truth_times_h"],
+            background_times_h=z["background_times_h"],
+            season=str(z["season"]),
+            seed=None if seed < 0 else seed,
+            provenance=str(z["provenance"]),
         )
 
 

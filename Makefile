@@ -8,6 +8,8 @@ STAMP := $(VENV)/.sb3-ocean-installed
 # machine without a GPU, set TORCH_INDEX to PyTorch's CPU wheel index to avoid the CUDA build.
 TORCH ?= torch==2.13.0
 TORCH_INDEX ?=
+# Test processes (pytest-xdist): the cores of this project's 2-core machines.
+WORKERS ?= 2
 
 .PHONY: setup demo test test-fast lint bench
 
@@ -23,11 +25,13 @@ setup: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/sb3-ocean demo --out results/demo
 
+# The whole suite, slow learning tests included, on WORKERS processes (pytest-xdist) of one torch
+# thread each; the 15 slowest tests are listed at the end.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -p no:cacheprovider
+	OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(BIN)/python -m pytest -q -p no:cacheprovider -n $(WORKERS) --durations=15
 
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not slow" -n 2
+	OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(BIN)/python -m pytest -q -p no:cacheprovider -m "not slow" -n $(WORKERS)
 
 lint: $(STAMP)
 	$(BIN)/ruff check sb3_ocean tests benchmarks examples

@@ -16,7 +16,7 @@ import pytest
 import torch as th
 from envs_pomdp import CueMemoryEnv  # tests/ is on sys.path under pytest's default import mode
 from stable_baselines3 import DQN
-from stable_baselines3.common.callbacks import EvalCallback
+from stable_baselines3.common.callbacks import EvalCallback, StopTrainingOnRewardThreshold
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
 
@@ -35,6 +35,9 @@ ZOO_ENV_ID = "CartPoleNoVel-v1"
 #: decays over 5k steps) seeds 0 and 1 of both algorithms were at 100% at 2,000 and 4,000 steps; here
 #: epsilon decays over 500 steps, and seed 0 passes (DRQN 25 s, D3RQN 35 s on the 2-core machine).
 CUE6_STEPS = 5_000
+
+#: Best mean evaluation return (10 episodes) the recurrent agents must reach on masked CartPole.
+CARTPOLE_THRESHOLD = 150
 
 MEMORY_KWARGS = dict(
     learning_rate=1e-3,
@@ -109,8 +112,13 @@ def test_recurrent_agents_beat_dqn_on_masked_cartpole(algo):
 
     env = make_vec_env("CartPoleNoVel-v1", n_envs=1, seed=0)
     eval_env = make_vec_env("CartPoleNoVel-v1", n_envs=1, seed=10_000)
-    callback = EvalCallback(eval_env, n_eval_episodes=10, eval_freq=5000, verbose=0)
+    # Training stops at the first evaluation that reaches the threshold (the assertion needs no more),
+    # so a run that learns costs only the steps it needs; one that does not runs the full 40k and fails.
+    stop = StopTrainingOnRewardThreshold(reward_threshold=CARTPOLE_THRESHOLD, verbose=0)
+    callback = EvalCallback(
+        eval_env, n_eval_episodes=10, eval_freq=2500, callback_on_new_best=stop, verbose=0
+    )
     model = algo("MlpPolicy", env, seed=0, **zoo_hyperparameters(algo.__name__.lower(), ZOO_ENV_ID))
     model.learn(40_000, callback=callback)
-    assert callback.best_mean_reward >= 150, f"best evaluation {callback.best_mean_reward}"
+    assert callback.best_mean_reward >= CARTPOLE_THRESHOLD, f"best evaluation {callback.best_mean_reward}"
     assert np.isfinite(model.logger.name_to_value["train/loss"])

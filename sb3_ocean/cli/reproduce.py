@@ -48,6 +48,13 @@ def add_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     parser.add_argument(
         "--checkpoint-every", type=int, default=10_000, help="environment steps between training checkpoints"
     )
+    parser.add_argument(
+        "--paths-rows", nargs="+", help="rows with a paths figure (Figure 8; default: every row of the grid)"
+    )
+    parser.add_argument("--paths-season", help="season of the paths figures (default: the grid's first)")
+    parser.add_argument(
+        "--paths-scenario", type=int, default=0, help="held-out scenario the paths figures show, from 0"
+    )
     parser.add_argument("--out", type=Path, help="results folder (default: results/reproduce/<profile>)")
     parser.add_argument(
         "--workers",
@@ -98,6 +105,9 @@ def run(args: argparse.Namespace) -> int:
         twin=args.twin,
         eval_seed=args.eval_seed,
         checkpoint_every=args.checkpoint_every,
+        paths_rows=None if args.paths_rows is None else tuple(args.paths_rows),
+        paths_season=args.paths_season,
+        paths_scenario=args.paths_scenario,
     )
     print(profile_summary(config), flush=True)
     print(

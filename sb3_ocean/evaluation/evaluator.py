@@ -229,6 +229,26 @@ class AssimilationEvaluator:
                 kwargs["seed"] = episode_seed(self.seed, index)
         return bind_policy(planner, self.env, kwargs)
 
+    def tracks_of(
+        self, model_or_planner: Any, scenario_index: int, *, deterministic: bool = True
+    ) -> np.ndarray:
+        """The samples of one scenario's survey, as :meth:`evaluate` takes them (for figures).
+
+        The policy is bound as in :meth:`evaluate` (a named planner built for this scenario with its
+        :func:`episode_seed`), and the episode is reset with the same seed, so the tracks are those
+        that :meth:`evaluate` scores for scenario ``scenario_index`` (a deterministic policy).
+
+        :param model_or_planner: as for :meth:`evaluate`
+        :param scenario_index: 0 <= index < len(self)
+        :param deterministic: passed to ``predict``
+        :return: the samples, SAMPLE_DTYPE, (21 n_vessels,)
+        """
+        if hasattr(model_or_planner, "predict"):
+            policy = bind_policy(model_or_planner, self.env)
+        else:
+            policy = self._planner_for(model_or_planner, None, scenario_index)
+        return self.run_episode(policy, scenario_index, deterministic)[0]
+
     def evaluate(
         self,
         model_or_planner: Any,

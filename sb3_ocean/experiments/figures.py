@@ -81,23 +81,39 @@ def plot_paths(
     rmse: Mapping[str, float],
     barrier: np.ndarray,
     path: str | Path,
+    *,
+    ncols: int | None = None,
+    title: str | None = None,
 ) -> Path:
     """Each policy's path over the scenario's truth (last frame), one panel per policy.
 
     :param scenario: the test scenario
-    :param tracks: policy name -> its samples (SAMPLE_DTYPE, (21,))
+    :param tracks: policy name -> its samples (SAMPLE_DTYPE, (21 n_vessels,)); a name of
+        :data:`~sb3_ocean.experiments.tables.COLUMN_LABELS` is shown by its label, others as given
     :param rmse: policy name -> its analysis RMSE on the scenario, K
     :param barrier: blocked cells, bool (ny, nx)
     :param path: PNG file to write
+    :param ncols: panels per line, >= 1; default all on one line
+    :param title: the figure's title, None for none
     """
     from sb3_ocean.envs.rendering import plot_survey
 
-    fig = _figure(4.2 * len(tracks), 3.8)
-    axes = np.atleast_1d(fig.subplots(1, len(tracks)))
-    for ax, (name, t) in zip(axes, tracks.items(), strict=True):
-        plot_survey(scenario, t, ax, barrier=barrier, colorbar=ax is axes[-1],
+    n = len(tracks)
+    if ncols is not None and (isinstance(ncols, bool) or not isinstance(ncols, int) or ncols < 1):
+        raise ValueError(f"ncols must be an integer >= 1, got {ncols!r}")
+    cols = n if ncols is None else min(ncols, n)
+    lines = math.ceil(n / cols)
+    fig = _figure(4.2 * cols, 3.8 * lines + (0.4 if title else 0.0))
+    grid = np.atleast_2d(fig.subplots(lines, cols, squeeze=False))
+    axes = grid.reshape(-1)
+    for ax, (name, t) in zip(axes, tracks.items(), strict=False):
+        plot_survey(scenario, t, ax, barrier=barrier, colorbar=ax is axes[n - 1],
                     title=f"{COLUMN_LABELS.get(name, name)}: analysis RMSE {rmse[name]:.4f} K")
         ax.title.set_fontsize(9)
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    if title:
+        fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path)
     return Path(path)

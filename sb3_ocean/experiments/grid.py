@@ -32,7 +32,7 @@ from sb3_ocean.checks import check_items
 from sb3_ocean.common.utils import atomic_write
 from sb3_ocean.common.validation import check_saved_algorithm
 from sb3_ocean.envs.settings import load_setting
-from sb3_ocean.evaluation import METRICS, MetricSummary, evaluate_assimilation
+from sb3_ocean.evaluation import METRICS, AssimilationEvaluator, MetricSummary
 from sb3_ocean.experiments.tables import PAPER_ROWS, TABLE_SEASONS, PaperTable, TableEntry, build_tables
 from sb3_ocean.ocean.scenario import SEASONS
 from sb3_ocean.registry import ALGORITHMS, algorithm_class
@@ -209,6 +209,37 @@ def load_model(algorithm: str, path: str) -> Any:
     return cls.load(path, device="cpu", buffer_size=1)
 
 
+def cell_evaluator(cell: GridCell, scenario_cache: str | Path | None = None) -> AssimilationEvaluator:
+    """The evaluator a cell is scored with: its setting, overrides, season, scenarios and seed.
+
+    :param cell: the cell
+    :param scenario_cache: folder of the on-disk scenario cache shared by the cells, or None
+    """
+    overrides = cell.survey_overrides()
+    return AssimilationEvaluator(
+        setting=None if overrides else cell.setting_name,
+        config=load_setting(cell.setting_name, **overrides) if overrides else None,
+        season=cell.season,
+        n_scenarios=cell.n_scenarios,
+        seed=cell.seed,
+        cache_dir=scenario_cache,
+    )
+
+
+def cell_policy(cell: GridCell) -> Any:
+    """What a cell's evaluator runs: its saved model (loaded, one torch thread), or its planner's name.
+
+    :param cell: the cell
+    """
+    if cell.model_path is None:
+        return cell.policy
+    import torch
+
+    # Workers share the machine's cores; one intra-op thread each avoids oversubscription.
+    torch.set_num_threads(1)
+    return load_model(cell.policy, cell.model_path)
+
+
 def evaluate_cell(cell: GridCell, scenario_cache: str | Path | None = None) -> CellResult:
     """Evaluate one cell (in this process).
 
@@ -216,24 +247,8 @@ def evaluate_cell(cell: GridCell, scenario_cache: str | Path | None = None) -> C
     :param scenario_cache: folder of the on-disk scenario cache shared by the cells, or None
     """
     start = time.perf_counter()
-    policy: Any = cell.policy
-    if cell.model_path is not None:
-        import torch
-
-        # Workers share the machine's cores; one intra-op thread each avoids oversubscription.
-        torch.set_num_threads(1)
-        policy = load_model(cell.policy, cell.model_path)
-    overrides = cell.survey_overrides()
-    result = evaluate_assimilation(
-        policy,
-        setting=None if overrides else cell.setting_name,
-        config=load_setting(cell.setting_name, **overrides) if overrides else None,
-        season=cell.season,
-        n_scenarios=cell.n_scenarios,
-        seed=cell.seed,
-        deterministic=cell.deterministic,
-        cache_dir=scenario_cache,
-    )
+    policy = cell_policy(cell)
+    result = cell_evaluator(cell, scenario_cache).evaluate(policy, deterministic=cell.deterministic)
     return CellResult(cell=cell, summary=dict(result.summary), rows=tuple(result.to_records()),
                       elapsed_s=time.perf_counter() - start)
 

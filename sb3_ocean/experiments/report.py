@@ -1,19 +1,23 @@
 """The reproduction's report: tables per season, one tidy file, figures and the verdict on each claim.
 
-Seeds are combined per scenario: a column's value on scenario i is the mean over its training seeds of
-the analysis RMSE there, so every comparison stays paired by scenario (every cell of a season is
-evaluated on the same held-out scenarios with the same sensor noise). Intervals are 95 % Student-t
-intervals over the paired scenarios.
+A learned column of a (row, season) has one model per training seed, and every model (and every
+planner) is evaluated on the same held-out scenarios with the same sensor noise: its values form a
+(seeds, scenarios) table with the two crossed. Table entries and claims both use
+:func:`~sb3_ocean.experiments.statistics.seed_scenario_interval` on such tables: the mean over seeds
+and scenarios with a 95 % interval of a two-way random-effects model (seed and scenario effects), a
+scenario-only Student-t interval for a planner (one "seed"). A claim's table is the per-(seed,
+scenario) difference of two columns, averaged over the rows of a season that it pools and laid side
+by side over the seasons (scenarios of one season are shared by its rows; of two seasons, not).
 """
 
 from __future__ import annotations
 
 import csv
+import functools
 import io
-import math
 from collections import defaultdict
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import IO, Any
 
@@ -22,6 +26,7 @@ import numpy as np
 from sb3_ocean.common.utils import atomic_write
 from sb3_ocean.evaluation import METRICS, MetricSummary
 from sb3_ocean.experiments.grid import CellResult
+from sb3_ocean.experiments.statistics import SeedScenarioInterval, seed_scenario_interval
 from sb3_ocean.experiments.tables import COLUMN_LABELS, TableEntry, build_tables
 from sb3_ocean.registry import setting_of_row
 
@@ -52,34 +57,35 @@ def _save_figure(fig: Any, path: Path) -> Path:
     return atomic_write(path, write)
 
 
-def t_interval(values: np.ndarray) -> tuple[float, float, float]:
-    """Mean and 95 % Student-t interval of ``values`` (n >= 2), as (mean, low, high)."""
-    from scipy import stats
-
-    n = values.size
-    mean = float(values.mean())
-    if n < 2:
-        return mean, -math.inf, math.inf
-    half = float(stats.t.ppf(0.5 + LEVEL / 2, n - 1) * values.std(ddof=1) / math.sqrt(n))
-    return mean, mean - half, mean + half
-
-
 @dataclass(frozen=True)
 class ColumnValues:
-    """One (reward, row, season, column): a metric per scenario, averaged over the training seeds.
+    """One (reward, row, season, column): a metric per (training seed, scenario).
 
-    :param values: metric name -> values, shape (n_scenarios,), in scenario order
+    :param per_seed: metric name -> values, shape (n_seeds, n_scenarios), seeds in grid order,
+        scenarios in scenario order (one line for a planner)
     :param scenarios: the scenario indices
-    :param n_seeds: seeds averaged (1 for a planner)
     """
 
-    values: Mapping[str, np.ndarray]
+    per_seed: Mapping[str, np.ndarray]
     scenarios: tuple[int, ...]
-    n_seeds: int
+
+    @property
+    def n_seeds(self) -> int:
+        """Training seeds (1 for a planner)."""
+        return int(next(iter(self.per_seed.values())).shape[0])
+
+    @property
+    def values(self) -> dict[str, np.ndarray]:
+        """Metric name -> per-scenario values averaged over the seeds, shape (n_scenarios,)."""
+        return {m: v.mean(axis=0) for m, v in self.per_seed.items()}
+
+    def interval(self, metric: str = "analysis_rmse") -> SeedScenarioInterval:
+        """The mean of ``metric`` over seeds and scenarios and its 95 % interval."""
+        return seed_scenario_interval(self.per_seed[metric], LEVEL)
 
 
 def combine_seeds(results: Sequence[CellResult]) -> dict[tuple[str, str, str, str], ColumnValues]:
-    """(reward, row, season, column) -> per-scenario values averaged over the cells' seeds.
+    """(reward, row, season, column) -> the cells' values per (seed, scenario).
 
     A planner cell (no reward) belongs to every reward present.
     """
@@ -93,19 +99,32 @@ def combine_seeds(results: Sequence[CellResult]) -> dict[tuple[str, str, str, st
         for c in cells[1:]:
             if tuple(int(s["scenario_index"]) for s in c.rows) != scenarios:
                 raise ValueError(f"cells of {row}/{season}/{column} were evaluated on different scenarios")
-        values = {m: np.mean([[float(s[m]) for s in c.rows] for c in cells], axis=0) for m in METRICS}
+        per_seed = {m: np.array([[float(s[m]) for s in c.rows] for c in cells]) for m in METRICS}
         for target in [reward] if reward is not None else rewards:
-            combined[(target, row, season, column)] = ColumnValues(values, scenarios, len(cells))
+            combined[(target, row, season, column)] = ColumnValues(per_seed, scenarios)
     return combined
 
 
 def tables_by_reward(combined: Mapping[tuple[str, str, str, str], ColumnValues]) -> dict[str, dict[str, Any]]:
-    """reward -> season -> :class:`~sb3_ocean.experiments.tables.PaperTable` (analysis RMSE)."""
+    """reward -> season -> :class:`~sb3_ocean.experiments.tables.PaperTable` (analysis RMSE), each
+    entry the mean over seeds and scenarios with its 95 % interval."""
     by_reward: dict[str, list[TableEntry]] = defaultdict(list)
+    intervals: dict[str, dict[tuple[str, str, str], SeedScenarioInterval]] = defaultdict(dict)
     for (reward, row, season, column), cv in combined.items():
         summary = {m: MetricSummary.of(v) for m, v in cv.values.items()}
         by_reward[reward].append(TableEntry(row=row, season=season, column=column, summary=summary))
-    return {reward: build_tables(entries) for reward, entries in by_reward.items()}
+        intervals[reward][(row, season, column)] = cv.interval()
+    out: dict[str, dict[str, Any]] = {}
+    for reward, entries in by_reward.items():
+        tables = build_tables(entries)
+        out[reward] = {
+            season: replace(
+                table,
+                intervals={(r, c): i for (r, s, c), i in intervals[reward].items() if s == season},
+            )
+            for season, table in tables.items()
+        }
+    return out
 
 
 def tidy_rows(results: Sequence[CellResult]) -> list[dict[str, Any]]:
@@ -137,14 +156,15 @@ def write_tidy(results: Sequence[CellResult], out: Path) -> Path:
 
 @dataclass(frozen=True)
 class Comparison:
-    """A paired difference ``a - b`` of analysis RMSE over every (row, season, scenario) both have.
+    """A paired difference ``a - b`` of analysis RMSE over every (row, season, seed, scenario) both have.
 
     :param a: the column expected lower
     :param b: the column expected higher
     :param mean: mean difference, K
     :param low: lower end of the 95 % interval, K
     :param high: upper end, K
-    :param n: paired scenarios
+    :param n_seeds: training seeds of the difference (1 between planners)
+    :param n_scenarios: paired scenarios (summed over the seasons pooled)
     """
 
     a: str
@@ -152,7 +172,8 @@ class Comparison:
     mean: float
     low: float
     high: float
-    n: int
+    n_seeds: int
+    n_scenarios: int
 
     @property
     def verdict(self) -> str:
@@ -166,19 +187,42 @@ class Comparison:
     def line(self) -> str:
         """The comparison as a Markdown list line."""
         la, lb = COLUMN_LABELS.get(self.a, self.a), COLUMN_LABELS.get(self.b, self.b)
+        seeds = f"{self.n_seeds} seed{'s' if self.n_seeds != 1 else ''} x "
         return (
             f"- {la} < {lb}: difference {self.mean * 1000:+.2f} mK, 95 % interval "
-            f"[{self.low * 1000:+.2f}, {self.high * 1000:+.2f}] mK over {self.n} paired scenarios: "
-            f"**{self.verdict}**"
+            f"[{self.low * 1000:+.2f}, {self.high * 1000:+.2f}] mK over {seeds}{self.n_scenarios} "
+            f"paired scenarios: **{self.verdict}**"
         )
 
 
-def _pooled(a: str, b: str, diffs: list[np.ndarray]) -> Comparison | None:
-    if not diffs:
+def _difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    # (seeds, scenarios) tables of two columns: seeds of two learned columns are independent models,
+    # so pairing them by position is as good as any pairing; a planner (one line) is subtracted from
+    # every seed.
+    if a.shape[0] != b.shape[0] and 1 not in (a.shape[0], b.shape[0]):
+        raise ValueError(f"cannot pair {a.shape[0]} seeds with {b.shape[0]}: give both columns the same")
+    if a.shape[1] != b.shape[1]:
+        raise ValueError(f"cannot pair {a.shape[1]} scenarios with {b.shape[1]}")
+    return a - b
+
+
+def _pooled(a: str, b: str, by_season: Mapping[str, list[np.ndarray]]) -> Comparison | None:
+    """The comparison of the difference tables, averaged over the rows of each season (they share its
+    scenarios) and laid side by side over the seasons (independent scenarios)."""
+    if not by_season:
         return None
-    values = np.concatenate(diffs)
-    mean, low, high = t_interval(values)
-    return Comparison(a, b, mean, low, high, int(values.size))
+    tables = []
+    for season, diffs in by_season.items():
+        seeds = max(d.shape[0] for d in diffs)
+        try:
+            tables.append(np.mean([np.broadcast_to(d, (seeds, d.shape[1])) for d in diffs], axis=0))
+        except ValueError as err:
+            raise ValueError(f"{a} vs {b}, {season}: the rows have different seeds or scenarios") from err
+    if len({t.shape[0] for t in tables}) != 1:
+        raise ValueError(f"{a} vs {b}: the seasons have different numbers of seeds")
+    table = np.concatenate(tables, axis=1)
+    i = seed_scenario_interval(table, LEVEL)
+    return Comparison(a, b, i.mean, i.low, i.high, i.n_seeds, i.n_scenarios)
 
 
 def paired(
@@ -189,31 +233,34 @@ def paired(
     rows: Sequence[str] | None = None,
 ) -> Comparison | None:
     """The pooled paired comparison of columns ``a`` and ``b`` (``"background"`` is the forecast)."""
-    diffs = []
+    by_season: dict[str, list[np.ndarray]] = defaultdict(list)
     for (rew, row, season, column), cv in combined.items():
         if rew != reward or column != a or (rows is not None and row not in rows):
             continue
+        mine = cv.per_seed["analysis_rmse"]
         if b == "background":
-            diffs.append(cv.values["analysis_rmse"] - cv.values["background_rmse"])
+            by_season[season].append(_difference(mine, cv.per_seed["background_rmse"]))
             continue
         other = combined.get((reward, row, season, b))
         if other is not None:
-            diffs.append(cv.values["analysis_rmse"] - other.values["analysis_rmse"])
-    return _pooled(a, b, diffs)
+            by_season[season].append(_difference(mine, other.per_seed["analysis_rmse"]))
+    return _pooled(a, b, by_season)
 
 
 def platforms_comparison(
     combined: Mapping[tuple[str, str, str, str], ColumnValues], reward: str, column: str
 ) -> Comparison | None:
-    """Five vessels against two, paired by (barrier, season, scenario), for one column."""
-    diffs = []
+    """Five vessels against two, paired by (barrier, season, seed, scenario), for one column."""
+    by_season: dict[str, list[np.ndarray]] = defaultdict(list)
     for five, dual in (("five", "dual"), ("five_obs", "dual_obs")):
         for (rew, row, season, col), cv in combined.items():
             if rew == reward and row == five and col == column:
                 other = combined.get((reward, dual, season, column))
                 if other is not None:
-                    diffs.append(cv.values["analysis_rmse"] - other.values["analysis_rmse"])
-    return _pooled(f"{column} (5 USVs)", f"{column} (2 USVs)", diffs)
+                    by_season[season].append(
+                        _difference(cv.per_seed["analysis_rmse"], other.per_seed["analysis_rmse"])
+                    )
+    return _pooled(f"{column} (5 USVs)", f"{column} (2 USVs)", by_season)
 
 
 def claims_markdown(combined: Mapping[tuple[str, str, str, str], ColumnValues]) -> str:
@@ -223,10 +270,12 @@ def claims_markdown(combined: Mapping[tuple[str, str, str, str], ColumnValues]) 
     lines = [
         "# The paper's claims, judged from this reproduction",
         "",
-        "Each line is a paired difference of analysis RMSE (seeds averaged per scenario, pooled over",
-        "the rows and seasons both columns have), with its 95 % Student-t interval. **holds**: the",
-        "interval lies below zero; **reversed**: above; **not resolved**: it contains zero (more",
-        "scenarios or seeds needed).",
+        "Each line is a paired difference of analysis RMSE per (training seed, scenario), pooled over",
+        "the rows and seasons both columns have (rows of a season averaged per scenario, seasons side",
+        "by side), with the 95 % interval of the tables: two-way random effects over seeds and",
+        "scenarios, Satterthwaite degrees of freedom; scenarios only where neither column has several",
+        "seeds. **holds**: the interval lies below zero; **reversed**: above; **not resolved**: it",
+        "contains zero (more scenarios or seeds needed).",
         "",
     ]
     for reward in rewards:
@@ -353,6 +402,81 @@ def plot_rmse(combined: Mapping[tuple[str, str, str, str], ColumnValues], out: P
     return written
 
 
+def _draw_paths(
+    path: Path, *, scenario: Any, tracks: Mapping[str, np.ndarray], rmse: Mapping[str, float],
+    barrier: np.ndarray, title: str
+) -> None:
+    from sb3_ocean.experiments.figures import plot_paths
+
+    plot_paths(scenario, tracks, rmse, barrier, path, ncols=min(5, len(tracks)), title=title)
+
+
+def _path_panels(config: Any, runs: Sequence[Any], results: Sequence[CellResult], row: str, season: str
+                 ) -> list[tuple[str, CellResult]]:
+    """(panel name, cell result) of a paths figure: each reward's algorithms (the first training seed's
+    model), then the planners."""
+    by_model = {r.cell.model_path: r for r in results if r.cell.model_path is not None}
+    several = len(config.rewards) > 1
+    panels = []
+    for run in runs:
+        if run.row != row or run.season != season or run.seed != config.resolved.seeds[0]:
+            continue
+        result = by_model.get(str(run.model_path(config.out)))
+        if result is not None:
+            name = f"{COLUMN_LABELS.get(run.algo, run.algo)}, seed {run.seed}"
+            panels.append((name + (f", {run.reward} reward" if several else ""), result))
+    for r in results:
+        if r.cell.model_path is None and r.cell.row == row and r.cell.season == season:
+            panels.append((COLUMN_LABELS.get(r.cell.column, r.cell.column), r))
+    return panels
+
+
+def plot_path_figures(
+    config: Any, runs: Sequence[Any], results: Sequence[CellResult], out: Path
+) -> list[Path]:
+    """Figure 8 in spirit: every policy's vessel paths on one scenario, a panel per policy, over the
+    truth at the last frame with the land and barrier cells; one figure per row of
+    ``config.paths_rows`` in ``config.paths_season`` (``paths_<row>_<season>.png``).
+
+    Each path is surveyed again (one episode per panel, with the evaluation's seed for that scenario,
+    so it is the path the cell's score is of); the panel's RMSE is the cell's.
+    """
+    from sb3_ocean.envs.settings import barrier_mask
+    from sb3_ocean.experiments.grid import cell_evaluator, cell_policy
+    from sb3_ocean.ocean.files import atomic_write as atomic_write_path
+
+    season, index = config.paths_season_resolved, config.paths_scenario
+    cache = Path(config.out) / "cells" / "scenarios"
+    written = []
+    evaluators: dict[tuple[Any, ...], Any] = {}
+    for row in config.paths_rows_resolved:
+        panels = _path_panels(config, runs, results, row, season)
+        if not panels:
+            continue
+        tracks, rmse = {}, {}
+        for name, result in panels:
+            cell = result.cell
+            key = (cell.setting_name, cell.twin, cell.reward, cell.information, cell.season, cell.n_scenarios,
+                   cell.seed)
+            if key not in evaluators:
+                evaluators[key] = cell_evaluator(cell, cache)
+            evaluator = evaluators[key]
+            tracks[name] = evaluator.tracks_of(cell_policy(cell), index, deterministic=cell.deterministic)
+            rmse[name] = float(result.rows[index]["analysis_rmse"])
+        scenario = evaluator.scenarios[index]
+        barrier = scenario.barrier | barrier_mask(evaluator.config, scenario.grid)
+        title = (
+            f"Paths: {row} ({setting_of_row(row).n_vessels} USV), {season}, held-out scenario {index} "
+            "(truth at the last frame; grey: land and barriers)"
+        )
+        out.mkdir(parents=True, exist_ok=True)
+        draw = functools.partial(
+            _draw_paths, scenario=scenario, tracks=tracks, rmse=rmse, barrier=barrier, title=title
+        )
+        written.append(atomic_write_path(out / f"paths_{row}_{season}.png", draw, suffix=".png"))
+    return written
+
+
 def write_report(config: Any, runs: Sequence[Any], results: Sequence[CellResult]) -> list[Path]:
     """Write the tables, the tidy file, the figures and ``claims.md`` under ``config.out``.
 
@@ -373,4 +497,5 @@ def write_report(config: Any, runs: Sequence[Any], results: Sequence[CellResult]
     written.append(_write_text(out / "claims.md", claims_markdown(combined)))
     written += plot_training(config, runs, out / "figures")
     written += plot_rmse(combined, out / "figures")
+    written += plot_path_figures(config, runs, results, out / "figures")
     return written

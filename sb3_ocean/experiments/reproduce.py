@@ -10,8 +10,10 @@ analysis RMSE of assimilating their samples. :func:`reproduce` does all of it fr
    monitor file for the training curves and TensorBoard logs in ``<out>/tb/<row>_<season>/<ALGO>_<seed>``;
 2. **evaluate** (:class:`~sb3_ocean.experiments.grid.GridCell`): every trained model and every
    planner on the same held-out scenarios of each season;
-3. **report** (:mod:`sb3_ocean.experiments.report`): tables per season, one tidy file of every
-   cell, figures, and ``claims.md``, a verdict with intervals for each of the paper's claims.
+3. **report** (:mod:`sb3_ocean.experiments.report`): tables per season (mean and 95 % interval over
+   training seeds and scenarios), one tidy file of every cell, figures (training curves, RMSE by
+   season, every policy's paths on one scenario), and ``claims.md``, a verdict with intervals for
+   each of the paper's claims.
 
 Work runs through :func:`~sb3_ocean.experiments.grid.run_parallel`, on a local process pool or Ray.
 Profiles size the whole: ``smoke`` (the test suite's, minutes), ``quick`` (an hour on 2 cores),
@@ -170,6 +172,10 @@ class ReproduceConfig:
     :param twin: the generator's error model, None for the settings' (``homogeneous``)
     :param eval_seed: evaluation seed (>= 0), the same for every cell so that they are paired
     :param checkpoint_every: steps between training checkpoints (>= 1)
+    :param paths_rows: rows that get a paths figure (Figure 8: every policy's vessels on one scenario),
+        None for every row of the grid
+    :param paths_season: the season of the paths figures, None for the grid's first
+    :param paths_scenario: the held-out scenario they show, in [0, n_scenarios)
     """
 
     out: str
@@ -185,6 +191,9 @@ class ReproduceConfig:
     twin: str | None = None
     eval_seed: int = 0
     checkpoint_every: int = 10_000
+    paths_rows: tuple[str, ...] | None = None
+    paths_season: str | None = None
+    paths_scenario: int = 0
     resolved: Profile = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -220,9 +229,29 @@ class ReproduceConfig:
             raise ValueError(f"ReproduceConfig.twin must be one of {list(TWINS)} or None, got {self.twin!r}")
         if isinstance(self.eval_seed, bool) or not isinstance(self.eval_seed, int) or self.eval_seed < 0:
             raise ValueError(f"ReproduceConfig.eval_seed must be an integer >= 0, got {self.eval_seed!r}")
+        if self.paths_rows is not None:
+            _tuple_of("paths_rows", self.paths_rows, resolved.rows)
+        if self.paths_season is not None and self.paths_season not in resolved.seasons:
+            raise ValueError(
+                f"ReproduceConfig.paths_season must be one of the grid's seasons {list(resolved.seasons)}, "
+                f"got {self.paths_season!r}"
+            )
+        index, n = self.paths_scenario, resolved.n_scenarios
+        if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < n:
+            raise ValueError(f"ReproduceConfig.paths_scenario must be an integer in [0, {n}), got {index!r}")
         if Path(self.out).exists() and not Path(self.out).is_dir():
             raise ValueError(f"ReproduceConfig.out {self.out!r} is a file, not a folder")
         object.__setattr__(self, "resolved", resolved)
+
+    @property
+    def paths_rows_resolved(self) -> tuple[str, ...]:
+        """The rows with a paths figure."""
+        return self.resolved.rows if self.paths_rows is None else tuple(self.paths_rows)
+
+    @property
+    def paths_season_resolved(self) -> str:
+        """The season of the paths figures."""
+        return self.resolved.seasons[0] if self.paths_season is None else self.paths_season
 
     def fingerprint(self) -> dict[str, Any]:
         """What a results folder was made with; a folder is only resumed with the same."""

@@ -3,6 +3,11 @@
 Every policy of an evaluation surveys the same scenarios with the same sensor noise, so the
 per-scenario difference of analysis RMSE has a far smaller standard error than either mean; the
 verdict is read from the two-sided Student-t confidence interval of that mean difference.
+
+:func:`seed_scenario_interval` is the interval of a mean over training seeds *and* scenarios (the
+reproduction's tables and claims): every seed's model is evaluated on the same scenarios, so the two
+are crossed, and the interval is that of a two-way random-effects model (seed effect, scenario effect,
+residual), from the ANOVA mean squares with a Satterthwaite number of degrees of freedom.
 """
 
 from __future__ import annotations
@@ -96,6 +101,119 @@ class Comparison:
             "verdict": self.verdict,
             "line": self.line(),
         }
+
+
+@dataclass(frozen=True)
+class SeedScenarioInterval:
+    """The mean of a (seeds, scenarios) table of values and its two-sided interval.
+
+    :param mean: the mean over every seed and scenario
+    :param low: lower end of the interval (-inf when there is no spread to estimate it from)
+    :param high: upper end (inf likewise)
+    :param se: standard error of ``mean`` (nan when it cannot be estimated)
+    :param df: degrees of freedom of the Student-t quantile (Satterthwaite; nan when ``se`` is nan or 0)
+    :param n_seeds: training seeds (1 for a planner)
+    :param n_scenarios: scenarios
+    :param seed_means: the mean over the scenarios of each seed, in seed order
+    :param level: the two-sided coverage, e.g. 0.95
+    """
+
+    mean: float
+    low: float
+    high: float
+    se: float
+    df: float
+    n_seeds: int
+    n_scenarios: int
+    seed_means: tuple[float, ...]
+    level: float
+
+    @property
+    def seed_sd(self) -> float:
+        """Standard deviation (ddof 1) of the per-seed means; nan for one seed."""
+        return float(np.std(self.seed_means, ddof=1)) if self.n_seeds > 1 else math.nan
+
+    @property
+    def seed_min(self) -> float:
+        """The lowest per-seed mean."""
+        return min(self.seed_means)
+
+    @property
+    def seed_max(self) -> float:
+        """The highest per-seed mean."""
+        return max(self.seed_means)
+
+
+def seed_scenario_interval(values: Any, level: float = 1 - SIGNIFICANCE_LEVEL) -> SeedScenarioInterval:
+    """Mean and interval of values measured for every (training seed, scenario) pair.
+
+    The model is ``y[s, i] = mu + a[s] + b[i] + e[s, i]`` with independent seed effects ``a``
+    (variance ``v_a``), scenario effects ``b`` (``v_b``) and residuals ``e`` (``v_e``): seeds and
+    scenarios are crossed (every seed's model surveys the same scenarios), so the spread of the
+    per-seed means holds no scenario variance and the spread of the per-scenario means little seed
+    variance; both enter ``Var(mean) = v_a / S + v_b / I + v_e / (S I)``. With the mean squares
+    ``MS_a = I var(seed means)`` (S - 1 df), ``MS_b = S var(scenario means)`` (I - 1 df) and
+    ``MS_e`` of the residuals ((S - 1)(I - 1) df), the components are ``(MS_a - MS_e) / I``,
+    ``(MS_b - MS_e) / S`` and ``MS_e``, each truncated at zero, so ``S I se**2`` is ``MS_a + MS_b - MS_e``,
+    ``MS_a``, ``MS_b`` or ``MS_e``. The interval is ``mean ± t(df) se`` with Satterthwaite's
+    ``df = (sum c_k MS_k)**2 / sum (c_k MS_k)**2 / df_k`` for that combination. One seed (a planner, or
+    a single training seed): the Student-t interval over the scenarios (I - 1 df); one scenario: the
+    one over the seeds; a single value: an unbounded interval.
+
+    :param values: shape (n_seeds, n_scenarios), finite
+    :param level: two-sided coverage, in (0, 1)
+    :raises ValueError: ``values`` is not a non-empty 2-D array of finite numbers, or a bad ``level``
+    """
+    from scipy.stats import t
+
+    y = np.asarray(values, dtype=np.float64)
+    if y.ndim != 2 or y.size == 0 or not np.isfinite(y).all():
+        raise ValueError(f"values must be a finite 2-D array (seeds, scenarios), got shape {y.shape}")
+    if not 0 < level < 1:
+        raise ValueError(f"level must lie in (0, 1), got {level}")
+    n_seeds, n_scenarios = y.shape
+    mean = float(y.mean())
+    seed_means = y.mean(axis=1)
+    if n_seeds == 1 or n_scenarios == 1:
+        flat = y.reshape(-1)
+        n = flat.size
+        var = float(flat.var(ddof=1)) / n if n > 1 else math.nan
+        df = float(n - 1) if n > 1 else math.nan
+    else:
+        scenario_means = y.mean(axis=0)
+        ms = np.array([
+            n_scenarios * seed_means.var(ddof=1),
+            n_seeds * scenario_means.var(ddof=1),
+            float(((y - seed_means[:, None] - scenario_means[None, :] + mean) ** 2).sum())
+            / ((n_seeds - 1) * (n_scenarios - 1)),
+        ])
+        dfs = np.array([n_seeds - 1, n_scenarios - 1, (n_seeds - 1) * (n_scenarios - 1)], dtype=np.float64)
+        # A component whose mean square does not exceed the residual's is estimated as zero.
+        c_seed, c_scenario = float(ms[0] > ms[2]), float(ms[1] > ms[2])
+        c = np.array([c_seed, c_scenario, 1.0 - c_seed - c_scenario])
+        total = float(c @ ms)
+        var = total / (n_seeds * n_scenarios)
+        parts = float((((c * ms) ** 2) / dfs).sum())
+        df = total**2 / parts if parts > 0 else math.nan
+    se = math.sqrt(var) if math.isfinite(var) else math.nan
+    if not math.isfinite(se):
+        low, high = -math.inf, math.inf
+    elif se == 0:
+        low = high = mean
+    else:
+        half = float(t.ppf(0.5 + level / 2, df)) * se
+        low, high = mean - half, mean + half
+    return SeedScenarioInterval(
+        mean=mean,
+        low=low,
+        high=high,
+        se=se,
+        df=df,
+        n_seeds=n_seeds,
+        n_scenarios=n_scenarios,
+        seed_means=tuple(float(m) for m in seed_means),
+        level=level,
+    )
 
 
 def critical_t(n: int, level: float = SIGNIFICANCE_LEVEL) -> float:

@@ -3,9 +3,11 @@
 Each table has the paper's rows (``single``, ``single_obs``, ``dual``, ``dual_obs``, ``five``,
 ``five_obs``: one, two and five vessels, without and with barriers), one column per algorithm or
 planner, and the mean analysis RMSE (K) over the evaluated scenarios in each cell, with its standard
-error. The background RMSE (the paper's RMSE_raw) goes in the caption: every cell of a season is
-evaluated on the same scenarios, so it is one number per season, and a season whose cells disagree on
-it is an error (the cells would not be comparable).
+error, or (``PaperTable.intervals``, the reproduction's tables) the mean over training seeds and
+scenarios with a 95 % interval and the between-seed spread. The background RMSE (the paper's
+RMSE_raw) goes in the caption: every cell of a season is evaluated on the same scenarios, so it is one
+number per season, and a season whose cells disagree on it is an error (the cells would not be
+comparable).
 """
 
 from __future__ import annotations
@@ -16,10 +18,14 @@ import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from sb3_ocean.evaluation import METRICS, MetricSummary
 from sb3_ocean.ocean.scenario import SEASONS
 from sb3_ocean.registry import ALGORITHMS, PAPER_ALGORITHMS, PAPER_SETTINGS
+
+if TYPE_CHECKING:
+    from sb3_ocean.experiments.statistics import SeedScenarioInterval
 
 #: The paper's table rows and the setting (``envs/*.yaml``) each is run on.
 PAPER_ROWS: dict[str, str] = {s.row: s.setting for s in PAPER_SETTINGS}
@@ -43,6 +49,10 @@ TABLE_SEASONS: tuple[str, ...] = ("spring", "summer", "autumn", "winter")
 #: Two cells of one season whose mean background RMSE differs by more than this (K) were not
 #: evaluated on the same scenarios.
 BACKGROUND_TOLERANCE_K = 1e-9
+#: The CSV columns of a policy in a table with intervals (appended to the policy's name).
+INTERVAL_CSV_SUFFIXES: tuple[str, ...] = (
+    "", "_low", "_high", "_n_seeds", "_seed_sd", "_seed_min", "_seed_max"
+)
 #: Metrics where a higher mean is the better one (the best entry of a row is bolded by this).
 HIGHER_IS_BETTER: frozenset[str] = frozenset(
     {"reduction_percent", "reduction_percent_last", "dfs", "episode_return"}
@@ -86,6 +96,9 @@ class PaperTable:
     :param background_rmse: mean background RMSE of the season's scenarios, K
     :param n_scenarios: scenarios per cell
     :param metric: the tabulated metric, one of :data:`~sb3_ocean.evaluation.METRICS`
+    :param intervals: (row, column) -> the mean over training seeds and scenarios with its interval
+        (:class:`~sb3_ocean.experiments.statistics.SeedScenarioInterval`, the reproduction's tables),
+        None for mean ± standard error over the scenarios; its pairs must be those of ``cells``
     """
 
     season: str
@@ -95,6 +108,7 @@ class PaperTable:
     background_rmse: float
     n_scenarios: int
     metric: str = "analysis_rmse"
+    intervals: Mapping[tuple[str, str], SeedScenarioInterval] | None = None
 
     def __post_init__(self) -> None:
         if self.season not in SEASONS:
@@ -106,6 +120,8 @@ class PaperTable:
         stray = sorted(set(self.cells) - {(r, c) for r in self.rows for c in self.columns})
         if stray:
             raise ValueError(f"PaperTable.cells has (row, column) pairs outside rows x columns: {stray}")
+        if self.intervals is not None and set(self.intervals) != set(self.cells):
+            raise ValueError("PaperTable.intervals must hold exactly the (row, column) pairs of cells")
         if not math.isfinite(self.background_rmse) or self.background_rmse <= 0:
             raise ValueError(
                 f"PaperTable.background_rmse must be a finite RMSE > 0 K, got {self.background_rmse}"
@@ -124,9 +140,19 @@ class PaperTable:
     def caption(self) -> str:
         """The caption: metric, statistic, scenario count and the background RMSE (RMSE_raw)."""
         what = "analysis RMSE (K)" if self.metric == "analysis_rmse" else self.metric
+        raw = f"RMSE_raw = {self.background_rmse:.5f} K (background)."
+        if self.intervals is None:
+            return (
+                f"{self.title}: {what} of the assimilated surveys, mean ± standard error over "
+                f"{self.n_scenarios} scenarios per cell; {raw}"
+            )
+        seeds = sorted({i.n_seeds for i in self.intervals.values() if i.n_seeds > 1})
+        level = next(iter(self.intervals.values())).level
+        over = f"{'/'.join(map(str, seeds))} training seeds x " if seeds else ""
         return (
-            f"{self.title}: {what} of the assimilated surveys, mean ± standard error over "
-            f"{self.n_scenarios} scenarios per cell; RMSE_raw = {self.background_rmse:.5f} K (background)."
+            f"{self.title}: {what} of the assimilated surveys, mean [{100 * level:g} % interval] over "
+            f"{over}{self.n_scenarios} scenarios per cell (seeds and scenarios as crossed random effects; "
+            f"planners and single seeds: scenarios only); {raw}"
         )
 
     def best(self, row: str) -> str | None:
@@ -143,7 +169,7 @@ class PaperTable:
         """The table as Markdown: caption, then rows by columns; the best entry of each row in bold.
 
         :param digits: decimals of each value
-        :param standard_error: append ``± sem`` to each value
+        :param standard_error: append ``± sem`` to each value (with ``intervals``: the interval)
         """
         head = "| Platform | " + " | ".join(COLUMN_LABELS.get(c, c) for c in self.columns) + " |"
         rule = "|---|" + "---:|" * len(self.columns)
@@ -156,7 +182,13 @@ class PaperTable:
                 if s is None:
                     entries.append("–")
                     continue
-                text = f"{s.mean:.{digits}f}" + (f" ± {s.sem:.{digits}f}" if standard_error else "")
+                if self.intervals is not None:
+                    i = self.intervals[(r, c)]
+                    finite = math.isfinite(i.high - i.low)
+                    bounds = f" [{i.low:.{digits}f}, {i.high:.{digits}f}]" if finite else " [n/a]"
+                    text = f"{i.mean:.{digits}f}" + (bounds if standard_error else "")
+                else:
+                    text = f"{s.mean:.{digits}f}" + (f" ± {s.sem:.{digits}f}" if standard_error else "")
                 entries.append(f"**{text}**" if c == best else text)
             lines.append(f"| {r} | " + " | ".join(entries) + " |")
         return "\n".join(lines) + "\n"
@@ -164,15 +196,34 @@ class PaperTable:
     def to_csv(self) -> str:
         """The table as CSV: a ``platform`` column, then ``<column>`` (mean) and ``<column>_sem`` per
         policy; empty where a cell was not run. The caption is not part of the CSV.
+
+        With ``intervals``, each policy has ``<column>`` (mean over seeds and scenarios),
+        ``_low`` and ``_high`` (the interval), ``_n_seeds``, and the between-seed spread of the
+        per-seed means: ``_seed_sd`` (ddof 1; empty for one seed), ``_seed_min``, ``_seed_max``.
         """
+        suffixes = INTERVAL_CSV_SUFFIXES if self.intervals is not None else ("", "_sem")
         buf = io.StringIO()
         writer = csv.writer(buf, lineterminator="\n")
-        writer.writerow(["platform", *[f"{c}{suffix}" for c in self.columns for suffix in ("", "_sem")]])
+        writer.writerow(["platform", *[f"{c}{suffix}" for c in self.columns for suffix in suffixes]])
         for r in self.rows:
             values: list[str] = [r]
             for c in self.columns:
                 s = self.cells.get((r, c))
-                values += ["", ""] if s is None else [repr(s.mean), repr(s.sem)]
+                if s is None:
+                    values += [""] * len(suffixes)
+                elif self.intervals is None:
+                    values += [repr(s.mean), repr(s.sem)]
+                else:
+                    i = self.intervals[(r, c)]
+                    values += [
+                        repr(i.mean),
+                        repr(i.low),
+                        repr(i.high),
+                        str(i.n_seeds),
+                        repr(i.seed_sd) if i.n_seeds > 1 else "",
+                        repr(i.seed_min),
+                        repr(i.seed_max),
+                    ]
             writer.writerow(values)
         return buf.getvalue()
 

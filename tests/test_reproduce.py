@@ -5,12 +5,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from sb3_ocean.experiments import reproduce as rp
-from sb3_ocean.experiments.report import Comparison, t_interval
+from sb3_ocean.experiments.report import Comparison
+from sb3_ocean.experiments.tables import INTERVAL_CSV_SUFFIXES
 
 
 def _smoke(out: Path, **kw) -> rp.ReproduceConfig:
@@ -30,11 +30,18 @@ def test_smoke_profile_trains_evaluates_reports_and_resumes(tmp_path: Path) -> N
     table = (tmp_path / "r" / "tables" / "paper" / "winter.md").read_text()
     assert "| D3RQN | D3QN | Random | Lawnmower |" in table
     assert "| single |" in table and "| dual |" in table
+    assert "mean [95 % interval] over 3 scenarios per cell" in table  # one seed: scenarios only
+    assert " [0." in table and " ± " not in table
+    header = (tmp_path / "r" / "tables" / "paper" / "winter.csv").read_text().splitlines()[0].split(",")
+    assert header == ["platform"] + [
+        f"{c}{s}" for c in ("d3rqn", "d3qn", "random", "lawnmower") for s in INTERVAL_CSV_SUFFIXES
+    ]
     claims = (tmp_path / "r" / "claims.md").read_text()
     assert "Random < background" in claims and "(c) more than 2 platforms" in claims
     tidy = (tmp_path / "r" / "cells.csv").read_text().splitlines()
     assert len(tidy) == 1 + 8 * 3  # a header, then every (cell, scenario)
-    for name in ("training_paper_winter.png", "rmse_paper.png"):
+    for name in ("training_paper_winter.png", "rmse_paper.png", "paths_single_winter.png",
+                 "paths_dual_winter.png"):
         assert (tmp_path / "r" / "figures" / name).stat().st_size > 1000
     # Everything done is skipped on a second call, and gives the same numbers.
     stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "r" / "cells").glob("*.json")}
@@ -93,6 +100,9 @@ def test_bad_configurations_are_refused_with_the_field_named(tmp_path: Path) -> 
         ({"rewards": ("money",)}, r"rewards: unknown entry 'money'"),
         ({"twin": "nope"}, "twin must be one of"),
         ({"rows": ("single", "single")}, "names an entry twice"),
+        ({"paths_rows": ("five",)}, r"paths_rows: unknown entry 'five'"),
+        ({"paths_season": "summer"}, "paths_season must be one of the grid's seasons"),
+        ({"paths_scenario": 3}, r"paths_scenario must be an integer in \[0, 3\)"),
     ]
     for kwargs, message in cases:
         with pytest.raises(ValueError, match=message):
@@ -138,15 +148,10 @@ def test_the_cost_estimate_adds_the_measured_costs() -> None:
     assert "estimated cost" in rp.profile_summary(config)
 
 
-def test_paired_comparison_verdicts_and_interval() -> None:
-    values = np.array([1.0, 2.0, 3.0, 4.0])
-    mean, low, high = t_interval(values)
-    # t_{0.975, 3} = 3.182446; sd = 1.290994; half = 3.182446 * 1.290994 / 2
-    assert mean == 2.5 and high - mean == pytest.approx(3.182446 * 1.290994 / 2, rel=1e-6)
-    assert mean - low == pytest.approx(high - mean)
-    assert Comparison("a", "b", -1.0, -2.0, -0.5, 10).verdict == "holds"
-    assert Comparison("a", "b", 1.0, 0.5, 2.0, 10).verdict == "reversed"
-    assert Comparison("a", "b", 0.1, -0.5, 0.7, 10).verdict == "not resolved"
+def test_paired_comparison_verdicts() -> None:
+    assert Comparison("a", "b", -1.0, -2.0, -0.5, 3, 10).verdict == "holds"
+    assert Comparison("a", "b", 1.0, 0.5, 2.0, 3, 10).verdict == "reversed"
+    assert Comparison("a", "b", 0.1, -0.5, 0.7, 1, 10).verdict == "not resolved"
 
 
 def test_runs_take_the_zoo_configs_with_table_1s_exploration_in_episodes() -> None:

@@ -114,7 +114,9 @@ def plot_paths(
         ax.set_visible(False)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+        fig.tight_layout(rect=(0, 0.02, 1, 0.95))
+    else:
+        fig.tight_layout()
     fig.savefig(path)
     return Path(path)
 

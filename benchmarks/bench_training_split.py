@@ -108,14 +108,17 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     th.set_num_threads(1)
-    print(f"{args.algo} on {ENV_ID}, zoo_configs settings, 1 torch thread, {platform.processor() or platform.machine()}")
+    cpu = platform.processor() or platform.machine()
+    print(f"{args.algo} on {ENV_ID}, zoo_configs settings, 1 torch thread, {cpu}")
     parts = split(args.algo, args.warmup, args.steps, args.seed)
     print(f"\nms per env step over {args.steps} steps after {args.warmup}:")
     for key, value in parts.items():
         print(f"  {key:<18} {value:7.3f}  ({100 * value / parts['total']:5.1f} %)")
     sb3_ms, fused_ms, n = target_update(args.algo, args.repeats, args.seed)
-    print(f"\nsoft target update ({n} parameter tensors): polyak_update {sb3_ms:.3f} ms, "
-          f"fused foreach {fused_ms:.3f} ms ({sb3_ms / fused_ms:.1f}x)")
+    print(
+        f"\nsoft target update ({n} parameter tensors): polyak_update {sb3_ms:.3f} ms, "
+        f"fused foreach {fused_ms:.3f} ms ({sb3_ms / fused_ms:.1f}x)"
+    )
 
 
 if __name__ == "__main__":

@@ -70,6 +70,12 @@ class SurveyConfig:
         variance the sample of that move would bring given every sample so far (under the survey's B,
         :func:`~sb3_ocean.envs.assimilation_reward.assimilation_config_for`), in units of the reward's
         reference sample; off by default (the paper's observation)
+    :param starts_from_setting: name of the setting whose default ``start_cells`` these are (set by
+        :func:`~sb3_ocean.envs.settings.load_setting` for the paper's settings when no ``start_cells``
+        is passed); on a grid where such a start does not fit (outside the grid, on a barrier or land
+        cell, or closer than the safety distance) the env falls back to random legal starts with a
+        ``UserWarning``. None: the start cells are the user's own and a misfit raises a ValueError.
+        ``replace(start_cells=...)`` resets it to None.
     """
 
     n_vessels: int = 1  # vessels
@@ -91,6 +97,7 @@ class SurveyConfig:
     patch_size: int = 37  # cells (>= 36, the smallest image SB3's CnnPolicy takes)
     innovation_scale_k: float = 1.0  # K
     information: bool = False
+    starts_from_setting: str | None = None
 
     def __post_init__(self) -> None:
         _positive("n_vessels", self.n_vessels, integer=True)
@@ -181,6 +188,13 @@ class SurveyConfig:
         _positive("innovation_scale_k", self.innovation_scale_k)
         if not isinstance(self.information, bool):
             raise ValueError(f"SurveyConfig.information must be True or False, got {self.information!r}")
+        if self.starts_from_setting is not None and (
+            not isinstance(self.starts_from_setting, str) or not self.starts_from_setting
+        ):
+            raise ValueError(
+                "SurveyConfig.starts_from_setting must be a setting name or None, "
+                f"got {self.starts_from_setting!r}"
+            )
 
     def replace(self, **changes: Any) -> SurveyConfig:
         """A copy with ``changes`` applied (validated again); unknown names are a ValueError.
@@ -190,6 +204,8 @@ class SurveyConfig:
         unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(self)})
         if unknown:
             raise ValueError(f"unknown SurveyConfig field(s) {unknown}; allowed: {config_fields()}")
+        if "start_cells" in changes and "starts_from_setting" not in changes:
+            changes["starts_from_setting"] = None  # start cells given by the caller are the caller's own
         return dataclasses.replace(self, **changes)
 
 

@@ -58,8 +58,9 @@ class SurveyRuntime:
     """
 
     def __init__(self, config: SurveyConfig, scenarios: Sequence[Scenario] | None) -> None:
-        self.config = config
         self.pool = ScenarioPool(config, scenarios)
+        # The pool's config: a setting's default starts that do not fit the grid are random ones there.
+        self.config = config = self.pool.config
         self.survey = Survey(config, self.pool.grid)
         self.reward = make_reward(config)
         self.information: Any = None

@@ -50,7 +50,7 @@ class USVFleetEnv(SurveyViews, ParallelEnv):
         config = resolve_config(config, setting, overrides)
         self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         self._runtime = SurveyRuntime(config, scenarios)
-        self.config = config
+        self.config = self._runtime.config
         self.possible_agents = [f"usv_{v}" for v in range(config.n_vessels)]
         self.agents: list[str] = []
         self._renderer: Any = None

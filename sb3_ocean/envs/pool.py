@@ -18,7 +18,14 @@ import numpy as np
 from sb3_ocean.checks import check_items
 from sb3_ocean.envs.config import SurveyConfig
 from sb3_ocean.envs.settings import barrier_mask
-from sb3_ocean.envs.survey import SurveyData, check_starts, pad_width, scenario_grid, start_stencils
+from sb3_ocean.envs.survey import (
+    SurveyData,
+    check_starts,
+    fit_starts,
+    pad_width,
+    scenario_grid,
+    start_stencils,
+)
 from sb3_ocean.ocean.grid import Grid
 from sb3_ocean.ocean.preprocessing import Preprocessed, preprocess
 from sb3_ocean.ocean.scenario import Scenario
@@ -41,7 +48,6 @@ class ScenarioPool:
     """
 
     def __init__(self, config: SurveyConfig, scenarios: Sequence[Scenario] | None = None) -> None:
-        self.config = config
         self._pad = pad_width(config)
         if scenarios is not None:
             scenarios = check_items(
@@ -63,8 +69,10 @@ class ScenarioPool:
             self.grid = scenario_grid(config)
         self._scenarios = scenarios
         self._map = barrier_mask(config, self.grid)
-        # Validate the fleet against the map alone now, so a bad config fails at construction.
-        check_starts(config, self.grid, self._map)
+        # Validate the fleet against the map (and the user's scenarios) now, so a bad config fails at
+        # construction; a setting's default starts that do not fit become random ones, with a warning.
+        #: The configuration the pool's surveys run with (``config``, or its copy with random starts).
+        self.config = fit_starts(config, self.grid, self._map, scenarios or ())
         self._entries: dict[int, SurveyData] = {}
         if scenarios is not None:  # user scenarios are few and given: check them all up front
             for i in range(len(scenarios)):

@@ -11,6 +11,7 @@ Every unknown key, wrong type or impossible value is a ValueError naming the fil
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -166,7 +167,10 @@ def load_setting(name_or_path: str, **overrides: Any) -> SurveyConfig:
     """Read a survey setting (e.g. ``"single_barrier"``) into a validated :class:`SurveyConfig`.
 
     The start points are checked against the setting's barrier map on the paper's grid (or the
-    generator's, when the setting names one), so a setting that cannot start fails here.
+    generator's, when the setting names one), so a setting that cannot start fails here. The fixed
+    start cells of a packaged setting (the paper's) are defaults when ``overrides`` gives none: the
+    config records the setting in ``starts_from_setting``, and an env on a grid they do not fit falls
+    back to random legal starts with a ``UserWarning`` (see :func:`~sb3_ocean.envs.survey.fit_starts`).
 
     :param name_or_path: setting name in :func:`settings_dir` or a YAML path
     :param overrides: config fields to change after reading
@@ -180,9 +184,17 @@ def load_setting(name_or_path: str, **overrides: Any) -> SurveyConfig:
     fields = {k: v for k, v in data.items() if k not in _META_KEYS}
     if "generator" in fields:
         raise ValueError(f"{path}: generator settings are given in code (GeneratorConfig), not in YAML")
+    if "starts_from_setting" in fields:
+        raise ValueError(f"{path}: starts_from_setting is set by load_setting, not in YAML")
     for key in ("start_cells", "start_headings_deg"):
         if isinstance(fields.get(key), list):
             fields[key] = tuple(tuple(v) if isinstance(v, list) else v for v in fields[key])
+    # The paper's settings (the packaged files) carry fixed starts for the paper's grid: they are
+    # defaults, which the env replaces by random legal starts (with a warning) on a grid they do not
+    # fit. Starts the caller passes, or a setting file of the caller's own, stay strict.
+    packaged = path.resolve().parent == settings_dir().resolve()
+    if packaged and fields.get("start_cells") is not None and "start_cells" not in overrides:
+        fields["starts_from_setting"] = path.stem
     fields.update(overrides)
     try:
         config = SurveyConfig(**fields)
@@ -190,7 +202,13 @@ def load_setting(name_or_path: str, **overrides: Any) -> SurveyConfig:
 
         grid = scenario_grid(config)
         blocked = barrier_mask(config, grid)
-        check_starts(config, grid, blocked)
+        # Default starts are checked against the scenarios by the env (which may fall back); the
+        # fleet must still fit with random starts.
+        check_starts(
+            dataclasses.replace(config, start_cells=None) if config.starts_from_setting else config,
+            grid,
+            blocked,
+        )
     except ValueError as err:
         raise ValueError(f"{path}: {err}") from None
     return config

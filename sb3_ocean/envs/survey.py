@@ -13,7 +13,10 @@ small gathers with no bounds checks.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,6 +49,7 @@ __all__ = [
     "Survey",
     "SurveyData",
     "check_starts",
+    "fit_starts",
     "legal_start_cells",
     "obs_layout",
     "pack_starts",
@@ -309,6 +313,51 @@ def check_starts(config: SurveyConfig, grid: Grid, blocked: np.ndarray) -> None:
                     f"SurveyConfig.start_cells[{a}] and [{b}] are closer than safety_distance_cells "
                     f"({config.safety_distance_cells:g} cells)"
                 )
+
+
+def fit_starts(
+    config: SurveyConfig, grid: Grid, blocked: np.ndarray, scenarios: Sequence[Scenario] = ()
+) -> SurveyConfig:
+    """The configuration a survey on ``grid`` runs with: ``config``, or random starts in place of a
+    setting's default start cells that do not fit.
+
+    Fixed start cells must pass :func:`check_starts` on ``grid`` and ``blocked`` and, on each of
+    ``scenarios``, lie off its barrier (land) cells with a bilinear stencil on sea (:func:`start_stencils`).
+    When they do not and they are a setting's defaults (``config.starts_from_setting``), a
+    ``UserWarning`` names the setting, the start and why, and the returned config draws random legal
+    starts (``start_cells=None``; the headings are kept). Start cells of the user's own raise.
+
+    :param config: the survey configuration
+    :param grid: the scenarios' grid
+    :param blocked: cells the barrier map blocks, (ny, nx)
+    :param scenarios: the user's scenarios on ``grid`` (generated ones are checked when drawn)
+    :return: ``config`` or its copy with random starts
+    :raises ValueError: the named error of :func:`check_starts` / :func:`start_stencils` for start cells
+        the user gave, or a fleet that cannot fit even with random starts
+    """
+    if config.start_cells is None:
+        check_starts(config, grid, blocked)
+        return config
+    starts = np.asarray(config.start_cells, dtype=np.float64)
+    try:
+        check_starts(config, grid, blocked)
+        for i, scenario in enumerate(scenarios):
+            check_starts(config, grid, scenario.barrier | blocked)
+            start_stencils(grid, scenario.truth[0].reshape(-1), starts, f"scenario {i}")
+    except ValueError as err:
+        if config.starts_from_setting is None:
+            raise
+        ny, nx = grid.shape
+        warnings.warn(
+            f"setting {config.starts_from_setting!r}: its default start cells "
+            f"{[tuple(float(v) for v in xy) for xy in starts]} do not fit this {nx} x {ny} grid ({err}); "
+            "the vessels start on random legal cells instead (pass start_cells= to choose them)",
+            UserWarning,
+            stacklevel=2,
+        )
+        config = dataclasses.replace(config, start_cells=None, starts_from_setting=None)
+        check_starts(config, grid, blocked)
+    return config
 
 
 class Survey:

@@ -116,7 +116,7 @@ class USVSamplingEnv(SurveyViews, gym.Env):
             )
         self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         self._runtime = SurveyRuntime(config, scenarios)
-        self.config = config
+        self.config = self._runtime.config
         self.observation_space = self._runtime.observation_space
         self.action_space = self._runtime.action_space
         self._renderer: Any = None

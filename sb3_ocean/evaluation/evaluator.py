@@ -158,6 +158,7 @@ class AssimilationEvaluator:
             self.env = USVSamplingEnv(self.config, scenarios=self.scenarios)
         else:
             self.env = USVFleetEnv(self.config, scenarios=self.scenarios)
+        self.config = self.env.config  # a setting's default starts may have become random ones
         self.n_vessels = self.config.n_vessels
         #: Seconds spent generating and preprocessing the scenarios (constructor).
         self.setup_time_s = time.perf_counter() - start

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 from sb3_ocean.cli import Subparsers, UsageError, check_output_folder
 
 if TYPE_CHECKING:
-    from sb3_ocean.experiments.grid import GridCell
+    from sb3_ocean.experiments.grid import GridCell, ScenarioFiles
 
 
 def _model_spec(text: str) -> tuple[str, str, str]:
@@ -92,16 +92,17 @@ def add_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     parser.add_argument(
         "--seasons",
         nargs="+",
-        default=["winter"],
+        default=None,
         metavar="SEASON",
-        help="seasons: spring, summer, autumn, winter (one table each)",
+        help="seasons: spring, summer, autumn, winter (one table each; default winter; not with "
+        "--scenario-file, whose season is the file's)",
     )
     parser.add_argument(
         "--n-scenarios",
         type=int,
-        default=100,
+        default=None,
         help="held-out scenarios per cell, the first N of the season's evaluation seed stream "
-        "(the paper's 100 groups)",
+        "(default 100, the paper's 100 groups; not with --scenario-file)",
     )
     parser.add_argument(
         "--seed", type=int, default=0, help="evaluation seed (random starts, sensor noise, random planner)"
@@ -128,6 +129,60 @@ def add_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     parser.add_argument(
         "--force", action="store_true", help="write into an existing non-empty --out folder (replacing files)"
     )
+    files = parser.add_argument_group(
+        "real data (evaluate on a scenario read from CF netCDF files instead of generated ones)"
+    )
+    files.add_argument(
+        "--scenario-file",
+        default=None,
+        metavar="FILE",
+        help="truth netCDF file (OISST, GHRSST, CMEMS, ROMS, HYCOM, NEMO shapes), or a scenario file "
+        "holding truth and background (sb3-ocean scenario)",
+    )
+    files.add_argument(
+        "--background",
+        default=None,
+        metavar="FILE",
+        help="forecast netCDF file, regridded onto the truth's grid; without it, --scenario-file must hold "
+        "a background (a scenario file, or --background-variable) or --background-start must be given",
+    )
+    files.add_argument("--variable", default=None, help="SST variable of --scenario-file (default: searched)")
+    files.add_argument(
+        "--background-variable",
+        default=None,
+        help="SST variable of --background, or of --scenario-file when it holds both (default: searched)",
+    )
+    files.add_argument(
+        "--box",
+        nargs=4,
+        type=float,
+        default=None,
+        metavar=("LON_MIN", "LON_MAX", "LAT_MIN", "LAT_MAX"),
+        help="evaluation box, cell edges in degrees (default: the truth's extent)",
+    )
+    files.add_argument(
+        "--resolution", type=float, default=None, help="evaluation cell size, degrees (default: the truth's)"
+    )
+    files.add_argument(
+        "--window-start",
+        default=None,
+        metavar="TIME",
+        help="start of the 5-day window, ISO 8601 (default: the truth's first time, a scenario file's own)",
+    )
+    files.add_argument(
+        "--background-start",
+        default=None,
+        metavar="TIME",
+        help="time of the first background frame, ISO 8601 (default --window-start; earlier: the truth "
+        "lagged in time, a time-lagged twin)",
+    )
+    files.add_argument(
+        "--episodes",
+        type=int,
+        default=None,
+        help="episodes per cell on the file's scenario, episode i reset with its own seed (random "
+        "starts, sensor noise) (default 1)",
+    )
     parser.add_argument("--workers", type=int, default=1, help="cells evaluated in parallel (processes)")
     parser.add_argument(
         "--backend", default="local", choices=["local", "ray"], help="local processes or Ray (sb3-ocean[ray])"
@@ -147,6 +202,13 @@ def run(args: argparse.Namespace) -> int:
       sb3-ocean evaluate --model d3rqn:results/demo/best_model.zip --planner random --csv table.csv
       sb3-ocean evaluate --model d3rqn:runs/{setting}_{season}/best_model.zip --settings single dual \\
           --seasons winter summer --planner random --out results/tables
+
+    With --scenario-file the cells run on one scenario read from CF netCDF files (a truth product and
+    its --background forecast, or a scenario file holding both) instead of generated ones; its season
+    names the table:
+
+      sb3-ocean evaluate --planner random lawnmower --scenario-file oisst.nc --background forecast.nc \\
+          --box 124 129 16 21 --resolution 0.1 --window-start 2021-01-05 --episodes 10
     """
     import functools
     import time
@@ -154,7 +216,9 @@ def run(args: argparse.Namespace) -> int:
     from sb3_ocean.experiments.grid import evaluate_cell, grid_tables, run_parallel, write_result
 
     _check_arguments(args)
-    cells = _cells(args, _evaluation_rows(args.settings))
+    rows = _evaluation_rows(args.settings)
+    files = _scenario_files(args, rows)
+    cells = _cells(args, rows, files)
     start = time.perf_counter()
     done = 0
 
@@ -207,6 +271,11 @@ def _check_arguments(args: argparse.Namespace) -> None:
 
     if not args.model and not args.planner:
         raise UsageError("nothing to evaluate: give --model ALGO:PATH and/or --planner NAME")
+    _check_file_arguments(args)
+    if args.n_scenarios is None:
+        args.n_scenarios = 100
+    if args.seasons is None:
+        args.seasons = ["winter"]
     if args.n_scenarios < 1:
         raise UsageError(f"--n-scenarios must be >= 1, got {args.n_scenarios}")
     if args.seed < 0:
@@ -251,14 +320,123 @@ def _check_arguments(args: argparse.Namespace) -> None:
         check_output_folder("--csv", Path(args.csv).parent)
 
 
-def _cells(args: argparse.Namespace, rows: Sequence[tuple[str, str | None]]) -> list[GridCell]:
-    """The grid cells: each season x table row x (model or planner)."""
+#: The options that read a scenario from files, as (flag, attribute).
+_FILE_OPTIONS = (
+    ("--background", "background"),
+    ("--variable", "variable"),
+    ("--background-variable", "background_variable"),
+    ("--box", "box"),
+    ("--resolution", "resolution"),
+    ("--window-start", "window_start"),
+    ("--background-start", "background_start"),
+    ("--episodes", "episodes"),
+)
+
+
+def _check_file_arguments(args: argparse.Namespace) -> None:
+    """Refuse the real-data options without --scenario-file, and the generated-scenario ones with it."""
+    if args.scenario_file is None:
+        given = [flag for flag, name in _FILE_OPTIONS if getattr(args, name) is not None]
+        if given:
+            raise UsageError(f"{', '.join(given)} read a scenario from files: give --scenario-file FILE too")
+        return
+    given = [
+        flag
+        for flag, value in (
+            ("--seasons", args.seasons),
+            ("--n-scenarios", args.n_scenarios),
+            ("--scenario-cache", args.scenario_cache),
+        )
+        if value is not None
+    ]
+    if given:
+        raise UsageError(
+            f"{', '.join(given)} apply to generated scenarios, not with --scenario-file (its season is the "
+            "file's; --episodes sets the episodes per cell)"
+        )
+    args.episodes = 1 if args.episodes is None else args.episodes
+    if not 1 <= args.episodes <= _max_episodes():
+        raise UsageError(f"--episodes must be in [1, {_max_episodes():,}], got {args.episodes}")
+    for flag, path in (("--scenario-file", args.scenario_file), ("--background", args.background)):
+        if path is not None and not Path(path).is_file():
+            raise UsageError(f"{flag}: file {path} does not exist")
+
+
+def _max_episodes() -> int:
+    from sb3_ocean.evaluation import MAX_EVAL_SCENARIOS
+
+    return MAX_EVAL_SCENARIOS
+
+
+def _scenario_files(args: argparse.Namespace, rows: Sequence[tuple[str, str | None]]) -> ScenarioFiles | None:
+    """The --scenario-file scenario, read and tried on every row's env now, so that a missing variable,
+    a window outside the data or a grid the survey cannot run on fails before any evaluation."""
+    if args.scenario_file is None:
+        return None
+    from sb3_ocean.envs.fleet import USVFleetEnv
+    from sb3_ocean.envs.settings import load_setting
+    from sb3_ocean.envs.usv_env import USVSamplingEnv
+    from sb3_ocean.experiments.grid import ScenarioFiles
+    from sb3_ocean.experiments.tables import PAPER_ROWS
+
+    try:
+        files = ScenarioFiles(
+            truth=args.scenario_file,
+            background=args.background,
+            variable=args.variable,
+            background_variable=args.background_variable,
+            box=None if args.box is None else tuple(args.box),
+            resolution=args.resolution,
+            start=args.window_start,
+            background_start=args.background_start,
+        )
+        scenario = files.read()
+    except ValueError as error:
+        raise UsageError(_file_message(str(error))) from None
+    for row, setting in rows:
+        name = setting if setting is not None else PAPER_ROWS[row]
+        config = load_setting(name, season=scenario.season)
+        env_class = USVSamplingEnv if config.n_vessels == 1 else USVFleetEnv
+        try:
+            env_class(config, scenarios=[scenario])
+        except ValueError as error:
+            raise UsageError(
+                f"--scenario-file {args.scenario_file}: setting {name!r} cannot survey its scenario "
+                f"({scenario.shape[1]} x {scenario.shape[0]} cells): {error}"
+            ) from None
+    return files
+
+
+def _file_message(message: str) -> str:
+    """The reader's message with its Python keywords spelled as this command's options."""
+    for keyword, flag in (
+        ("as background=", "with --background"),
+        ("set background_start", "set --background-start"),
+        ("background_start", "--background-start"),
+        ("background_variable", "--background-variable"),
+        ("n_truth_frames", "the frames"),
+    ):
+        message = message.replace(keyword, flag)
+    message = message.replace("start must be", "--window-start must be")
+    for keyword in ("box", "resolution"):
+        if message.startswith(f"{keyword} "):
+            message = f"--{message}"
+    return message
+
+
+def _cells(
+    args: argparse.Namespace, rows: Sequence[tuple[str, str | None]], files: ScenarioFiles | None = None
+) -> list[GridCell]:
+    """The grid cells: each season x table row x (model or planner); with ``files``, the file's season
+    and ``--episodes`` episodes on its scenario."""
     from sb3_ocean.common.validation import check_saved_algorithm
     from sb3_ocean.experiments.grid import GridCell
     from sb3_ocean.registry import algorithm_class
 
     cells = []
-    for season in args.seasons:
+    seasons = args.seasons if files is None else [files.read().season]
+    count = args.n_scenarios if files is None else args.episodes
+    for season in seasons:
         for row, setting in rows:
             fields = {"row": row, "setting": setting if setting is not None else "", "season": season}
             for name, algo, template in args.model:
@@ -272,15 +450,24 @@ def _cells(args: argparse.Namespace, rows: Sequence[tuple[str, str | None]]) -> 
                         season,
                         algo,
                         model_path=path,
-                        n_scenarios=args.n_scenarios,
+                        n_scenarios=count,
                         seed=args.seed,
                         setting=setting,
                         label=None if name == algo else name,
+                        scenario_files=files,
                     )
                 )
             for name in args.planner:
                 cells.append(
-                    GridCell(row, season, name, n_scenarios=args.n_scenarios, seed=args.seed, setting=setting)
+                    GridCell(
+                        row,
+                        season,
+                        name,
+                        n_scenarios=count,
+                        seed=args.seed,
+                        setting=setting,
+                        scenario_files=files,
+                    )
                 )
     return cells
 

@@ -34,7 +34,7 @@ from sb3_ocean.common.validation import check_saved_algorithm
 from sb3_ocean.envs.settings import load_setting
 from sb3_ocean.evaluation import METRICS, MetricSummary, evaluate_assimilation
 from sb3_ocean.experiments.tables import PAPER_ROWS, TABLE_SEASONS, PaperTable, TableEntry, build_tables
-from sb3_ocean.ocean.scenario import SEASONS
+from sb3_ocean.ocean.scenario import SEASONS, Scenario
 from sb3_ocean.registry import ALGORITHMS, algorithm_class
 
 BACKENDS: tuple[str, ...] = ("local", "ray")
@@ -44,7 +44,79 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 
-_LATER_FIELDS = frozenset({"label", "twin", "reward", "information"})
+_LATER_FIELDS = frozenset({"label", "twin", "reward", "information", "scenario_files"})
+
+
+@dataclass(frozen=True)
+class ScenarioFiles:
+    """A scenario read from CF netCDF files, for cells evaluated on real data instead of generated scenarios.
+
+    The fields are :func:`~sb3_ocean.ocean.io.read_scenario`'s (see there); the files are read once per
+    process (:meth:`read`).
+
+    :param truth: the truth product, or a scenario file holding truth and background
+    :param background: the forecast product, or None (a scenario file's own background, the truth
+        file's ``background_variable``, or the truth lagged when ``background_start`` is given)
+    :param variable: the truth's SST variable, or None to search the known names
+    :param background_variable: the background's SST variable, or None
+    :param box: ``(lon_min, lon_max, lat_min, lat_max)``, degrees, cell edges, or None (the source's extent)
+    :param resolution: target cell size, degrees, or None (the source's)
+    :param start: window start, ISO 8601, or None (the truth's first time; a scenario file's own)
+    :param background_start: time of the first background frame, ISO 8601, or None (``start``)
+    :param season: one of :data:`~sb3_ocean.ocean.scenario.SEASONS`, or None (the file's, else inferred
+        from the start month)
+    """
+
+    truth: str
+    background: str | None = None
+    variable: str | None = None
+    background_variable: str | None = None
+    box: tuple[float, float, float, float] | None = None
+    resolution: float | None = None
+    start: str | None = None
+    background_start: str | None = None
+    season: str | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("truth", "background", "variable", "background_variable", "start", "background_start"):
+            value = getattr(self, name)
+            if value is not None and (not isinstance(value, str) or not value):
+                raise ValueError(f"ScenarioFiles.{name} must be a non-empty string or None, got {value!r}")
+        if self.truth is None:
+            raise ValueError("ScenarioFiles.truth must be a file path, got None")
+        if self.box is not None:  # JSON gives a list back: one form, so that cells compare equal
+            try:
+                box = tuple(float(v) for v in self.box)
+            except (TypeError, ValueError):
+                box = ()
+            if len(box) != 4:
+                raise ValueError(f"ScenarioFiles.box must be 4 numbers (lon_min, lon_max, lat_min, lat_max), "
+                                 f"got {self.box!r}")
+            object.__setattr__(self, "box", box)
+        if self.resolution is not None:
+            object.__setattr__(self, "resolution", float(self.resolution))
+        if self.season is not None and self.season not in SEASONS:
+            raise ValueError(
+                f"ScenarioFiles.season must be one of {list(SEASONS)} or None, got {self.season!r}"
+            )
+
+    def read(self) -> Scenario:
+        """The scenario (read once per process and kept; the files are not read again).
+
+        :raises ValueError: the reader's one-line error naming the file, variable or option
+        """
+        return _read_files(self)
+
+
+@functools.lru_cache(maxsize=8)
+def _read_files(files: ScenarioFiles) -> Scenario:
+    from sb3_ocean.ocean.io import read_scenario
+
+    options = {k: v for k, v in asdict(files).items() if k not in ("truth", "background") and v is not None}
+    background = files.background
+    if background is None and files.background_variable is not None:
+        background = files.truth  # one file holding both a truth and a background variable
+    return read_scenario(files.truth, background, **options)
 
 
 @dataclass(frozen=True)
@@ -69,6 +141,10 @@ class GridCell:
         changes the logged return, not the observation
     :param information: append each move's variance drop to the observation (``SurveyConfig.information``);
         a model trained with it needs it; default the setting's
+    :param scenario_files: evaluate on the scenario these netCDF files hold instead of the season's
+        generated ones; ``n_scenarios`` is then the number of episodes on it (episode i reset with
+        :func:`~sb3_ocean.evaluation.episode_seed` ``(seed, i)``: its random starts and sensor noise),
+        and ``season`` should be the scenario's (the table it goes in)
     """
 
     row: str
@@ -83,8 +159,16 @@ class GridCell:
     twin: str | None = None
     reward: str | None = None
     information: bool | None = None
+    scenario_files: ScenarioFiles | None = None
 
     def __post_init__(self) -> None:
+        if isinstance(self.scenario_files, Mapping):  # read back from a cell file
+            object.__setattr__(self, "scenario_files", ScenarioFiles(**self.scenario_files))
+        if self.scenario_files is not None and not isinstance(self.scenario_files, ScenarioFiles):
+            raise ValueError(
+                "GridCell.scenario_files must be ScenarioFiles or None, "
+                f"got {type(self.scenario_files).__name__}"
+            )
         if not isinstance(self.row, str) or not self.row:
             raise ValueError(f"GridCell.row must be a non-empty string, got {self.row!r}")
         if self.setting is None and self.row not in PAPER_ROWS:
@@ -224,8 +308,11 @@ def evaluate_cell(cell: GridCell, scenario_cache: str | Path | None = None) -> C
         torch.set_num_threads(1)
         policy = load_model(cell.policy, cell.model_path)
     overrides = cell.survey_overrides()
+    # A file cell: its one scenario, n_scenarios episodes on it (the evaluator seeds episode i).
+    scenarios = None if cell.scenario_files is None else [cell.scenario_files.read()] * cell.n_scenarios
     result = evaluate_assimilation(
         policy,
+        scenarios,
         setting=None if overrides else cell.setting_name,
         config=load_setting(cell.setting_name, **overrides) if overrides else None,
         season=cell.season,

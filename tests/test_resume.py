@@ -110,6 +110,7 @@ def test_checkpoints_pair_model_and_buffer_at_rollout_boundaries(tmp_path: Path)
         [LATEST_MARKER]
         + [f"rl_model_{n}_steps.zip" for n in (404, 452)]
         + [f"rl_model_replay_buffer_{n}_steps.pkl" for n in (404, 452)]
+        + [f"rl_model_rng_{n}_steps.json" for n in (404, 452)]
     )
     # Saved between rollouts: every transition up to the step count is in the buffer.
     checkpoint = Checkpoint(

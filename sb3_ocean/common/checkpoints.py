@@ -1,8 +1,8 @@
 """Crash-safe checkpoints and resuming from them.
 
 :class:`ResumableCheckpointCallback` writes checkpoints (model, replay buffer, ``VecNormalize``
-statistics, paired by step count, a marker written last); :class:`Checkpoint` reads them back and
-:func:`load_checkpoint` rebuilds the model to continue with
+statistics, the random generators' states, paired by step count, a marker written last);
+:class:`Checkpoint` reads them back and :func:`load_checkpoint` rebuilds the model to continue with
 ``learn(checkpoint.remaining_timesteps, reset_num_timesteps=False)``. Every file is written atomically
 (:mod:`sb3_ocean.common.utils`), so a kill at any moment leaves the previous checkpoint intact.
 """
@@ -10,11 +10,14 @@ statistics, paired by step count, a marker written last); :class:`Checkpoint` re
 from __future__ import annotations
 
 import json
+import random
 import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
@@ -35,6 +38,8 @@ __all__ = [
     "ResumableCheckpointCallback",
     "load_checkpoint",
     "mark_last_transitions_truncated",
+    "restore_rng_states",
+    "rng_states",
 ]
 
 
@@ -42,6 +47,8 @@ __all__ = [
 LATEST_MARKER = "latest_checkpoint.json"
 #: Version of the marker layout, bumped on incompatible changes.
 MARKER_VERSION = 1
+#: Version of the layout of the random-generator state files (:func:`rng_states`).
+RNG_STATE_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -59,6 +66,8 @@ class Checkpoint:
     :param vecnormalize_file: ``VecNormalize`` statistics pickle
     :param exploration_rate: epsilon of an epsilon-greedy algorithm when saved
     :param replay_buffer_transitions: transitions stored in the buffer when saved (all env slots)
+    :param rng_file: JSON file of the random generators' states (:func:`rng_states`); ``None`` for
+        checkpoints written before it existed (resuming them re-seeds from the model's seed)
     """
 
     folder: Path
@@ -70,13 +79,14 @@ class Checkpoint:
     vecnormalize_file: str | None = None
     exploration_rate: float | None = None
     replay_buffer_transitions: int | None = None
+    rng_file: str | None = None
 
     def __post_init__(self) -> None:
         if self.num_timesteps < 0:
             raise ValueError(f"num_timesteps must be >= 0, got {self.num_timesteps}")
         if self.total_timesteps < 0:
             raise ValueError(f"total_timesteps must be >= 0, got {self.total_timesteps}")
-        for name in ("model_file", "replay_buffer_file", "vecnormalize_file"):
+        for name in ("model_file", "replay_buffer_file", "vecnormalize_file", "rng_file"):
             value = getattr(self, name)
             if value is not None and (Path(value).name != value or not value):
                 raise ValueError(
@@ -97,6 +107,11 @@ class Checkpoint:
     def vecnormalize_path(self) -> Path | None:
         """Path of the ``VecNormalize`` statistics, or ``None`` if none were saved."""
         return None if self.vecnormalize_file is None else self.folder / self.vecnormalize_file
+
+    @property
+    def rng_path(self) -> Path | None:
+        """Path of the random generators' states, or ``None`` if none were saved."""
+        return None if self.rng_file is None else self.folder / self.rng_file
 
     @property
     def remaining_timesteps(self) -> int:
@@ -132,7 +147,13 @@ class Checkpoint:
             checkpoint = cls(folder=folder, **data)
         except TypeError as error:
             raise ValueError(f"checkpoint marker {marker} has unexpected fields: {error}") from error
-        for path in (checkpoint.model_path, checkpoint.replay_buffer_path, checkpoint.vecnormalize_path):
+        paths = (
+            checkpoint.model_path,
+            checkpoint.replay_buffer_path,
+            checkpoint.vecnormalize_path,
+            checkpoint.rng_path,
+        )
+        for path in paths:
             if path is not None and not path.is_file():
                 raise ValueError(f"checkpoint marker {marker} names {path.name}, which is missing")
         return checkpoint
@@ -158,6 +179,119 @@ def mark_last_transitions_truncated(replay_buffer: ReplayBuffer) -> None:
         replay_buffer.timeouts[last] = 1.0
 
 
+def _generator_state(generator: Any) -> dict[str, Any] | None:
+    if isinstance(generator, np.random.Generator):
+        return dict(generator.bit_generator.state)
+    return None
+
+
+def _generator_from_state(state: dict[str, Any]) -> np.random.Generator:
+    bit_generator = getattr(np.random, str(state["bit_generator"]))()
+    bit_generator.state = state
+    return np.random.Generator(bit_generator)
+
+
+def _env_rng_states(env: VecEnv | None) -> list[dict[str, Any]] | None:
+    # Gymnasium envs keep their generator in ``np_random``; a VecEnv without one (the fleet's
+    # SuperSuit wrapper) has nothing to save here.
+    if env is None:
+        return None
+    try:
+        generators = env.get_attr("np_random")
+    except (AttributeError, NotImplementedError):
+        return None
+    states = [_generator_state(generator) for generator in generators]
+    if any(state is None for state in states):
+        return None
+    return [state for state in states if state is not None]
+
+
+def rng_states(model: BaseAlgorithm) -> dict[str, Any]:
+    """The states of every random generator that training draws from, as plain JSON values.
+
+    These are the generators SB3's ``model.set_random_seed`` seeds: Python's ``random``, numpy's
+    global generator (epsilon-greedy draws, replay sampling), torch's CPU generator (and CUDA's when
+    the model is on a GPU), the model's action space (random warm-up and exploration actions), and
+    the ``np_random`` of every env of ``model.env`` (scenario draws, starts, sensor noise).
+
+    :param model: the model being trained
+    :return: a JSON-serialisable dict, the argument of :func:`restore_rng_states`
+    """
+    version, python_state, gauss_next = random.getstate()
+    # SB3 draws epsilon-greedy and replay samples from numpy's legacy global generator.
+    name, keys, pos, has_gauss, cached_gaussian = np.random.get_state(legacy=True)  # noqa: NPY002
+    states: dict[str, Any] = {
+        "version": RNG_STATE_VERSION,
+        "python": {"version": version, "state": list(python_state), "gauss_next": gauss_next},
+        "numpy": {
+            "name": name,
+            "keys": np.asarray(keys).tolist(),
+            "pos": int(pos),
+            "has_gauss": int(has_gauss),
+            "cached_gaussian": float(cached_gaussian),
+        },
+        "torch": th.get_rng_state().tolist(),
+        "torch_cuda": None,
+        "action_space": _generator_state(model.action_space.np_random),
+        "env": _env_rng_states(model.get_env()),
+    }
+    if model.device.type == "cuda" and th.cuda.is_available():
+        states["torch_cuda"] = [state.tolist() for state in th.cuda.get_rng_state_all()]
+    return states
+
+
+def restore_rng_states(model: BaseAlgorithm, states: dict[str, Any]) -> None:
+    """Put every random generator back in the state :func:`rng_states` recorded.
+
+    The env generators are restored after a reset that consumes any seed pending from env creation
+    or from ``load`` (SB3 seeds a VecEnv at its next reset, which would otherwise re-seed them). That
+    reset is not seen by ``VecNormalize`` statistics; the model's next ``learn`` resets the env again,
+    now drawing from the restored generators.
+
+    :param model: the model rebuilt from the checkpoint, with its training env
+    :param states: what :func:`rng_states` returned when the checkpoint was saved
+    :raises ValueError: if ``states`` is not a version-:data:`RNG_STATE_VERSION` record
+    """
+    if not isinstance(states, dict) or states.get("version") != RNG_STATE_VERSION:
+        raise ValueError(f"rng states must be a version-{RNG_STATE_VERSION} record of rng_states()")
+    env = model.get_env()
+    env_states = states.get("env")
+    if env is not None and env_states is not None:
+        if len(env_states) != env.num_envs:
+            raise ValueError(
+                f"rng states hold {len(env_states)} env generators, the env has {env.num_envs} envs"
+            )
+        vec_normalize = model.get_vec_normalize_env()
+        training = None if vec_normalize is None else vec_normalize.training
+        if vec_normalize is not None:
+            vec_normalize.training = False
+        try:
+            env.reset()
+        finally:
+            if vec_normalize is not None and training is not None:
+                vec_normalize.training = training
+        for index, state in enumerate(env_states):
+            env.set_attr("np_random", _generator_from_state(state), indices=index)
+    python = states["python"]
+    random.setstate((python["version"], tuple(python["state"]), python["gauss_next"]))
+    legacy = states["numpy"]
+    np.random.set_state(  # noqa: NPY002 - the legacy global generator SB3 draws from
+        (
+            legacy["name"],
+            np.asarray(legacy["keys"], dtype=np.uint32),
+            legacy["pos"],
+            legacy["has_gauss"],
+            legacy["cached_gaussian"],
+        )
+    )
+    th.set_rng_state(th.tensor(states["torch"], dtype=th.uint8))
+    if states.get("torch_cuda") is not None and th.cuda.is_available():
+        th.cuda.set_rng_state_all([th.tensor(state, dtype=th.uint8) for state in states["torch_cuda"]])
+    if states.get("action_space") is not None:
+        # Spaces have no np_random setter: set the state of their generator in place.
+        model.action_space.np_random.bit_generator.state = states["action_space"]
+
+
 def load_checkpoint(
     algorithm_class: type[BaseAlgorithm],
     checkpoint: Checkpoint,
@@ -168,7 +302,12 @@ def load_checkpoint(
 
     Step count, schedule progress (hence the exploration rate and learning-rate schedule), update
     counters and optimizer state come from the model zip; the replay buffer from its paired pickle,
-    with the interrupted episodes closed (:func:`mark_last_transitions_truncated`). ``env`` must
+    with the interrupted episodes closed (:func:`mark_last_transitions_truncated`); the random
+    generators from the checkpoint's state file (:func:`restore_rng_states`), so the resumed run
+    continues the saved random streams instead of re-seeding them (``load`` re-seeds from the
+    model's seed, and a new ``--seed`` would draw another one). SB3's ``learn`` then times the
+    resumed process alone: ``time/fps`` and ``time/time_elapsed`` count from its start and from the
+    checkpoint's step count. ``env`` must
     already carry the checkpoint's ``VecNormalize`` statistics if the run used them. Continue with
     ``model.learn(checkpoint.remaining_timesteps, reset_num_timesteps=False)``.
 
@@ -191,6 +330,13 @@ def load_checkpoint(
         model.load_replay_buffer(buffer_path)
         assert model.replay_buffer is not None
         mark_last_transitions_truncated(model.replay_buffer)
+    rng_path = checkpoint.rng_path
+    if rng_path is not None:
+        try:
+            states = json.loads(rng_path.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError) as error:
+            raise ValueError(f"checkpoint rng_file {rng_path} is unreadable: {error}") from error
+        restore_rng_states(model, states)
     return model
 
 
@@ -199,7 +345,8 @@ class ResumableCheckpointCallback(BaseCallback):
 
     Each checkpoint is ``<prefix>_<steps>_steps.zip`` (the model; the names rl_zoo3's enjoy
     ``--load-checkpoint`` looks for), ``<prefix>_replay_buffer_<steps>_steps.pkl`` and
-    ``<prefix>_vecnormalize_<steps>_steps.pkl`` when they apply, every file written atomically
+    ``<prefix>_vecnormalize_<steps>_steps.pkl`` when they apply, ``<prefix>_rng_<steps>_steps.json``
+    (the random generators' states, :func:`rng_states`), every file written atomically
     (:mod:`sb3_ocean.common.utils`), then :data:`LATEST_MARKER` naming them, written last. A kill at
     any moment therefore leaves the previous checkpoint intact and named by the marker.
 
@@ -295,6 +442,9 @@ class ResumableCheckpointCallback(BaseCallback):
             atomic_save_replay_buffer(model, self.save_path / buffer_file)
             transitions = model.replay_buffer.size() * model.replay_buffer.n_envs
 
+        rng_file = self._file("rng", steps, "json")
+        atomic_write_json(self.save_path / rng_file, rng_states(model))
+
         vecnormalize_file = None
         vec_normalize = model.get_vec_normalize_env()
         if self.save_vecnormalize and isinstance(vec_normalize, VecNormalize):
@@ -312,6 +462,7 @@ class ResumableCheckpointCallback(BaseCallback):
             vecnormalize_file=vecnormalize_file,
             exploration_rate=None if exploration is None else float(exploration),
             replay_buffer_transitions=transitions,
+            rng_file=rng_file,
         )
         # The marker goes last: until it is replaced, it names the previous complete checkpoint.
         atomic_write_json(self.save_path / LATEST_MARKER, checkpoint.to_json())
@@ -326,7 +477,7 @@ class ResumableCheckpointCallback(BaseCallback):
 
     def _prune(self) -> None:
         pattern = re.compile(
-            rf"{re.escape(self.name_prefix)}(?:_replay_buffer|_vecnormalize)?_(\d+)_steps\.(?:zip|pkl)"
+            rf"{re.escape(self.name_prefix)}(?:_replay_buffer|_vecnormalize|_rng)?_(\d+)_steps\.(?:zip|pkl|json)"
         )
         by_step: dict[int, list[Path]] = {}
         for path in self.save_path.iterdir():

@@ -75,6 +75,12 @@ def add_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
         "per table cell",
     )
     parser.add_argument(
+        "--weights-only",
+        action="store_true",
+        help="load the --model zips without unpickling anything: rebuild each model from the zip's plain "
+        "JSON and read policy.pth with torch.load(weights_only=True); for models you did not train",
+    )
+    parser.add_argument(
         "--planner",
         nargs="+",
         default=[],
@@ -276,6 +282,7 @@ def _cells(args: argparse.Namespace, rows: Sequence[tuple[str, str | None]]) -> 
                         seed=args.seed,
                         setting=setting,
                         label=None if name == algo else name,
+                        weights_only=True if args.weights_only else None,
                     )
                 )
             for name in args.planner:

@@ -114,6 +114,11 @@ def add_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
         metavar="ALGO:PATH",
         help="a trained model, e.g. d3rqn:runs/best_model.zip (trained for this vessel count)",
     )
+    parser.add_argument(
+        "--weights-only",
+        action="store_true",
+        help="load --model without unpickling anything (its plain JSON and policy.pth as weights only)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the random and genetic planners")
     replanning = parser.add_argument_group("re-planning")
     replanning.add_argument(
@@ -217,7 +222,7 @@ def run(args: argparse.Namespace) -> int:
         from sb3_ocean.experiments.grid import load_model
 
         algo, _, path = args.model.partition(":")
-        model = load_model(algo.lower(), path)
+        model = load_model(algo.lower(), path, weights_only=args.weights_only)
     ensemble = None
     if args.ensemble is not None:
         ensemble = load_members(args.ensemble, forecast, start_time, args.variable)

@@ -44,7 +44,7 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 
-_LATER_FIELDS = frozenset({"label", "twin", "reward", "information"})
+_LATER_FIELDS = frozenset({"label", "twin", "reward", "information", "weights_only"})
 
 
 @dataclass(frozen=True)
@@ -69,6 +69,7 @@ class GridCell:
         changes the logged return, not the observation
     :param information: append each move's variance drop to the observation (``SurveyConfig.information``);
         a model trained with it needs it; default the setting's
+    :param weights_only: load ``model_path`` without unpickling anything (:func:`load_model`)
     """
 
     row: str
@@ -83,6 +84,7 @@ class GridCell:
     twin: str | None = None
     reward: str | None = None
     information: bool | None = None
+    weights_only: bool | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.row, str) or not self.row:
@@ -192,11 +194,17 @@ class CellResult:
                    elapsed_s=float(data["elapsed_s"]))
 
 
-def load_model(algorithm: str, path: str) -> Any:
+def load_model(algorithm: str, path: str, weights_only: bool = False) -> Any:
     """Load a saved model for evaluation (CPU, a one-transition replay buffer: it is never trained).
+
+    The one place models are loaded for evaluation (``sb3-ocean evaluate``, ``plan``, the grid and the
+    demo).
 
     :param algorithm: a key of :data:`ALGORITHMS`
     :param path: the ``.zip`` file
+    :param weights_only: rebuild the model from the zip's plain JSON and load ``policy.pth`` with
+        ``torch.load(weights_only=True)``, unpickling nothing
+        (:func:`sb3_ocean.common.weights_only.load_weights_only`): for a file you do not trust
     :raises ValueError: for an unknown algorithm, a missing file or a file of another algorithm
     """
     if algorithm not in ALGORITHMS:
@@ -205,6 +213,10 @@ def load_model(algorithm: str, path: str) -> Any:
         raise ValueError(f"model_path {path!r} is not a file")
     cls = algorithm_class(algorithm)
     check_saved_algorithm(cls, path)
+    if weights_only:
+        from sb3_ocean.common.weights_only import load_weights_only
+
+        return load_weights_only(cls, path, device="cpu")
     # buffer_size=1: loading re-runs _setup_model, which would otherwise allocate the full buffer.
     return cls.load(path, device="cpu", buffer_size=1)
 
@@ -222,7 +234,7 @@ def evaluate_cell(cell: GridCell, scenario_cache: str | Path | None = None) -> C
 
         # Workers share the machine's cores; one intra-op thread each avoids oversubscription.
         torch.set_num_threads(1)
-        policy = load_model(cell.policy, cell.model_path)
+        policy = load_model(cell.policy, cell.model_path, weights_only=bool(cell.weights_only))
     overrides = cell.survey_overrides()
     result = evaluate_assimilation(
         policy,

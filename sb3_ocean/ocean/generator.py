@@ -46,7 +46,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.special import ndtr
 
-from sb3_ocean.ocean.grid import Grid
+from sb3_ocean.ocean.grid import MAX_GRID_CELLS, MAX_GRID_CELLS_ENV, Grid, max_grid_cells
 from sb3_ocean.ocean.random_fields import ar1_frames, gaussian_random_field, separable_random_field
 from sb3_ocean.ocean.scenario import (
     FORECAST_FRAMES,
@@ -71,11 +71,11 @@ from sb3_ocean.ocean.twins import (
 )
 
 __all__ = [  # the generator's API, with the random fields and twins it is built from
-    "DEFAULT_TWIN", "ERROR_MODELS", "GENERATOR_NAME", "MAX_DISPLACEMENT_CELLS", "SEASON_PRESETS", "SPLITS",
-    "TWINS", "TWIN_PRESETS", "WARP_MARGIN_CELLS", "ErrorModel", "GeneratorConfig", "SeasonPreset",
-    "Simulation", "ar1_frames", "displace", "displacement_fields", "gaussian_random_field",
-    "generate_scenario", "scenario_seed", "separable_random_field", "simulate",
-    "velocity_from_streamfunction",
+    "DEFAULT_TWIN", "ERROR_MODELS", "GENERATOR_NAME", "MAX_DISPLACEMENT_CELLS", "MAX_GRID_CELLS",
+    "MAX_GRID_CELLS_ENV", "SEASON_PRESETS", "SPLITS", "TWINS", "TWIN_PRESETS", "WARP_MARGIN_CELLS",
+    "ErrorModel", "GeneratorConfig", "SeasonPreset", "Simulation", "ar1_frames", "displace",
+    "displacement_fields", "gaussian_random_field", "generate_scenario", "max_grid_cells", "scenario_seed",
+    "separable_random_field", "simulate", "velocity_from_streamfunction",
 ]
 
 GENERATOR_NAME = "sb3_ocean.ocean.generator/3"  #: in every provenance and cache key; bump when outputs change
@@ -149,31 +149,11 @@ _ERROR_FIELDS: dict[str, str] = {
     "displacement_time_scale_h": "displacement_time_scale_h",
 }
 
-#: Default ceiling on the generator's grid, cells (the paper's grid is 2,500): a finer grid costs memory
-#: and time in proportion (:data:`GENERATOR_BYTES_PER_CELL`), so a mistyped resolution is refused at
-#: once instead of running for minutes into swap. Raise it with the environment variable
-#: :data:`MAX_GRID_CELLS_ENV`.
-MAX_GRID_CELLS = 250_000
-MAX_GRID_CELLS_ENV = "SB3_OCEAN_MAX_GRID_CELLS"
+#: The cell limit (:data:`MAX_GRID_CELLS`, :func:`max_grid_cells`) lives in :mod:`sb3_ocean.ocean.grid`,
+#: shared with the netCDF reader; it is re-exported here.
 #: Working memory of one generated scenario per grid cell, bytes (padded advection domain, 21 frames,
 #: float64 fields and their FFTs): the peak traced allocation at 0.1 and 0.05 degrees, 2.1-2.3 kB.
 GENERATOR_BYTES_PER_CELL = 2_300
-
-
-def max_grid_cells() -> int:
-    """The grid-size limit: :data:`MAX_GRID_CELLS`, or the integer in ``$SB3_OCEAN_MAX_GRID_CELLS``."""
-    import os
-
-    text = os.environ.get(MAX_GRID_CELLS_ENV)
-    if text is None:
-        return MAX_GRID_CELLS
-    try:
-        value = int(text)
-    except ValueError:
-        raise ValueError(f"{MAX_GRID_CELLS_ENV} must be an integer number of cells, got {text!r}") from None
-    if value < 16:
-        raise ValueError(f"{MAX_GRID_CELLS_ENV} must be >= 16 cells, got {value}")
-    return value
 
 
 @dataclass(frozen=True)

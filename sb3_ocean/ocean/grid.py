@@ -18,6 +18,31 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: Default ceiling on a grid's cell count, for the generator (:class:`~sb3_ocean.ocean.generator.
+#: GeneratorConfig`) and the netCDF reader's target grid (:func:`~sb3_ocean.ocean.regrid.target_grid`);
+#: the paper's grid is 2,500 cells. A finer grid costs memory and time in proportion, so a mistyped
+#: resolution is refused at once instead of running for minutes into swap. Raise it with the
+#: environment variable :data:`MAX_GRID_CELLS_ENV`.
+MAX_GRID_CELLS = 250_000
+MAX_GRID_CELLS_ENV = "SB3_OCEAN_MAX_GRID_CELLS"
+
+
+def max_grid_cells() -> int:
+    """The grid-size limit: :data:`MAX_GRID_CELLS`, or the integer in ``$SB3_OCEAN_MAX_GRID_CELLS``."""
+    import os
+
+    text = os.environ.get(MAX_GRID_CELLS_ENV)
+    if text is None:
+        return MAX_GRID_CELLS
+    try:
+        value = int(text)
+    except ValueError:
+        raise ValueError(f"{MAX_GRID_CELLS_ENV} must be an integer number of cells, got {text!r}") from None
+    if value < 16:
+        raise ValueError(f"{MAX_GRID_CELLS_ENV} must be >= 16 cells, got {value}")
+    return value
+
+
 EARTH_RADIUS_KM = 6371.0
 KM_PER_DEG_LAT = np.pi * EARTH_RADIUS_KM / 180.0  # 111.19 km
 

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from sb3_ocean.ocean.grid import Grid
+from sb3_ocean.ocean.grid import MAX_GRID_CELLS_ENV, Grid, max_grid_cells
 
 #: ``(lon_min, lon_max, lat_min, lat_max)``, degrees.
 Box = tuple[float, float, float, float]
@@ -164,6 +164,26 @@ def grid_within(grid: Grid, bounds: Box, step: float) -> bool:
     )
 
 
+def check_grid_cells(n_cells: int, what: str) -> None:
+    """Refuse a target grid of more than :func:`~sb3_ocean.ocean.grid.max_grid_cells` cells.
+
+    The generator's limit (:data:`~sb3_ocean.ocean.grid.MAX_GRID_CELLS`, 250,000 cells, or
+    ``$SB3_OCEAN_MAX_GRID_CELLS``) applies to the grid a file is read onto too: every frame of truth and
+    background is allocated on it, and the env and assimilation work per cell.
+
+    :param n_cells: cells of the grid asked for
+    :param what: the grid, for the message (e.g. the box and resolution)
+    :raises ValueError: naming the resolution, the count and the limit
+    """
+    limit = max_grid_cells()
+    if n_cells > limit:
+        raise ValueError(
+            f"resolution: {what} gives {n_cells:,} cells, above the limit of {limit:,}; choose a coarser "
+            f"resolution or a smaller box, or raise the limit with the environment variable "
+            f"{MAX_GRID_CELLS_ENV}"
+        )
+
+
 def target_grid(
     native: NativeGrid, box: Box | None, resolution: float | None, label: str
 ) -> tuple[Grid, str]:
@@ -178,15 +198,21 @@ def target_grid(
     :param resolution: target cell size, degrees, or None
     :param label: the source, for messages
     :return: ``(grid, note)``
-    :raises ValueError: if the box gives no grid, or reaches beyond the source's cell centres
+    :raises ValueError: if the box gives no grid, reaches beyond the source's cell centres, or gives more
+        cells than :func:`~sb3_ocean.ocean.grid.max_grid_cells` (checked before anything is allocated)
     """
     if box is None and resolution is None and not native.curvilinear:
+        check_grid_cells(native.lon.size * native.lat.size, f"the source grid of {label}")
         try:
             return Grid(lon=native.lon, lat=native.lat), "source grid kept"
         except ValueError:
             pass  # unevenly spaced (HYCOM's Mercator latitudes): regrid at the median spacing below
     step = resolution if resolution is not None else native_resolution(native)
     bounds = box if box is not None else extent(native)
+    lon_span, lat_span = bounds[1] - bounds[0], bounds[3] - bounds[2]
+    if np.isfinite(step) and step > 0 and np.isfinite(lon_span) and np.isfinite(lat_span):
+        cells = max(round(lon_span / step), 0) * max(round(lat_span / step), 0)
+        check_grid_cells(cells, f"box {tuple(round(b, 6) for b in bounds)} at resolution {step:g} degrees")
     try:
         grid = Grid.from_box(*bounds, resolution=step)
     except ValueError as exc:

@@ -44,7 +44,7 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 
-_LATER_FIELDS = frozenset({"label", "twin", "reward", "information", "scenario_files"})
+_LATER_FIELDS = frozenset({"label", "twin", "reward", "information", "scenario_files", "weights_only"})
 
 
 @dataclass(frozen=True)
@@ -145,6 +145,7 @@ class GridCell:
         generated ones; ``n_scenarios`` is then the number of episodes on it (episode i reset with
         :func:`~sb3_ocean.evaluation.episode_seed` ``(seed, i)``: its random starts and sensor noise),
         and ``season`` should be the scenario's (the table it goes in)
+    :param weights_only: load ``model_path`` without unpickling anything (:func:`load_model`)
     """
 
     row: str
@@ -160,6 +161,7 @@ class GridCell:
     reward: str | None = None
     information: bool | None = None
     scenario_files: ScenarioFiles | None = None
+    weights_only: bool | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.scenario_files, Mapping):  # read back from a cell file
@@ -276,11 +278,17 @@ class CellResult:
                    elapsed_s=float(data["elapsed_s"]))
 
 
-def load_model(algorithm: str, path: str) -> Any:
+def load_model(algorithm: str, path: str, weights_only: bool = False) -> Any:
     """Load a saved model for evaluation (CPU, a one-transition replay buffer: it is never trained).
+
+    The one place models are loaded for evaluation (``sb3-ocean evaluate``, ``plan``, the grid and the
+    demo).
 
     :param algorithm: a key of :data:`ALGORITHMS`
     :param path: the ``.zip`` file
+    :param weights_only: rebuild the model from the zip's plain JSON and load ``policy.pth`` with
+        ``torch.load(weights_only=True)``, unpickling nothing
+        (:func:`sb3_ocean.common.weights_only.load_weights_only`): for a file you do not trust
     :raises ValueError: for an unknown algorithm, a missing file or a file of another algorithm
     """
     if algorithm not in ALGORITHMS:
@@ -289,6 +297,10 @@ def load_model(algorithm: str, path: str) -> Any:
         raise ValueError(f"model_path {path!r} is not a file")
     cls = algorithm_class(algorithm)
     check_saved_algorithm(cls, path)
+    if weights_only:
+        from sb3_ocean.common.weights_only import load_weights_only
+
+        return load_weights_only(cls, path, device="cpu")
     # buffer_size=1: loading re-runs _setup_model, which would otherwise allocate the full buffer.
     return cls.load(path, device="cpu", buffer_size=1)
 
@@ -324,7 +336,7 @@ def cell_policy(cell: GridCell) -> Any:
 
     # Workers share the machine's cores; one intra-op thread each avoids oversubscription.
     torch.set_num_threads(1)
-    return load_model(cell.policy, cell.model_path)
+    return load_model(cell.policy, cell.model_path, weights_only=bool(cell.weights_only))
 
 
 def evaluate_cell(cell: GridCell, scenario_cache: str | Path | None = None) -> CellResult:

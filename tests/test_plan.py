@@ -592,3 +592,29 @@ def test_a_saved_model_plans_and_a_wrong_vessel_count_is_refused(
         capsys,
     )
     assert status == 2 and "model observes shape (48,) but this plan's env gives (50,)" in err
+
+
+def test_the_variance_planner_plans_under_the_users_ensemble(forecast_file: Path) -> None:
+    # Members that spread only east (or only west) of 126.5 E: planning under them, the greedy planner
+    # must go where they disagree, so the same start gives plans on opposite sides.
+    from sb3_ocean.experiments.plan import ensemble_assimilation
+
+    scenario, start = load_forecast(forecast_file, box=(124, 129, 16, 21), resolution=0.1)
+    x = np.arange(scenario.grid.shape[1], dtype=float)
+    lon, _ = scenario.grid.xy_to_lonlat(x, np.zeros_like(x))
+    east = (np.asarray(lon) > 126.5)[None, None, None, :]
+    offsets = np.array([-0.4, -0.2, 0.0, 0.2, 0.4])[:, None, None, None]
+    mean_lon = {}
+    for side, mask in (("east", east), ("west", ~east)):
+        members = scenario.background[None] + offsets * mask
+        plan = make_plan(
+            scenario,
+            [VesselStart(126.5, 17.0)],
+            planner="greedy_variance",
+            start_time=start,
+            ensemble=members,
+            assimilation=ensemble_assimilation(scenario),
+        )
+        lons, _ = scenario.grid.xy_to_lonlat(plan.samples["x"], plan.samples["y"])
+        mean_lon[side] = float(np.mean(lons[1:]))
+    assert mean_lon["east"] > 126.5 > mean_lon["west"], mean_lon

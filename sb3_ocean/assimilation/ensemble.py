@@ -23,8 +23,10 @@ so nothing of size (T P)^2 is ever formed.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 from collections import OrderedDict
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -39,6 +41,8 @@ from sb3_ocean.ocean.grid import Grid
 #: 50 x 50 x 21 window).
 MEMBER_CACHE_SIZE = 32
 _member_cache: OrderedDict[tuple[Any, ...], Any] = OrderedDict()
+#: Ensembles given for a scenario (:func:`pinned_members`), looked up before drawing members.
+_pinned: dict[tuple[Any, ...], Any] = {}
 _taper_cache: OrderedDict[tuple[Any, ...], np.ndarray] = OrderedDict()
 
 
@@ -112,19 +116,9 @@ def displacement_members(
     return out
 
 
-def scenario_ensemble(scenario: Any, config: AssimilationConfig) -> EnsembleCovariance:
-    """The ensemble part of B for a scenario, members drawn from its background (cached per process).
-
-    The members (:func:`displacement_members`, seeded by the scenario's seed) are interpolated in time
-    onto the truth frames, as the background is, and kept as scaled anomalies.
-
-    :param scenario: a :class:`~sb3_ocean.ocean.scenario.Scenario`
-    :param config: gives ``n_members``, the ``member_*`` statistics and the localization
-    """
-    from sb3_ocean.ocean.preprocessing import interpolate_frames
-
+def _member_key(scenario: Any, config: AssimilationConfig) -> tuple[Any, ...]:
     digest = hashlib.blake2b(np.ascontiguousarray(scenario.background).tobytes(), digest_size=16).hexdigest()
-    key = (
+    return (
         digest,
         scenario.grid.shape,
         int(scenario.seed),
@@ -134,6 +128,47 @@ def scenario_ensemble(scenario: Any, config: AssimilationConfig) -> EnsembleCova
         config.member_displacement_time_scale_h,
         config.ensemble_localization_km,
     )
+
+
+@contextlib.contextmanager
+def pinned_members(scenario: Any, config: AssimilationConfig, ensemble: EnsembleCovariance) -> Iterator[None]:
+    """Within the block, the ensemble part of ``config``'s B for ``scenario`` is ``ensemble`` (e.g. a
+    real ensemble forecast's members) instead of members drawn from the background: every
+    :func:`scenario_ensemble` call for them, so the variance planners and rewards plan under it.
+
+    :param scenario: the scenario (matched by its background values, grid and seed)
+    :param config: an ensemble or hybrid error model
+    :param ensemble: the members' covariance on the scenario's truth frames
+    """
+    if not config.uses_ensemble:
+        raise ValueError("pinned_members needs config.covariance 'ensemble' or 'hybrid'")
+    key = _member_key(scenario, config)
+    previous = _pinned.get(key)
+    _pinned[key] = ensemble
+    try:
+        yield
+    finally:
+        if previous is None:
+            _pinned.pop(key, None)
+        else:
+            _pinned[key] = previous
+
+
+def scenario_ensemble(scenario: Any, config: AssimilationConfig) -> EnsembleCovariance:
+    """The ensemble part of B for a scenario, members drawn from its background (cached per process), or
+    the members given for it inside a :func:`pinned_members` block.
+
+    The members (:func:`displacement_members`, seeded by the scenario's seed) are interpolated in time
+    onto the truth frames, as the background is, and kept as scaled anomalies.
+
+    :param scenario: a :class:`~sb3_ocean.ocean.scenario.Scenario`
+    :param config: gives ``n_members``, the ``member_*`` statistics and the localization
+    """
+    from sb3_ocean.ocean.preprocessing import interpolate_frames
+
+    key = _member_key(scenario, config)
+    if key in _pinned:
+        return _pinned[key]
     ens = _member_cache.get(key)
     if ens is None:
         members = displacement_members(

@@ -77,8 +77,8 @@ def add_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
         "--ensemble",
         default=None,
         metavar="FILE",
-        help="ensemble forecast netCDF (a member dimension): the B of the expected posterior std becomes "
-        "the members' localized covariance",
+        help="ensemble forecast netCDF (a member dimension): B becomes the members' localized covariance, "
+        "for the expected posterior std and for the variance planners",
     )
     source.add_argument(
         "--window-start",

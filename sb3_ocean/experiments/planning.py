@@ -278,9 +278,29 @@ def posterior_std(
 
 
 def run_survey(
+    scenario: Scenario,
+    starts: Sequence[VesselStart],
+    opts: PlanOptions,
+    planning: AssimilationConfig,
+    members: Any = None,
+) -> tuple[np.ndarray, float]:
+    """Run the policy over ``scenario`` from ``starts``; returns the tracks and the speed in cells.
+
+    :param members: the ensemble part of ``planning``'s B for ``scenario`` (an
+        :class:`~sb3_ocean.assimilation.ensemble.EnsembleCovariance` of the user's members), or None for
+        members drawn from the forecast
+    """
+    from sb3_ocean.assimilation.ensemble import pinned_members
+
+    if members is None:
+        return _run_survey(scenario, starts, opts, planning)
+    with pinned_members(scenario, planning, members):
+        return _run_survey(scenario, starts, opts, planning)
+
+
+def _run_survey(
     scenario: Scenario, starts: Sequence[VesselStart], opts: PlanOptions, planning: AssimilationConfig
 ) -> tuple[np.ndarray, float]:
-    """Run the policy over ``scenario`` from ``starts``; returns the tracks and the speed in cells."""
     from sb3_ocean.experiments.evaluation import AssimilationEvaluator
 
     cells = speed_cells(opts.speed, scenario.grid)
@@ -368,11 +388,19 @@ class PlanOptions:
         """The speed, km/h (the paper's when none is given)."""
         return paper_speed_kmh() if self.speed_kmh is None else float(self.speed_kmh)
 
-    def error_models(self, scenario: Scenario) -> tuple[AssimilationConfig, AssimilationConfig]:
-        """``(B of the posterior std, B the variance planners plan under)`` for ``scenario``."""
+    def error_models(
+        self, scenario: Scenario, user_members: bool = True
+    ) -> tuple[AssimilationConfig, AssimilationConfig]:
+        """``(B of the posterior std, B the variance planners plan under)`` for ``scenario``.
+
+        :param user_members: the planners plan under the user's ensemble (pinned for the survey, as
+            :func:`make_plan` does); False: under the default B (the re-plan's shifted window, which the
+            members do not cover)
+        """
         config = default_assimilation(scenario) if self.assimilation is None else self.assimilation
-        # The variance planners draw their own members: with a user ensemble they plan under the static B.
-        return config, config if self.ensemble is None else default_assimilation(scenario)
+        if self.ensemble is not None and not user_members:
+            return config, default_assimilation(scenario)
+        return config, config
 
     def plan(self, scenario: Scenario, tracks: np.ndarray, std: np.ndarray, cells: float) -> Plan:
         """The :class:`Plan` of planned ``tracks`` with their posterior ``std``."""
@@ -403,5 +431,11 @@ def make_plan(forecast: Scenario, starts: Sequence[VesselStart], **options: Any)
     opts = PlanOptions(**options)
     scenario = planning_scenario(forecast, opts.seed)
     config, planning = opts.error_models(scenario)
-    tracks, cells = run_survey(scenario, starts, opts, planning)
+    members = None
+    if opts.ensemble is not None and planning.uses_ensemble:
+        from sb3_ocean.assimilation.metrics import analysis_members
+
+        # The variance planners plan under the user's members, as the posterior std does.
+        members = analysis_members(scenario, planning, opts.ensemble)
+    tracks, cells = run_survey(scenario, starts, opts, planning, members)
     return opts.plan(scenario, tracks, posterior_std(scenario, tracks, config, opts.ensemble), cells)

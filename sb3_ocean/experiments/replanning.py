@@ -237,7 +237,8 @@ def replan(
             f"the re-plan frame {frame}"
         )
     base = planning_scenario(forecast, opts.seed)
-    config, planning = opts.error_models(base)
+    # The planners plan the shifted window under the default B (the user's members cover the whole one).
+    config, planning = opts.error_models(base, user_members=False)
     members = analysis_members(base, config, opts.ensemble)
     xa = analysis(
         base.truth,

@@ -15,10 +15,12 @@ import numpy as np
 import pytest
 import torch as th
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.sb2_compat.rmsprop_tf_like import RMSpropTFLike
 
 from sb3_ocean import cli
 from sb3_ocean.common.weights_only import load_weights_only
 from sb3_ocean.d3qn import D3QN
+from sb3_ocean.d3rqn import D3RQN
 from sb3_ocean.drqn import DRQN
 
 th.set_num_threads(1)
@@ -75,8 +77,18 @@ class _Payload:
             },
         ),
         (DRQN, {"window_length": 4}),
+        (  # zoo_configs' optimizer for the paper's settings
+            D3RQN,
+            {
+                "window_length": 4,
+                "policy_kwargs": {
+                    "optimizer_class": RMSpropTFLike,
+                    "optimizer_kwargs": {"alpha": 0.95, "eps": 0.01},
+                },
+            },
+        ),
     ],
-    ids=["d3qn", "drqn"],
+    ids=["d3qn", "drqn", "d3rqn-rmsproptflike"],
 )
 def test_weights_only_load_predicts_as_a_normal_load(algorithm: type, kwargs: dict, tmp_path: Path) -> None:
     path = _save(algorithm, tmp_path / "model.zip", **kwargs)

@@ -23,6 +23,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.sb2_compat.rmsprop_tf_like import RMSpropTFLike
 from stable_baselines3.common.torch_layers import FlattenExtractor
 
 __all__ = ["WEIGHTS_ONLY_CLASSES", "load_weights_only"]
@@ -44,6 +45,7 @@ WEIGHTS_ONLY_CLASSES: dict[str, type] = {
         th.optim.AdamW,
         th.optim.RMSprop,
         th.optim.SGD,
+        RMSpropTFLike,  # zoo_configs' optimizer for the paper's settings
         FlattenExtractor,
     )
 }
@@ -150,6 +152,20 @@ def _policy_class(algorithm: type[BaseAlgorithm], entry: Any, path: Path) -> typ
     raise ValueError(f"model file {path}: policy_class is not one of {algorithm.__name__}'s ({allowed})")
 
 
+def _constructor_parameters(algorithm: type) -> set[str]:
+    """The keyword arguments ``algorithm(...)`` takes by name, following ``**kwargs`` up the MRO (D3RQN's
+    ``__init__(*args, **kwargs)`` passes them on to DRQN's) to the first ``__init__`` without them."""
+    names: set[str] = set()
+    for cls in algorithm.__mro__:
+        if "__init__" not in vars(cls):
+            continue
+        params = inspect.signature(vars(cls)["__init__"]).parameters.values()
+        names |= {p.name for p in params if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)}
+        if not any(p.kind is p.VAR_KEYWORD for p in params):
+            break
+    return names
+
+
 def load_weights_only(
     algorithm: type[BaseAlgorithm],
     path: str | Path,
@@ -189,7 +205,7 @@ def load_weights_only(
     observation_space = _space(data.get("observation_space"), "observation_space", file)
     action_space = _space(data.get("action_space"), "action_space", file)
     policy = _policy_class(algorithm, data.get("policy_class"), file)
-    parameters = inspect.signature(algorithm.__init__).parameters
+    parameters = _constructor_parameters(algorithm)
     plain = {
         key: value
         for key, value in data.items()

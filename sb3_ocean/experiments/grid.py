@@ -465,6 +465,10 @@ def run_parallel(
     return [done[i] for i in range(len(items))]
 
 
+def _call(function: Callable[[T], R], item: T) -> R:
+    return function(item)
+
+
 def _run_ray(function: Callable[[T], R], items: Sequence[T], workers: int, address: str | None) -> list[R]:
     try:
         import ray
@@ -478,8 +482,10 @@ def _run_ray(function: Callable[[T], R], items: Sequence[T], workers: int, addre
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
         started = True
     try:
-        task = ray.remote(num_cpus=1)(function)
-        return list(ray.get([task.remote(item) for item in items]))
+        # ray.remote takes functions and classes only, not a functools.partial: one task function
+        # that calls ``function`` (Ray ships it to the workers as an argument).
+        task = ray.remote(num_cpus=1)(_call)
+        return list(ray.get([task.remote(function, item) for item in items]))
     finally:
         if started:
             ray.shutdown()

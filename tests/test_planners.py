@@ -348,3 +348,23 @@ def test_a_vessel_facing_the_edge_turns_in_place_and_escapes(name: str) -> None:
     assert not env.survey.moves.legal.any()
     result = _run_fleet(env, make_planner(name, env), seed=0)
     assert 1 <= result["refused"] <= 2
+
+
+def test_genetic_plans_under_an_ensemble_b_per_forecast() -> None:
+    """Under a flow twin's ensemble B the GA scores paths with the ensemble analysis, and its plan
+    depends on the forecast (the members are drawn from it), so scenarios of one geometry do not share
+    a plan."""
+    from sb3_ocean.assimilation.ensemble import sequential_analysis
+    from sb3_ocean.ocean.generator import GeneratorConfig
+
+    env = USVFleetEnv(
+        setting="single_barrier_free", scenario_pool_size=2, generator=GeneratorConfig(twin="fronts")
+    )
+    planner = GeneticPlanner(env, **SMALL_GA)
+    assert planner.assimilation.uses_ensemble
+    runs = [_run_fleet(env, planner, seed=0, options={"scenario_index": i}) for i in range(2)]
+    assert len(planner._cache) == 2
+    # The replayed plan's fitness is -tr(Pa) of an independent ensemble analysis of its samples.
+    independent = sequential_analysis(env.scenario, planner.assimilation)
+    independent.add(runs[1]["tracks"])
+    assert planner.best_fitness == pytest.approx(-independent.posterior_trace, rel=1e-9)

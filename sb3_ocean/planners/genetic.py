@@ -13,7 +13,9 @@ first predict the GA plans every remaining step of every vessel, then the plan i
   the repaired one.
 - Fitness: ``-(tr(Pa) + tr(B) (refusals + collisions))``, tr(Pa) of the analysis of the samples already
   taken plus the path's samples (:func:`~sb3_ocean.assimilation.oi.analysis`, the evaluation's own
-  numerics). tr(Pa) < tr(B), so any feasible path beats any path with a refusal or a collision.
+  numerics; under an ensemble or hybrid B the incremental ensemble analysis of the greedy planners,
+  :func:`~sb3_ocean.assimilation.ensemble.sequential_analysis`, on its verification lattice). tr(Pa) <
+  tr(B), so any feasible path beats any path with a refusal or a collision.
 
 Built on PyGAD (maintained, numpy-native, integer gene spaces, per-instance seeded generators, batch
 fitness so that a population is decoded in one vectorised flight); DEAP would need its toolbox
@@ -22,11 +24,14 @@ boilerplate and pymoo brings an optimisation framework we do not use.
 
 from __future__ import annotations
 
+import copy
+import hashlib
 from typing import Any
 
 import numpy as np
 
 from sb3_ocean.assimilation.config import AssimilationConfig
+from sb3_ocean.assimilation.ensemble import sequential_analysis
 from sb3_ocean.assimilation.oi import analysis
 from sb3_ocean.envs.assimilation_reward import assimilation_config_for
 from sb3_ocean.envs.kinematics import N_ACTIONS, STRAIGHT, FleetState, advance
@@ -107,6 +112,8 @@ class GeneticPlanner(BasePlanner):
         self._plan_start = -1
         self._plan_key: tuple[Any, ...] | None = None
         self._cache: dict[tuple[Any, ...], tuple[np.ndarray, int, float]] = {}
+        self._base: Any = None  # the ensemble analysis of the samples taken (ensemble or hybrid B)
+        self._base_key: tuple[Any, ...] | None = None
         #: Fitness of the replayed plan (see the module docstring), set by :meth:`plan`.
         self.best_fitness = float("nan")
 
@@ -184,14 +191,35 @@ class GeneticPlanner(BasePlanner):
         frames = np.repeat(survey.frame + 1 + np.arange(steps), n)
         vessels = np.tile(np.arange(n), steps)
         out = np.empty(n_sol)
+        base = self._ensemble_base() if self.assimilation.uses_ensemble else None
         for b in range(n_sol):
             path = survey.hypothetical_samples(pos[b].reshape(-1, 2), frames, vessels)
-            result = analysis(
-                data.pre.forecast, scenario.grid, scenario.truth_times_h, np.concatenate([taken, path]),
-                self.assimilation, sea=scenario.sea, compute_variance=False,
-            )
-            out[b] = -(result.posterior_trace + result.prior_trace * (refused[b] + collided[b]))
+            if base is None:
+                result = analysis(
+                    data.pre.forecast, scenario.grid, scenario.truth_times_h, np.concatenate([taken, path]),
+                    self.assimilation, sea=scenario.sea, compute_variance=False,
+                )
+                posterior, prior = result.posterior_trace, result.prior_trace
+            else:  # the ensemble's members have no batch form here: the sequential analysis of the taken
+                trial = copy.deepcopy(base)  # samples, extended by the path (arrays shared, not copied)
+                trial.add(path)
+                posterior, prior = trial.posterior_trace, trial.prior_trace
+            out[b] = -(posterior + prior * (refused[b] + collided[b]))
         return out
+
+    def _ensemble_base(self) -> Any:
+        """The incremental ensemble analysis of the samples taken so far (kept while they do not change)."""
+        survey = self.survey
+        data = survey.data
+        assert data is not None
+        taken = survey.tracks
+        key = (self._forecast_digest(), survey.frame, taken.tobytes())
+        if self._base_key != key:
+            base = sequential_analysis(data.scenario, self.assimilation)
+            if taken.size:
+                base.add(taken)
+            self._base, self._base_key = base, key
+        return self._base
 
     # -- planning and replay ---------------------------------------------------------------------
 
@@ -215,7 +243,15 @@ class GeneticPlanner(BasePlanner):
             data.blocked.tobytes(),
             data.scenario.sea.tobytes(),
             data.scenario.truth_times_h.tobytes(),
+            # An ensemble B is drawn from the forecast: then the plan depends on the scenario too.
+            self._forecast_digest() if self.assimilation.uses_ensemble else None,
         )
+
+    def _forecast_digest(self) -> str:
+        data = self.survey.data
+        assert data is not None
+        background = np.ascontiguousarray(data.scenario.background)
+        return hashlib.blake2b(background.tobytes(), digest_size=16).hexdigest() + str(data.scenario.seed)
 
     def plan(self) -> np.ndarray:
         """Run the GA from the survey's current state; returns and stores the plan, (steps, n) actions."""

@@ -116,6 +116,10 @@ def test_bad_rng_states_are_refused_naming_the_field(tmp_path: Path) -> None:
         restore_rng_states(model, {"version": 0})
     with pytest.raises(ValueError, match="env generators"):
         restore_rng_states(model, {**saved, "env": saved["env"][:1]})
+    # A state file names its bit generator; only numpy's bit generators are looked up, nothing else.
+    named = [{**state, "bit_generator": "seed"} for state in saved["env"]]
+    with pytest.raises(ValueError, match="bit_generator must be one of"):
+        restore_rng_states(model, {**saved, "env": named})
     assert checkpoint.rng_path is not None
     checkpoint.rng_path.write_text("{not json", encoding="utf-8")
     with pytest.raises(ValueError, match="rng_file"):

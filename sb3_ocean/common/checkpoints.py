@@ -185,8 +185,16 @@ def _generator_state(generator: Any) -> dict[str, Any] | None:
     return None
 
 
+#: The bit generators a state file may name (nothing else is looked up from a file).
+_BIT_GENERATORS = {cls.__name__: cls for cls in (np.random.PCG64, np.random.PCG64DXSM, np.random.MT19937,
+                                                 np.random.Philox, np.random.SFC64)}
+
+
 def _generator_from_state(state: dict[str, Any]) -> np.random.Generator:
-    bit_generator = getattr(np.random, str(state["bit_generator"]))()
+    name = str(state.get("bit_generator"))
+    if name not in _BIT_GENERATORS:
+        raise ValueError(f"rng states: bit_generator must be one of {sorted(_BIT_GENERATORS)}, got {name!r}")
+    bit_generator: Any = _BIT_GENERATORS[name]()
     bit_generator.state = state
     return np.random.Generator(bit_generator)
 

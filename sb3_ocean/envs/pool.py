@@ -18,14 +18,8 @@ import numpy as np
 from sb3_ocean.checks import check_items
 from sb3_ocean.envs.config import SurveyConfig
 from sb3_ocean.envs.settings import barrier_mask
-from sb3_ocean.envs.survey import (
-    SurveyData,
-    check_starts,
-    fit_starts,
-    pad_width,
-    scenario_grid,
-    start_stencils,
-)
+from sb3_ocean.envs.starts import check_starts, fit_starts, start_stencils
+from sb3_ocean.envs.survey import SurveyData, pad_width, scenario_grid
 from sb3_ocean.ocean.grid import Grid
 from sb3_ocean.ocean.preprocessing import Preprocessed, preprocess
 from sb3_ocean.ocean.scenario import Scenario

@@ -170,7 +170,7 @@ def load_setting(name_or_path: str, **overrides: Any) -> SurveyConfig:
     generator's, when the setting names one), so a setting that cannot start fails here. The fixed
     start cells of a packaged setting (the paper's) are defaults when ``overrides`` gives none: the
     config records the setting in ``starts_from_setting``, and an env on a grid they do not fit falls
-    back to random legal starts with a ``UserWarning`` (see :func:`~sb3_ocean.envs.survey.fit_starts`).
+    back to random legal starts with a ``UserWarning`` (see :func:`~sb3_ocean.envs.starts.fit_starts`).
 
     :param name_or_path: setting name in :func:`settings_dir` or a YAML path
     :param overrides: config fields to change after reading
@@ -198,7 +198,8 @@ def load_setting(name_or_path: str, **overrides: Any) -> SurveyConfig:
     fields.update(overrides)
     try:
         config = SurveyConfig(**fields)
-        from sb3_ocean.envs.survey import check_starts, scenario_grid
+        from sb3_ocean.envs.starts import check_starts
+        from sb3_ocean.envs.survey import scenario_grid
 
         grid = scenario_grid(config)
         blocked = barrier_mask(config, grid)

@@ -43,6 +43,20 @@ def main(argv: list[str] | None = None) -> int:
         "--window-length", type=int, default=None, help="recurrent window, steps (default: the algo's)"
     )
     parser.add_argument(
+        "--reward",
+        default="assimilation",
+        choices=("assimilation", "assimilation_rmse"),
+        help="assimilation: the drop in tr(Pa) (truth-free); assimilation_rmse: the drop in analysis "
+        "RMSE against the truth (an OSSE-only training signal: the policy still sees only observations)",
+    )
+    parser.add_argument(
+        "--init",
+        type=Path,
+        default=None,
+        help="continue from this saved model of --algo (its weights and hyperparameters; exploration "
+        "goes on at the rate its schedule reached, learning restarts after a fresh learning_starts)",
+    )
+    parser.add_argument(
         "--checkpoint-every", type=int, default=5000, help="save a checkpoint every this many steps"
     )
     parser.add_argument("--out", type=Path, required=True, help="model .zip to write")
@@ -57,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     env = USVSamplingEnv(
         generator=GeneratorConfig(twin=args.twin),
         season=args.season,
-        reward="assimilation",
+        reward=args.reward,
         information=True,
         scenario_pool_size=args.pool,
         split="train",
@@ -66,16 +80,26 @@ def main(argv: list[str] | None = None) -> int:
     kwargs = (
         {} if args.window_length is None or args.algo == "d3qn" else {"window_length": args.window_length}
     )
-    model = cls("MlpPolicy", env, seed=args.seed, verbose=0, **kwargs)
+    if args.init is None:
+        model = cls("MlpPolicy", env, seed=args.seed, verbose=0, **kwargs)
+    else:
+        if not args.init.is_file():
+            parser.error(f"--init {args.init} is not a file")
+        model = cls.load(args.init, env=env, verbose=0, **kwargs)
+        model.set_random_seed(args.seed)
+        # The replay buffer starts empty: refill it before the first update.
+        model.learning_starts = model.num_timesteps + model.learning_starts
     checkpoints = CheckpointCallback(args.checkpoint_every, str(args.out.with_suffix("")) + "_checkpoints")
     start = time.perf_counter()
-    model.learn(args.timesteps, callback=checkpoints)
+    model.learn(args.timesteps, callback=checkpoints, reset_num_timesteps=args.init is None)
     seconds = time.perf_counter() - start
     args.out.parent.mkdir(parents=True, exist_ok=True)
     model.save(args.out)
     info = {
         "algo": args.algo,
         "twin": args.twin,
+        "reward": args.reward,
+        "init": None if args.init is None else str(args.init),
         "season": args.season,
         "timesteps": args.timesteps,
         "pool": args.pool,

@@ -180,6 +180,27 @@ def test_flow_twin_errors_follow_the_gradients():
     assert abs(np.corrcoef(err.ravel(), np.hypot(gx, gy).ravel())[0, 1]) < 0.1
 
 
+@pytest.mark.parametrize(
+    "season, min_corr", [("winter", 0.15), ("spring", 0.1), ("summer", 0.08), ("autumn", 0.15)]
+)
+def test_paper_twin_is_calibrated_per_season(season, min_corr):
+    # The paper preset's calibration (docs/ocean.md): RMSE_raw near the paper's 0.217 K over the truth
+    # frames, errors that follow the forecast's gradients (summer's fields have no mean gradient, so
+    # only weakly there). Over 60 held-out scenarios the correlation is 0.20-0.22 (summer 0.12); over
+    # these 12 its standard error is about 0.035 and the RMSE's about 0.007 K, hence the margins. The
+    # homogeneous twin's correlation is about 0.
+    rmse, corr = [], []
+    for i in range(12):
+        s = generate_scenario(season, scenario_seed("eval", season, i), GeneratorConfig(twin="paper"))
+        xb = interpolate_frames(s.background, s.background_times_h, s.truth_times_h)
+        err = np.abs(xb - s.truth)[:, s.sea]
+        gy, gx = np.gradient(xb, axis=(1, 2))
+        rmse.append(np.sqrt(np.mean(err**2)))
+        corr.append(np.corrcoef(err.ravel(), np.hypot(gx, gy)[:, s.sea].ravel())[0, 1])
+    assert 0.197 <= np.mean(rmse) <= 0.237, (season, np.mean(rmse))
+    assert np.mean(corr) >= min_corr, (season, np.mean(corr))
+
+
 def test_ensemble_b_beats_static_b_under_the_flow_twin():
     gen = GeneratorConfig(twin="fronts")
     hybrid = twin_assimilation_config(gen, "winter")

@@ -78,7 +78,7 @@ __all__ = [  # the generator's API, with the random fields and twins it is built
     "separable_random_field", "simulate", "velocity_from_streamfunction",
 ]
 
-GENERATOR_NAME = "sb3_ocean.ocean.generator/3"  #: in every provenance and cache key; bump when outputs change
+GENERATOR_NAME = "sb3_ocean.ocean.generator/4"  #: in every provenance and cache key; bump when outputs change
 SPLITS: tuple[str, ...] = ("train", "eval")  #: the seed streams of :func:`scenario_seed`
 
 _SECONDS_PER_HOUR = 3600.0

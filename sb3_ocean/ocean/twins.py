@@ -93,18 +93,18 @@ def _flow(
 _HOMOGENEOUS = ErrorModel("homogeneous", 0.0, 100.0, 120.0, 0.22, 40.0, 72.0)
 
 
-#: Named twins: the error model of each season. ``paper`` is calibrated towards a background RMSE near
-#: the paper's 0.217 K in every season with flow-dependent errors (random single-vessel paths remove
-#: 9.1 % of it in winter, short of the paper's 13-15 %; summer's errors follow the gradient weakly);
+#: Named twins: the error model of each season. ``paper`` is calibrated per season to the paper's
+#: background RMSE (0.217 K) and random single-vessel reduction (13-15 %) with flow-dependent errors
+#: (summer's errors follow the gradient weakly: its fields have no mean gradient);
 #: ``fronts`` is displacement-dominated (where the choice of path matters most); ``homogeneous`` is
 #: 0.1.0's flow-blind twin, kept for comparison. The measured
 #: statistics of each are in ``docs/ocean.md`` (``benchmarks/calibrate_twin.py``).
 TWIN_PRESETS: dict[str, dict[str, ErrorModel]] = {
     "paper": {
-        "winter": _flow(14.0, 200.0, 0.16, 300.0),
-        "spring": _flow(17.0, 200.0, 0.13, 300.0),
-        "summer": _flow(24.0, 200.0, 0.15, 300.0),
-        "autumn": _flow(20.0, 200.0, 0.13, 300.0),
+        "winter": _flow(10.0, 200.0, 0.20, 300.0),
+        "spring": _flow(13.0, 200.0, 0.18, 300.0),
+        "summer": _flow(24.0, 200.0, 0.17, 300.0),
+        "autumn": _flow(13.0, 200.0, 0.18, 300.0),
     },
     "fronts": {season: _flow(20.0, 100.0, 0.0, 300.0) for season in SEASONS},
     "homogeneous": {season: _HOMOGENEOUS for season in SEASONS},

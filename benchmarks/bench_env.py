@@ -2,6 +2,7 @@
 
     python benchmarks/bench_env.py                         # 50,000 steps per case, best of 3
     python benchmarks/bench_env.py --steps 5000 --repeat 1 # quick look
+    python benchmarks/bench_env.py --steps 0 --recipe-steps 400   # the flow twins' training envs only
 
 Actions are uniform random from a seeded generator; episodes are 20 steps, and each reset draws a
 scenario from an already filled pool (filling it, i.e. generating and preprocessing each scenario once,
@@ -64,15 +65,42 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=50_000, help="env steps per case (default 50,000)")
     parser.add_argument("--pool", type=int, default=4, help="scenarios in the pool (default 4)")
     parser.add_argument("--repeat", type=int, default=3, help="runs per case, the best is reported")
+    parser.add_argument(
+        "--recipe-steps",
+        type=int,
+        default=400,
+        help="steps per case of the flow twins' training envs (assimilation reward under the ensemble "
+        "or hybrid B, information observation; about 30 per second); 0 skips them",
+    )
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    if args.steps < 1 or args.pool < 1 or args.repeat < 1:
-        parser.error("--steps, --pool and --repeat must be >= 1")
+    if args.steps < 0 or args.recipe_steps < 0 or args.pool < 1 or args.repeat < 1:
+        parser.error("--pool and --repeat must be >= 1, --steps and --recipe-steps >= 0")
 
     import gymnasium as gym
 
     from sb3_ocean.envs import USVFleetEnv, USVSamplingEnv
+    from sb3_ocean.ocean.generator import GeneratorConfig
 
+    for twin, reward in (
+        ("fronts", "assimilation"),
+        ("paper", "assimilation"),
+        ("fronts", "assimilation_rmse"),
+    ):
+        if not args.recipe_steps:
+            break
+        env = USVSamplingEnv(
+            generator=GeneratorConfig(twin=twin),
+            reward=reward,
+            information=True,
+            scenario_pool_size=args.pool,
+        )
+        for i in range(args.pool):
+            env.reset(seed=i, options={"scenario_index": i})
+        label = f"single vessel, {twin} twin, {reward} + information:"
+        report(label, best_of(args.repeat, run_single, env, args.recipe_steps, args.seed))
+    if not args.steps:
+        return
     single = USVSamplingEnv(scenario_pool_size=args.pool, start_cells=None)
     start = time.perf_counter()
     for i in range(args.pool):

@@ -35,6 +35,7 @@ from scipy import ndimage
 from sb3_ocean.assimilation.config import AssimilationConfig
 from sb3_ocean.assimilation.covariance import StateSpace, chord_distance_km
 from sb3_ocean.assimilation.localization import gaspari_cohn
+from sb3_ocean.assimilation.threads import single_blas_thread
 from sb3_ocean.ocean.grid import Grid
 
 #: Ensembles kept per process by :func:`scenario_ensemble` (17 MB each for 40 members on the paper's
@@ -365,16 +366,15 @@ class EnsembleSequentialAnalysis:
         self._sidx = np.zeros((m0, 4), dtype=np.int64)
         self._w = np.zeros((m0, 4))
         self._v = np.zeros((m0, 4, self.ens.n_members))
-        self._hrows: list[Any] = []
         self._C = np.zeros((n_lat, m0))  # lattice columns of B H^T, K^2
         self._S = np.zeros((m0, m0))
         self._d = np.zeros(m0)
 
     def __deepcopy__(self, memo: dict[int, Any]) -> EnsembleSequentialAnalysis:
         # Every array is replaced, never written in place, by add(): a copy may share them, and the
-        # ensemble (17 MB) is read-only. Only the list of observation rows needs its own copy.
+        # ensemble (17 MB) is read-only.
         new = object.__new__(EnsembleSequentialAnalysis)
-        new.__dict__.update(self.__dict__, _hrows=list(self._hrows))
+        new.__dict__.update(self.__dict__)
         return new
 
     @property
@@ -401,8 +401,8 @@ class EnsembleSequentialAnalysis:
             )
         return self._rmse
 
-    def _blocks(self, obs: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Any]:
-        """``S12`` (m1, k), ``S22`` (k, k) incl. R, lattice columns (n_lat, k), stencil values, H rows."""
+    def _blocks(self, obs: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``S12`` (m1, k), ``S22`` (k, k) incl. R, lattice columns (n_lat, k), stencil values."""
         from sb3_ocean.assimilation import diagnostics
         from sb3_ocean.assimilation.covariance import covariance_columns
 
@@ -413,18 +413,17 @@ class EnsembleSequentialAnalysis:
         S12 = we * ens.hbh(self._v, self._sidx, self._w, v2, s2, w2)
         a = ens.coefficients(v2, s2, w2, rho=self._rho_lat)
         cols = we * ens.columns(a, self._x_lat)  # (F, P', k)
-        h2 = obs.matrix(self._space.n_cells)
         if ws > 0:
             G2 = diagnostics.dense(
                 covariance_columns(self._space, obs.cells, obs.weights, self.config)
             )  # (P, k)
-            S22 = S22 + self._ct[np.ix_(obs.frame, obs.frame)] * diagnostics.dense(h2 @ G2)
+            # H G2 in stencil form (four weighted rows of G2 per sample): a sparse H costs more to build.
+            S22 = S22 + self._ct[np.ix_(obs.frame, obs.frame)] * _stencil_rows(G2, s2, w2)
             if self.n_obs:
-                h1 = _stack_rows(self._hrows)
-                S12 = S12 + self._ct[np.ix_(self._frame, obs.frame)] * diagnostics.dense(h1 @ G2)
+                S12 = S12 + self._ct[np.ix_(self._frame, obs.frame)] * _stencil_rows(G2, self._sidx, self._w)
             cols = cols + self._ct[self._frames][:, obs.frame][:, None, :] * G2[self._cells][None]
         S22 = 0.5 * (S22 + S22.T) + self.config.obs_error_std**2 * np.eye(obs.n_obs)
-        return S12, S22, cols.reshape(-1, obs.n_obs), v2, h2
+        return S12, S22, cols.reshape(-1, obs.n_obs), v2
 
     def _posterior_columns(self, S12: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``Pa_before H2^T`` on the lattice (n_lat, k) and ``S11^-1 S12`` (m1, k)."""
@@ -435,16 +434,18 @@ class EnsembleSequentialAnalysis:
         x = sla.cho_solve(sla.cho_factor(self._S, lower=True), S12)
         return cols - self._C @ x, x
 
+    @single_blas_thread
     def candidate_variance_drops(self, samples: np.ndarray) -> np.ndarray:
         """The variance drop each candidate sample would bring on its own if added next, K**2, (k,)."""
         from sb3_ocean.assimilation.oi import prepare_observations
 
         obs = prepare_observations(samples, self.grid, self.times_h, self._space)
-        S12, S22, cols, _, _ = self._blocks(obs)
+        S12, S22, cols, _ = self._blocks(obs)
         pa_h, x = self._posterior_columns(S12, cols)
         e = np.diag(S22) - np.sum(S12 * x, axis=0)
         return self._scale * np.sum(pa_h * pa_h, axis=0) / e
 
+    @single_blas_thread
     def add(self, samples: np.ndarray) -> dict[str, Any]:
         """Assimilate new samples; returns ``variance_drop``, ``variance_drops`` (each sample's share in
         the order passed) and, with a truth, ``rmse_drop`` (K), as
@@ -454,11 +455,13 @@ class EnsembleSequentialAnalysis:
         from sb3_ocean.assimilation.oi import prepare_observations
 
         obs = prepare_observations(samples, self.grid, self.times_h, self._space)
-        S12, S22, cols, v2, h2 = self._blocks(obs)
+        S12, S22, cols, v2 = self._blocks(obs)
         pa_h, x = self._posterior_columns(S12, cols)
         E = S22 - S12.T @ x
         L = sla.cholesky(0.5 * (E + E.T), lower=True)
-        white = sla.solve_triangular(L, pa_h.T, lower=True)  # (k, n_lat): sequential shares by row
+        # (k, n_lat): sequential shares by row; L^-1 (k, k) first, as one triangular solve per lattice
+        # cell costs more than the product.
+        white = sla.solve_triangular(L, np.eye(L.shape[0]), lower=True) @ pa_h.T
         drops = self._scale * np.sum(white * white, axis=1)
         self._reduced += float(drops.sum())
         m1 = self.n_obs
@@ -466,7 +469,6 @@ class EnsembleSequentialAnalysis:
         self._sidx = np.concatenate([self._sidx, obs.state_index])
         self._w = np.concatenate([self._w, obs.weights])
         self._v = np.concatenate([self._v, v2])
-        self._hrows.append(h2)
         self._C = np.hstack([self._C, cols])
         self._S = np.block([[self._S, S12], [S12.T, S22]]) if m1 else S22
         self._d = np.concatenate([self._d, obs.value - obs.apply(self._xb)])
@@ -479,10 +481,10 @@ class EnsembleSequentialAnalysis:
         return out
 
 
-def _stack_rows(rows: list[Any]) -> Any:
-    import scipy.sparse as sp
-
-    return sp.vstack(rows, format="csr") if len(rows) > 1 else rows[0]
+def _stencil_rows(g: np.ndarray, state_index: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """``H g`` for the spatial H of samples in stencil form: (m, k) from g (P, k), state_index and
+    weights (m, 4)."""
+    return np.einsum("ic,icj->ij", weights, g[state_index])
 
 
 def sequential_analysis(

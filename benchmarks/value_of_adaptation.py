@@ -7,11 +7,15 @@ Prints, per twin and policy, the RMSE reduction and the paired difference of ana
 the lawnmower with its 95 % interval (mean +- 1.96 standard errors of the paired differences), and
 writes every per-scenario value as JSON::
 
-    {"twins": {twin: {"background_rmse": [...], "policies": {name: [analysis_rmse, ...]}}}, ...}
+    {"twins": {twin: {"background_rmse": [...], "policies": {name: [analysis_rmse, ...]},
+                      "trace_ratio": {name: [tr(Pa) / tr(B), ...]}}}, ...}
 
-with the same scenario order in every list. ``--models NAME=ALGO:PATH`` adds trained models (e.g.
-``d3rqn_s0=d3rqn:runs/d3rqn_fronts_0/best_model.zip``; a model is only meaningful on the twin,
-reward and observation it was trained for: ``--model-twin`` restricts it to one twin).
+with the same scenario order in every list (``trace_ratio``: the analysis error variance left, the
+variance planners' and the assimilation reward's objective). ``--models NAME=ALGO:PATH`` adds
+trained models (e.g. ``d3rqn_s0=d3rqn:runs/d3rqn_fronts_0/best_model.zip``; a model is only
+meaningful on the twin, reward and observation it was trained for: ``--model-twin`` restricts it to
+one twin). ``--genetic-budget P G`` adds the genetic planner with a larger search (how far the
+default GA is from the best path under the variance objective).
 
     python benchmarks/value_of_adaptation.py --n-scenarios 150 --twins fronts paper homogeneous \\
         --out docs/results/adaptation.json
@@ -74,8 +78,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--information", action="store_true", help="the information observation (for --models)"
     )
+    parser.add_argument(
+        "--genetic-budget",
+        type=int,
+        nargs=2,
+        default=None,
+        metavar=("POPULATION", "GENERATIONS"),
+        help="also run the genetic planner with this search budget, as 'genetic_<P>x<G>' (the "
+        "default is 24 x 30)",
+    )
     parser.add_argument("--out", type=Path, default=None, help="write per-scenario values as JSON here")
     args = parser.parse_args(argv)
+    if args.genetic_budget is not None and (args.genetic_budget[0] < 8 or args.genetic_budget[1] < 1):
+        parser.error("--genetic-budget: POPULATION must be >= 8 (the planner's parents), GENERATIONS >= 1")
     if args.n_scenarios < 2:
         parser.error("--n-scenarios must be >= 2 (a paired interval needs two scenarios)")
     if args.out is not None and args.out.exists() and args.out.is_dir():
@@ -96,14 +111,23 @@ def main(argv: list[str] | None = None) -> int:
             information=args.information,
         )
         evaluator = AssimilationEvaluator(config=config, n_scenarios=args.n_scenarios)
-        entry: dict = {"assimilation": repr(evaluator.assimilation), "policies": {}, "seconds": {}}
-        todo: list[tuple[str, object]] = [(p, p) for p in args.policies]
+        entry: dict = {
+            "assimilation": repr(evaluator.assimilation),
+            "policies": {},
+            "trace_ratio": {},
+            "seconds": {},
+        }
+        todo: list[tuple[str, object, dict | None]] = [(p, p, None) for p in args.policies]
+        if args.genetic_budget is not None:
+            pop, gen = args.genetic_budget
+            todo.append((f"genetic_{pop}x{gen}", "genetic", {"population": pop, "generations": gen}))
         if args.model_twin in (None, twin):
-            todo += models
-        for name, policy in todo:
+            todo += [(name, model, None) for name, model in models]
+        for name, policy, kwargs in todo:
             t0 = time.perf_counter()
-            rows = evaluator.evaluate(policy).rows
+            rows = evaluator.evaluate(policy, planner_kwargs=kwargs).rows
             entry["policies"][name] = [r.analysis_rmse for r in rows]
+            entry["trace_ratio"][name] = [r.trace_ratio for r in rows]
             entry["background_rmse"] = [r.background_rmse for r in rows]
             entry["seconds"][name] = round(time.perf_counter() - t0, 1)
         result["twins"][twin] = entry
@@ -111,8 +135,8 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"\n## twin {twin}: RMSE_raw {background.mean():.3f} K; B = {evaluator.assimilation.covariance}"
         )
-        print("| policy | analysis RMSE K | reduction % | vs lawnmower mK (95 %) | s |")
-        print("|---|---|---|---|---|")
+        print("| policy | analysis RMSE K | reduction % | vs lawnmower mK (95 %) | tr(Pa)/tr(B) | s |")
+        print("|---|---|---|---|---|---|")
         lawn = np.array(entry["policies"].get("lawnmower", []))
         for name, values in entry["policies"].items():
             a = np.array(values)
@@ -121,7 +145,11 @@ def main(argv: list[str] | None = None) -> int:
             if lawn.size and name != "lawnmower":
                 mean, half = paired(a, lawn)
                 vs = f"{1000 * mean:+.1f} +- {1000 * half:.1f}"
-            print(f"| {name} | {a.mean():.4f} | {red:.1f} | {vs} | {entry['seconds'][name]} |", flush=True)
+            ratio = np.mean(entry["trace_ratio"][name])
+            print(
+                f"| {name} | {a.mean():.4f} | {red:.1f} | {vs} | {ratio:.4f} | {entry['seconds'][name]} |",
+                flush=True,
+            )
         if args.out is not None:  # after every twin: a long run keeps what it measured
             args.out.parent.mkdir(parents=True, exist_ok=True)
             tmp = args.out.with_suffix(args.out.suffix + ".tmp")

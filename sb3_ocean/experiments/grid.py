@@ -484,7 +484,7 @@ def _run_ray(function: Callable[[T], R], items: Sequence[T], workers: int, addre
     try:
         # ray.remote takes functions and classes only, not a functools.partial: one task function
         # that calls ``function`` (Ray ships it to the workers as an argument).
-        task = ray.remote(num_cpus=1)(_call)
+        task: Any = ray.remote(num_cpus=1)(_call)
         return list(ray.get([task.remote(function, item) for item in items]))
     finally:
         if started:

@@ -70,7 +70,7 @@ def main() -> None:
         type=int,
         default=400,
         help="steps per case of the flow twins' training envs (assimilation reward under the ensemble "
-        "or hybrid B, information observation; about 30 per second); 0 skips them",
+        "or hybrid B, information observation; about 70 per second); 0 skips them",
     )
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()

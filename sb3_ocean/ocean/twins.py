@@ -94,8 +94,9 @@ _HOMOGENEOUS = ErrorModel("homogeneous", 0.0, 100.0, 120.0, 0.22, 40.0, 72.0)
 
 
 #: Named twins: the error model of each season. ``paper`` is calibrated per season to the paper's
-#: background RMSE (0.217 K) and random single-vessel reduction (13-15 %) with flow-dependent errors
-#: (summer's errors follow the gradient weakly: its fields have no mean gradient);
+#: background RMSE (0.217 K) and random single-vessel reduction (12.5-13.6 % measured over 60
+#: scenarios; the paper's 13-15 %) with flow-dependent errors (summer's follow the gradient weakly:
+#: its fields have no mean gradient);
 #: ``fronts`` is displacement-dominated (where the choice of path matters most); ``homogeneous`` is
 #: 0.1.0's flow-blind twin, kept for comparison. The measured
 #: statistics of each are in ``docs/ocean.md`` (``benchmarks/calibrate_twin.py``).

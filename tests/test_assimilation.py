@@ -478,14 +478,3 @@ def test_numerics_run_with_one_blas_thread_and_restore_the_callers_setting():
     assert seen and set(seen) == {1}
     assert after == before
 
-
-def test_incremental_analyses_run_under_one_blas_thread():
-    # The per-step entry points of both incremental analyses (rewards, information features, greedy
-    # planners) are the hot loop: with two OpenBLAS threads on the shared 2-core machine their products
-    # took twice as long.
-    from sb3_ocean.assimilation.ensemble import EnsembleSequentialAnalysis
-    from sb3_ocean.assimilation.sequential import SequentialAnalysis
-
-    for cls in (SequentialAnalysis, EnsembleSequentialAnalysis):
-        for name in ("add", "candidate_variance_drops"):
-            assert hasattr(getattr(cls, name), "__wrapped__"), f"{cls.__name__}.{name}"

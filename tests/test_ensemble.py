@@ -201,6 +201,38 @@ def test_paper_twin_is_calibrated_per_season(season, min_corr):
     assert np.mean(corr) >= min_corr, (season, np.mean(corr))
 
 
+@pytest.mark.parametrize("twin", ["fronts", "homogeneous"])
+def test_incremental_analyses_run_under_one_blas_thread(monkeypatch, twin):
+    # The per-step analyses (rewards, information features, greedy planners) are the hot loop: with
+    # two OpenBLAS threads on the shared 2-core machine their products took twice as long. Inside
+    # add() and candidate_variance_drops() BLAS must run one thread, whatever the caller set.
+    import scipy.linalg
+    from threadpoolctl import ThreadpoolController, threadpool_limits
+
+    from sb3_ocean.assimilation.ensemble import sequential_analysis
+
+    controller = ThreadpoolController()
+    seen: list[int] = []
+    real = scipy.linalg.solve_triangular
+
+    def recording(*args, **kwargs):
+        seen.extend(info["num_threads"] for info in controller.select(user_api="blas").info())
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(scipy.linalg, "solve_triangular", recording)
+    gen = GeneratorConfig(twin=twin)
+    s = generate_scenario("winter", scenario_seed("eval", "winter", 0), gen)
+    seq = sequential_analysis(s, twin_assimilation_config(gen, "winter"))
+    samples = _samples(s, [(10, 10, 0), (12, 11, 1), (14, 12, 2)], np.random.default_rng(0))
+    with threadpool_limits(2, user_api="blas"):
+        seq.add(samples[:2])
+        seq.candidate_variance_drops(samples[2:])
+        seq.add(samples[2:])
+        outside = [info["num_threads"] for info in controller.select(user_api="blas").info()]
+    assert seen and set(seen) == {1}, seen
+    assert set(outside) == {2}
+
+
 def test_ensemble_b_beats_static_b_under_the_flow_twin():
     gen = GeneratorConfig(twin="fronts")
     hybrid = twin_assimilation_config(gen, "winter")

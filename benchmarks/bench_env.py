@@ -2,7 +2,7 @@
 
     python benchmarks/bench_env.py                         # 50,000 steps per case, best of 3
     python benchmarks/bench_env.py --steps 5000 --repeat 1 # quick look
-    python benchmarks/bench_env.py --steps 0 --recipe-steps 400   # the flow twins' training envs only
+    python benchmarks/bench_env.py --steps 0 --recipe-steps 400   # the twins' training envs only
 
 Actions are uniform random from a seeded generator; episodes are 20 steps, and each reset draws a
 scenario from an already filled pool (filling it, i.e. generating and preprocessing each scenario once,
@@ -69,8 +69,9 @@ def main() -> None:
         "--recipe-steps",
         type=int,
         default=400,
-        help="steps per case of the flow twins' training envs (assimilation reward under the ensemble "
-        "or hybrid B, information observation; about 70 per second); 0 skips them",
+        help="steps per case of the twins' training envs (assimilation reward under the twin's B: "
+        "ensemble or hybrid for the flow twins, static for homogeneous; information observation; "
+        "70-150 per second); 0 skips them",
     )
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
@@ -86,6 +87,7 @@ def main() -> None:
         ("fronts", "assimilation"),
         ("paper", "assimilation"),
         ("fronts", "assimilation_rmse"),
+        ("homogeneous", "assimilation"),
     ):
         if not args.recipe_steps:
             break

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from sb3_ocean.assimilation import AssimilationConfig, SequentialAnalysis, analysis, gaspari_cohn
 from sb3_ocean.assimilation.covariance import (
@@ -201,6 +202,24 @@ def test_small_dense_problem_equals_the_direct_formula(correlation, localization
     assert a.posterior_trace == pytest.approx(tra, rel=1e-10)
     assert a.trace_ratio == pytest.approx(tra / trb, rel=1e-10)
     assert a.dfs == pytest.approx(dfs, rel=1e-10)
+
+
+def test_stencil_rows_equal_the_sparse_observation_operator():
+    """``Observations.spatial_rows`` (stencil form for dense columns, sparse H for localised ones)
+    equals H g with H built from the definition, on a sea with land cells."""
+    from sb3_ocean.assimilation.oi import prepare_observations
+
+    grid, times, _, sea, s = small_problem(seed=3, m=9)
+    space = StateSpace(grid, sea)
+    obs = prepare_observations(s, grid, times, space)
+    g = np.random.default_rng(4).standard_normal((space.n_cells, 5))
+    H = np.zeros((obs.n_obs, space.n_cells))
+    for i in range(obs.n_obs):
+        for c in range(4):
+            H[i, obs.state_index[i, c]] += obs.weights[i, c]
+    np.testing.assert_allclose(obs.spatial_rows(g), H @ g, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(obs.spatial_rows(sp.csc_matrix(g)), H @ g, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(H.sum(axis=1), 1.0, rtol=1e-13)
 
 
 def test_posterior_variance_never_exceeds_prior():
@@ -477,4 +496,13 @@ def test_numerics_run_with_one_blas_thread_and_restore_the_callers_setting():
         after = [info["num_threads"] for info in controller.select(user_api="blas").info()]
     assert seen and set(seen) == {1}
     assert after == before
+
+    @single_blas_thread
+    def failing() -> None:
+        raise RuntimeError("inside")
+
+    with threadpool_limits(2, user_api="blas"):
+        with pytest.raises(RuntimeError, match="inside"):
+            failing()
+        assert [info["num_threads"] for info in controller.select(user_api="blas").info()] == before
 

@@ -405,6 +405,7 @@ class EnsembleSequentialAnalysis:
         """``S12`` (m1, k), ``S22`` (k, k) incl. R, lattice columns (n_lat, k), stencil values."""
         from sb3_ocean.assimilation import diagnostics
         from sb3_ocean.assimilation.covariance import covariance_columns
+        from sb3_ocean.assimilation.oi import stencil_rows
 
         ens, we, ws = self.ens, self._we, self._ws
         v2 = ens.stencil_values(obs.frame, obs.state_index)
@@ -417,10 +418,9 @@ class EnsembleSequentialAnalysis:
             G2 = diagnostics.dense(
                 covariance_columns(self._space, obs.cells, obs.weights, self.config)
             )  # (P, k)
-            # H G2 in stencil form (four weighted rows of G2 per sample): a sparse H costs more to build.
-            S22 = S22 + self._ct[np.ix_(obs.frame, obs.frame)] * _stencil_rows(G2, s2, w2)
+            S22 = S22 + self._ct[np.ix_(obs.frame, obs.frame)] * obs.spatial_rows(G2)
             if self.n_obs:
-                S12 = S12 + self._ct[np.ix_(self._frame, obs.frame)] * _stencil_rows(G2, self._sidx, self._w)
+                S12 = S12 + self._ct[np.ix_(self._frame, obs.frame)] * stencil_rows(G2, self._sidx, self._w)
             cols = cols + self._ct[self._frames][:, obs.frame][:, None, :] * G2[self._cells][None]
         S22 = 0.5 * (S22 + S22.T) + self.config.obs_error_std**2 * np.eye(obs.n_obs)
         return S12, S22, cols.reshape(-1, obs.n_obs), v2
@@ -479,12 +479,6 @@ class EnsembleSequentialAnalysis:
             out["rmse_drop"] = self._rmse - rmse
             self._rmse = rmse
         return out
-
-
-def _stencil_rows(g: np.ndarray, state_index: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """``H g`` for the spatial H of samples in stencil form: (m, k) from g (P, k), state_index and
-    weights (m, 4)."""
-    return np.einsum("ic,icj->ij", weights, g[state_index])
 
 
 def sequential_analysis(

@@ -61,6 +61,19 @@ class Observations:
         """
         return np.einsum("mk,mk->m", state[self.frame[:, None], self.state_index], self.weights)
 
+    def spatial_rows(self, g: np.ndarray | sp.spmatrix) -> np.ndarray:
+        """``H g``, the spatial part of ``H`` applied to the columns of ``g``, as a dense array.
+
+        A dense ``g`` is read in stencil form (four weighted rows per sample), which costs less than
+        building the sparse ``H``; a sparse ``g`` (a localised B's columns) goes through :meth:`matrix`.
+
+        :param g: values on the sea cells per column, shape (P, k), dense or sparse
+        :return: shape (m, k)
+        """
+        if sp.issparse(g):
+            return np.asarray((self.matrix(g.shape[0]) @ g).toarray())
+        return stencil_rows(np.asarray(g), self.state_index, self.weights)
+
     def matrix(self, n_cells: int) -> sp.csr_matrix:
         """The spatial part of ``H`` as a sparse matrix (each sample's frame is applied separately).
 
@@ -72,6 +85,17 @@ class Observations:
         return sp.csr_matrix(
             (self.weights.reshape(-1), (rows, self.state_index.reshape(-1))), shape=(m, n_cells)
         )
+
+
+def stencil_rows(g: np.ndarray, state_index: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """``H g`` for a spatial ``H`` in stencil form.
+
+    :param g: values on the sea cells per column, shape (P, k)
+    :param state_index: each row's four stencil cells as positions in the sea state, shape (m, 4)
+    :param weights: their bilinear weights, shape (m, 4)
+    :return: shape (m, k)
+    """
+    return np.einsum("ic,icj->ij", weights, g[state_index])
 
 
 def prepare_observations(
@@ -261,7 +285,7 @@ def analysis(
 
     G = covariance_columns(space, obs.cells, obs.weights, config)  # (P, m)
     ct = config.sigma_b**2 * time_correlation(times_h, config)[:, obs.frame]  # (T, m), K^2
-    HBHt = ct[obs.frame] * diagnostics.dense(obs.matrix(space.n_cells) @ G)  # (m, m), K^2
+    HBHt = ct[obs.frame] * obs.spatial_rows(G)  # (m, m), K^2
     S = 0.5 * (HBHt + HBHt.T) + config.obs_error_std**2 * np.eye(obs.n_obs)
     factor = sla.cho_factor(S, lower=True)
 
@@ -293,7 +317,7 @@ def _hybrid_analysis(space: StateSpace, obs: Observations, xb_state: np.ndarray,
     if ws > 0:
         G = diagnostics.dense(covariance_columns(space, obs.cells, obs.weights, config))  # (P, m)
         ct = ws * config.sigma_b**2 * time_correlation(times_h, config)[:, obs.frame]  # (T, m), K^2
-        HBHt = HBHt + ct[obs.frame] * diagnostics.dense(obs.matrix(space.n_cells) @ G)
+        HBHt = HBHt + ct[obs.frame] * obs.spatial_rows(G)
     S = 0.5 * (HBHt + HBHt.T) + config.obs_error_std**2 * np.eye(obs.n_obs)
     factor = sla.cho_factor(S, lower=True)
     d = obs.value - obs.apply(xb_state)

@@ -266,10 +266,9 @@ class SequentialAnalysis:
         G1 = self._G
         G2 = covariance_columns(self._space, obs.cells, obs.weights, self.config)
         ct1, ct2 = self._ct_full[:, f1], self._ct_full[:, f2]
-        H2 = obs.matrix(self._space.n_cells)  # (k, P)
-        h22 = self._ct_full[np.ix_(f2, f2)] * diagnostics.dense(H2 @ G2)
+        h22 = self._ct_full[np.ix_(f2, f2)] * obs.spatial_rows(G2)
         S22 = 0.5 * (h22 + h22.T) + self.config.obs_error_std**2 * np.eye(k)
-        S12 = (self._ct_full[np.ix_(f2, f1)] * diagnostics.dense(H2 @ G1)).T
+        S12 = (self._ct_full[np.ix_(f2, f1)] * obs.spatial_rows(G1)).T
         Q22 = np.zeros((0, 0)) if diagonal_only else (ct2.T @ ct2) * diagnostics.gram(G2, G2)
         Q12 = (ct1.T @ ct2) * diagnostics.gram(G1, G2)
         return G1, G2, S12, S22, Q12, Q22

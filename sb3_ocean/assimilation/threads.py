@@ -4,8 +4,12 @@ The analysis solves small dense systems (m x m with m the number of samples, at 
 times per episode. OpenBLAS's threads cost more to wake than they save on such sizes: on the project's
 2-core machine the per-step assimilation reward of a 5-vessel fleet took 34 ms of CPU with 2 BLAS threads
 against 1.7 ms with one. The public entry points therefore run under a one-thread limit, set and restored
-around each call (about 3 microseconds through a cached ``threadpoolctl`` controller), so the caller's
-own BLAS settings are left as they were.
+around each call, so the caller's own BLAS settings are left as they were.
+
+The limit is set on each loaded BLAS library directly, and only where it is not one thread already:
+``threadpoolctl``'s ``limit`` context cost about 80 microseconds per call on that machine with numpy's
+and scipy's two OpenBLAS builds loaded (2 % of a survey step with the information observation), the
+direct form about 20, and about 8 when the caller already runs one thread.
 """
 
 from __future__ import annotations
@@ -18,14 +22,15 @@ from threadpoolctl import ThreadpoolController
 
 F = TypeVar("F", bound=Callable[..., Any])
 
-_controller: ThreadpoolController | None = None
+_blas: list[Any] | None = None
 
 
-def _get_controller() -> ThreadpoolController:
-    global _controller
-    if _controller is None:  # built on first use, after numpy and scipy have loaded their BLAS
-        _controller = ThreadpoolController()
-    return _controller
+def _blas_libraries() -> list[Any]:
+    """The loaded BLAS libraries' ``threadpoolctl`` controllers, found once."""
+    global _blas
+    if _blas is None:  # found on first use, after numpy and scipy have loaded their BLAS
+        _blas = [lib for lib in ThreadpoolController().lib_controllers if lib.user_api == "blas"]
+    return _blas
 
 
 def single_blas_thread(func: F) -> F:
@@ -33,7 +38,16 @@ def single_blas_thread(func: F) -> F:
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
-        with _get_controller().limit(limits=1, user_api="blas"):
+        libs = _blas_libraries()
+        previous = [lib.get_num_threads() for lib in libs]
+        for lib, n in zip(libs, previous, strict=True):
+            if n != 1:
+                lib.set_num_threads(1)
+        try:
             return func(*args, **kwargs)
+        finally:
+            for lib, n in zip(libs, previous, strict=True):
+                if n != 1:
+                    lib.set_num_threads(n)
 
     return wrapper  # type: ignore[return-value]

@@ -404,6 +404,26 @@ def test_sequential_drops_sum_to_the_batch_and_final_state_equals_batch(localiza
     np.testing.assert_allclose(snap.residual, batch.residual, atol=1e-10)
 
 
+@pytest.mark.parametrize("localization_km", [None, 45.0])
+def test_sequential_posterior_variance_at_cells_equals_the_batch_field(localization_km):
+    grid, times, xb, sea, s = small_problem(seed=6, m=8)
+    cfg = AssimilationConfig(localization_km=localization_km)
+    space = StateSpace(grid, sea)
+    seq = SequentialAnalysis(grid, times, xb, cfg, sea=sea)
+    cells = np.array([5, 0, space.n_cells - 1, 5, 20])
+    np.testing.assert_allclose(seq.posterior_variance(2, cells), cfg.sigma_b**2, rtol=1e-14)
+    seq.add(s[:3])
+    seq.add(s[3:])
+    full = analysis(xb, grid, times, s, cfg, sea=sea)
+    for frame in range(times.size):
+        want = full.variance[frame].reshape(-1)[space.cells[cells]]
+        np.testing.assert_allclose(seq.posterior_variance(frame, cells), want, rtol=1e-9, atol=1e-14)
+    with pytest.raises(ValueError, match=r"frame must be an int in \[0, 3\]"):
+        seq.posterior_variance(4, cells)
+    with pytest.raises(ValueError, match="cells must be sea-state positions"):
+        seq.posterior_variance(0, np.array([space.n_cells]))
+
+
 def test_sequential_without_truth_gives_the_same_mean_and_no_rmse():
     grid, times, xb, sea, s = small_problem(m=6)
     seq = SequentialAnalysis(grid, times, xb, sea=sea)

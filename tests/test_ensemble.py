@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -132,6 +134,30 @@ def test_sequential_exact_on_full_lattice(small_case):
     both = EnsembleSequentialAnalysis(scenario, config, ensemble=ens).add(samples)
     assert both["variance_drop"] == pytest.approx(sum(drops), rel=1e-9)
     np.testing.assert_allclose(both["variance_drops"], drops, rtol=1e-9)
+
+
+@pytest.mark.parametrize("localization_km", [None, 200.0])
+def test_posterior_variance_at_cells_equals_the_batch_field(small_case, localization_km):
+    """Exact at any cells (off the verification lattice too), in any order, duplicates included."""
+    scenario, config, members, samples = small_case
+    config = dataclasses.replace(config, lattice_stride=3, localization_km=localization_km)
+    ens = EnsembleCovariance(StateSpace(scenario.grid, scenario.sea), members, config)
+    seq = EnsembleSequentialAnalysis(scenario, config, ensemble=ens)
+    cells = np.array([17, 3, 140, 3, 0, 99, 143])
+    prior = config.ensemble_weight * ens.variance + config.static_share * config.sigma_b**2
+    np.testing.assert_allclose(seq.posterior_variance(4, cells), prior[4, cells], rtol=1e-12)
+    seq.add(samples[:2])
+    seq.add(samples[2:])
+    xb = interpolate_frames(scenario.background, scenario.background_times_h, scenario.truth_times_h)
+    full = analysis(xb, scenario.grid, scenario.truth_times_h, samples, config, ensemble=members)
+    for frame in (0, 4, 20):
+        want = full.variance[frame].reshape(-1)[cells]  # all-sea box: state positions are grid cells
+        np.testing.assert_allclose(seq.posterior_variance(frame, cells), want, rtol=1e-9, atol=1e-14)
+        assert np.all(seq.posterior_variance(frame, cells) <= prior[frame, cells] + 1e-15)
+    with pytest.raises(ValueError, match="frame must be an int in"):
+        seq.posterior_variance(scenario.truth_times_h.size, cells)
+    with pytest.raises(ValueError, match="cells must be sea-state positions"):
+        seq.posterior_variance(0, np.array([-1]))
 
 
 def test_members_come_from_the_background_not_the_truth():
@@ -329,3 +355,47 @@ def test_information_features_are_the_candidate_variance_drops(reward):
         assert obs[-7:].max() > 0.05  # informative, not zeros
         obs, *_ = env.step(int(np.argmax(obs[-7:])))
         seq.add(survey.tracks[-1:])
+
+
+@pytest.mark.parametrize("twin", ["fronts", "homogeneous"])
+def test_dict_observation_posterior_std_channel(twin):
+    """With information=True the dict patch's fourth channel is the batch analysis's error std of the
+    next frame at each patch cell, scaled by the window's mean background std; 0 off the box."""
+    from stable_baselines3.common.env_checker import check_env
+
+    from sb3_ocean.assimilation.ensemble import sequential_analysis
+    from sb3_ocean.envs.assimilation_reward import assimilation_config_for
+    from sb3_ocean.envs.usv_env import USVSamplingEnv
+
+    env = USVSamplingEnv(
+        generator=GeneratorConfig(twin=twin), information=True, observation="dict", scenario_pool_size=1,
+        start_cells=((3.0, 40.0),),  # near the west edge: part of the patch lies off the box
+    )
+    assert env.observation_space["patch"].shape == (4, 37, 37)
+    obs, _ = env.reset(seed=2)
+    three = USVSamplingEnv(generator=GeneratorConfig(twin=twin), observation="dict", scenario_pool_size=1,
+                           start_cells=((3.0, 40.0),))
+    np.testing.assert_array_equal(obs["patch"][:3], three.reset(seed=2)[0]["patch"])
+    scenario, survey = env.unwrapped.scenario, env.unwrapped.survey
+    config = assimilation_config_for(env.unwrapped.config)
+    members = scenario_ensemble(scenario, config) if config.uses_ensemble else None
+    space = StateSpace(scenario.grid, scenario.sea)
+    std_ref = np.sqrt(sequential_analysis(scenario, config).prior_trace / (scenario.n_frames * space.n_cells))
+    xb = interpolate_frames(scenario.background, scenario.background_times_h, scenario.truth_times_h)
+    ny, nx = scenario.grid.shape
+    for _ in range(3):
+        obs, *_ = env.step(0)
+        full = analysis(xb, scenario.grid, scenario.truth_times_h, survey.tracks, config, ensemble=members)
+        x0, y0 = survey.patch_corners()[0]
+        frame = min(survey.frame + 1, scenario.n_frames - 1)
+        want = np.zeros((37, 37))
+        for i in range(37):
+            for j in range(37):
+                y, x = y0 + i, x0 + j
+                if 0 <= x < nx and 0 <= y < ny and scenario.sea[y, x]:
+                    std = np.sqrt(full.variance[frame, y, x])
+                    want[i, j] = np.clip(std / (2 * std_ref), 0, 1) * 255
+        got = obs["patch"][3].astype(float)
+        assert np.abs(got - want).max() <= 0.5 + 1e-6  # rounding to uint8 only
+        assert (got == 0).any() and got.max() > 50  # off-box cells, and informative
+    check_env(env, skip_render_check=True)

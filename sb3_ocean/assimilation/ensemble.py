@@ -364,6 +364,7 @@ class EnsembleSequentialAnalysis:
         n_lat = self._frames.size * self._cells.size
         self._frame = np.zeros(m0, dtype=np.int64)
         self._sidx = np.zeros((m0, 4), dtype=np.int64)
+        self._stencil = np.zeros((m0, 4), dtype=np.int64)  # the same stencils as flat grid cells
         self._w = np.zeros((m0, 4))
         self._v = np.zeros((m0, 4, self.ens.n_members))
         self._C = np.zeros((n_lat, m0))  # lattice columns of B H^T, K^2
@@ -446,6 +447,42 @@ class EnsembleSequentialAnalysis:
         return self._scale * np.sum(pa_h * pa_h, axis=0) / e
 
     @single_blas_thread
+    def posterior_variance(self, frame: int, cells: np.ndarray) -> np.ndarray:
+        """The analysis error variance at some cells of one frame, given every sample so far: exact
+        (not on the lattice), equal to the batch analysis's variance field there, at O(c m (m + N)) for
+        c cells, as :meth:`SequentialAnalysis.posterior_variance
+        <sb3_ocean.assimilation.sequential.SequentialAnalysis.posterior_variance>`.
+
+        :param frame: frame index, 0 <= frame < T
+        :param cells: positions in the sea state, shape (c,)
+        :return: K**2, shape (c,)
+        """
+        import scipy.linalg as sla
+
+        from sb3_ocean.assimilation import diagnostics
+        from sb3_ocean.assimilation.covariance import StateSpace, covariance_columns
+        from sb3_ocean.assimilation.oi import check_frame_cells
+
+        ens, we, ws = self.ens, self._we, self._ws
+        cells = check_frame_cells(frame, cells, self.times_h.size, self._space.n_cells)
+        x = ens.x[frame, cells]  # (c, N)
+        prior = we * np.einsum("cn,cn->c", x, x) + ws * self.config.sigma_b**2
+        if self.n_obs == 0 or cells.size == 0:
+            return prior
+        # Rows of B_e H^T: sum_c' w_jc' rho[x, s_jc'] (x_x . v_jc'), one (c, 4m) product.
+        corner = (x @ self._v.reshape(-1, ens.n_members).T) * ens.rho[np.ix_(cells, self._sidx.reshape(-1))]
+        b = we * (corner.reshape(cells.size, -1, 4) * self._w[None]).sum(axis=2)  # (c, m), K^2
+        if ws > 0:
+            unique, inverse = np.unique(self._space.cells[cells], return_inverse=True)
+            mask = np.zeros(self._space.sea.size, dtype=bool)
+            mask[unique] = True
+            sub = StateSpace(self.grid, mask.reshape(self._space.sea.shape))  # these cells, ascending
+            g = diagnostics.dense(covariance_columns(sub, self._stencil, self._w, self.config))
+            b = b + self._ct[frame, self._frame][None, :] * g[inverse]
+        w = sla.solve_triangular(sla.cholesky(self._S, lower=True), b.T, lower=True, check_finite=False)
+        return np.maximum(prior - np.sum(w * w, axis=0), 0.0)
+
+    @single_blas_thread
     def add(self, samples: np.ndarray) -> dict[str, Any]:
         """Assimilate new samples; returns ``variance_drop``, ``variance_drops`` (each sample's share in
         the order passed) and, with a truth, ``rmse_drop`` (K), as
@@ -467,6 +504,7 @@ class EnsembleSequentialAnalysis:
         m1 = self.n_obs
         self._frame = np.concatenate([self._frame, obs.frame])
         self._sidx = np.concatenate([self._sidx, obs.state_index])
+        self._stencil = np.concatenate([self._stencil, obs.cells])
         self._w = np.concatenate([self._w, obs.weights])
         self._v = np.concatenate([self._v, v2])
         self._C = np.hstack([self._C, cols])

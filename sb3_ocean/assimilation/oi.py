@@ -195,6 +195,26 @@ def check_background(xb: np.ndarray, grid: Grid, times_h: np.ndarray, sea: np.nd
     return xb, times_h, sea
 
 
+def check_frame_cells(frame: int, cells: np.ndarray, n_frames: int, n_cells: int) -> np.ndarray:
+    """``cells`` as an int64 array of sea-state positions, after checking them and ``frame``.
+
+    :param frame: a frame index, 0 <= frame < n_frames
+    :param cells: positions in the sea state, shape (c,)
+    :param n_frames: T
+    :param n_cells: P
+    :raises ValueError: naming the argument and its allowed range
+    """
+    if isinstance(frame, bool) or not isinstance(frame, (int, np.integer)) or not 0 <= frame < n_frames:
+        raise ValueError(f"frame must be an int in [0, {n_frames - 1}], got {frame!r}")
+    cells = np.asarray(cells)
+    if cells.ndim != 1 or not np.issubdtype(cells.dtype, np.integer):
+        raise ValueError(f"cells must be a 1-d int array of sea-state positions, got {cells.dtype} "
+                         f"shape {cells.shape}")
+    if cells.size and (cells.min() < 0 or cells.max() >= n_cells):
+        raise ValueError(f"cells must be sea-state positions in [0, {n_cells - 1}]")
+    return cells.astype(np.int64, copy=False)
+
+
 @dataclass(frozen=True)
 class Analysis:
     """Result of :func:`analysis`. Arrays are read-only.

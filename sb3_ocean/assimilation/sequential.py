@@ -27,7 +27,13 @@ from sb3_ocean.assimilation import diagnostics
 from sb3_ocean.assimilation.config import AssimilationConfig
 from sb3_ocean.assimilation.covariance import StateSpace, covariance_columns, time_correlation
 from sb3_ocean.assimilation.metrics import rmse
-from sb3_ocean.assimilation.oi import Analysis, Observations, check_background, prepare_observations
+from sb3_ocean.assimilation.oi import (
+    Analysis,
+    Observations,
+    check_background,
+    check_frame_cells,
+    prepare_observations,
+)
 from sb3_ocean.assimilation.threads import single_blas_thread
 from sb3_ocean.ocean.grid import Grid
 from sb3_ocean.ocean.scenario import Scenario
@@ -184,6 +190,26 @@ class SequentialAnalysis:
         X = _solve_lower(self._L, L21t, trans=True)  # (m1, k)
         E = q22 - 2.0 * np.sum(X * Q12, axis=0) + np.sum(X * (self._Q @ X), axis=0)
         return np.asarray(E / schur)
+
+    @single_blas_thread
+    def posterior_variance(self, frame: int, cells: np.ndarray) -> np.ndarray:
+        """The analysis error variance at some cells of one frame, given every sample so far.
+
+        Equal to :meth:`analysis`'s variance field there, at O(c m**2) for c cells (a map around a
+        vessel, not the whole state).
+
+        :param frame: frame index, 0 <= frame < T
+        :param cells: positions in the sea state (``StateSpace.state_index`` of sea cells), shape (c,)
+        :return: K**2, shape (c,)
+        """
+        cells = check_frame_cells(frame, cells, self.times_h.size, self._space.n_cells)
+        prior = np.full(cells.size, self.config.sigma_b**2)
+        if self.n_obs == 0:
+            return prior
+        g = self._G[cells]
+        g = np.asarray(g.toarray()) if sp.issparse(g) else g  # (c, m)
+        w = _solve_lower(self._L, (g * self._ct_full[frame, self._frame][None, :]).T)  # (m, c)
+        return np.maximum(prior - np.sum(w * w, axis=0), 0.0)
 
     # -- the state so far ----------------------------------------------------------------------------
 

@@ -69,7 +69,8 @@ class SurveyConfig:
     :param information: append to the vector observation, per action, the drop in analysis error
         variance the sample of that move would bring given every sample so far (under the survey's B,
         :func:`~sb3_ocean.envs.assimilation_reward.assimilation_config_for`), in units of the reward's
-        reference sample; off by default (the paper's observation)
+        reference sample, and to the dict observation's patch a channel of the analysis error std
+        (:mod:`sb3_ocean.envs.information`); off by default (the paper's observation)
     :param starts_from_setting: name of the setting whose default ``start_cells`` these are (set by
         :func:`~sb3_ocean.envs.settings.load_setting` for the paper's settings when no ``start_cells``
         is passed); on a grid where such a start does not fit (outside the grid, on a barrier or land

@@ -72,7 +72,8 @@ class SurveyRuntime:
         vector = spaces.Box(-1.0, 1.0, shape=(self.survey.obs_dim,), dtype=np.float32)
         if config.observation == "dict":
             p = config.patch_size
-            patch = spaces.Box(0, 255, shape=(3, p, p), dtype=np.uint8)
+            channels = 4 if config.information else 3  # + the posterior std map
+            patch = spaces.Box(0, 255, shape=(channels, p, p), dtype=np.uint8)
             self.observation_space: spaces.Space = spaces.Dict({"vector": vector, "patch": patch})
         else:
             self.observation_space = vector
@@ -127,6 +128,8 @@ class SurveyRuntime:
             self.information.fill(vectors, self.survey)
         if self.config.observation == "dict":
             patches = self.survey.patches()
+            if self.information is not None:
+                patches = np.concatenate([patches, self.information.std_patches(self.survey)], axis=1)
             return [{"vector": vectors[v], "patch": patches[v]} for v in range(self.survey.n)]
         return list(vectors)
 

@@ -571,6 +571,10 @@ class Survey:
         # A copy: the buffer is reused every step and callers (replay buffers) keep what they get.
         return obs.copy()
 
+    def patch_corners(self) -> np.ndarray:
+        """Grid cell (x, y) of each vessel's patch's south-west pixel (may lie off the box), (n, 2)."""
+        return np.rint(self.pos).astype(np.intp) - self.config.patch_size // 2
+
     def patches(self) -> np.ndarray:
         """Local images centred on each vessel, uint8 (n, 3, P, P); row 0 is the patch's south edge.
 
@@ -580,12 +584,12 @@ class Survey:
         data = self.data
         assert data is not None
         p = self.config.patch_size
-        half = p // 2
         k = min(self.frame + 1, TRUTH_FRAMES - 1)
         out = np.zeros((self.n, 3, p, p), dtype=np.uint8)
+        corner = self.patch_corners() + self.pad
         cell = np.rint(self.pos).astype(np.intp) + self.pad
         for v in range(self.n):
-            x0, y0 = cell[v, 0] - half, cell[v, 1] - half
+            x0, y0 = corner[v]
             out[v, 0] = data.eta_pad[k, y0 : y0 + p, x0 : x0 + p]
             out[v, 1] = data.blocked_pad[y0 : y0 + p, x0 : x0 + p] * np.uint8(255)
             for u in range(self.n):

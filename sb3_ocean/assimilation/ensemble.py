@@ -525,7 +525,8 @@ def sequential_analysis(
     """The incremental analysis of a scenario for ``config``'s B: exact for static B
     (:class:`~sb3_ocean.assimilation.sequential.SequentialAnalysis`), on the verification lattice for an
     ensemble or hybrid one (:class:`EnsembleSequentialAnalysis`). Both offer ``add``,
-    ``candidate_variance_drops``, ``prior_trace``, ``posterior_trace`` and (with a truth) ``analysis_rmse``.
+    ``candidate_variance_drops``, ``posterior_variance``, ``prior_trace``, ``posterior_trace`` and (with a
+    truth) ``analysis_rmse``.
 
     :param scenario: the survey window
     :param config: the error model (default :class:`AssimilationConfig()`)

@@ -386,7 +386,7 @@ def test_dict_observation_posterior_std_channel(twin):
     for _ in range(3):
         obs, *_ = env.step(0)
         full = analysis(xb, scenario.grid, scenario.truth_times_h, survey.tracks, config, ensemble=members)
-        x0, y0 = survey.patch_corners()[0]
+        x0, y0 = np.rint(survey.pos[0]).astype(int) - 18  # the patch is centred on the vessel's cell
         frame = min(survey.frame + 1, scenario.n_frames - 1)
         want = np.zeros((37, 37))
         for i in range(37):

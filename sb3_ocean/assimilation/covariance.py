@@ -90,7 +90,7 @@ class StateSpace:
     :param sea: True on sea cells, shape (ny, nx)
     """
 
-    def __init__(self, grid: Grid, sea: np.ndarray) -> None:
+    def __init__(self, grid: Grid, sea: np.ndarray, xyz_km: np.ndarray | None = None) -> None:
         sea = np.asarray(sea, dtype=bool)
         if sea.shape != grid.shape:
             raise ValueError(f"sea must have the grid's shape {grid.shape}, got {sea.shape}")
@@ -104,7 +104,17 @@ class StateSpace:
         self.state_index = np.full(sea.size, -1, dtype=np.int64)
         self.state_index[self.cells] = np.arange(self.cells.size)
         #: cell-centre positions, km, shape (ny * nx, 3)
-        self.xyz_km = cell_xyz_km(grid)
+        self.xyz_km = cell_xyz_km(grid) if xyz_km is None else xyz_km
+
+    def subspace(self, positions: np.ndarray) -> StateSpace:
+        """The state of some of these sea cells, in ascending grid order (the cells' positions on the
+        sphere are shared, not recomputed).
+
+        :param positions: positions in this state, shape (c,), c >= 1, any order, repeats allowed
+        """
+        sea = np.zeros(self.sea.size, dtype=bool)
+        sea[self.cells[positions]] = True
+        return StateSpace(self.grid, sea.reshape(self.sea.shape), xyz_km=self.xyz_km)
 
     @property
     def n_cells(self) -> int:

@@ -384,6 +384,11 @@ class EnsembleSequentialAnalysis:
         return int(self._frame.size)
 
     @property
+    def space(self) -> StateSpace:
+        """The analysed sea cells."""
+        return self._space
+
+    @property
     def posterior_trace(self) -> float:
         """tr(Pa) after the samples so far (lattice estimate), K**2."""
         return self.prior_trace - self._reduced
@@ -460,7 +465,7 @@ class EnsembleSequentialAnalysis:
         import scipy.linalg as sla
 
         from sb3_ocean.assimilation import diagnostics
-        from sb3_ocean.assimilation.covariance import StateSpace, covariance_columns
+        from sb3_ocean.assimilation.covariance import covariance_columns
         from sb3_ocean.assimilation.oi import check_frame_cells
 
         ens, we, ws = self.ens, self._we, self._ws
@@ -473,10 +478,10 @@ class EnsembleSequentialAnalysis:
         corner = (x @ self._v.reshape(-1, ens.n_members).T) * ens.rho[np.ix_(cells, self._sidx.reshape(-1))]
         b = we * (corner.reshape(cells.size, -1, 4) * self._w[None]).sum(axis=2)  # (c, m), K^2
         if ws > 0:
-            unique, inverse = np.unique(self._space.cells[cells], return_inverse=True)
-            mask = np.zeros(self._space.sea.size, dtype=bool)
-            mask[unique] = True
-            sub = StateSpace(self.grid, mask.reshape(self._space.sea.shape))  # these cells, ascending
+            # Rows of the static G at these cells only: positions ascend with grid cells, as the
+            # subspace's rows do.
+            unique, inverse = np.unique(cells, return_inverse=True)
+            sub = self._space.subspace(unique)
             g = diagnostics.dense(covariance_columns(sub, self._stencil, self._w, self.config))
             b = b + self._ct[frame, self._frame][None, :] * g[inverse]
         w = sla.solve_triangular(sla.cholesky(self._S, lower=True), b.T, lower=True, check_finite=False)

@@ -219,6 +219,11 @@ class SequentialAnalysis:
         return int(self._frame.size)
 
     @property
+    def space(self) -> StateSpace:
+        """The analysed sea cells."""
+        return self._space
+
+    @property
     def prior_trace(self) -> float:
         """tr(B) over sea cells x frames, K**2."""
         return float(self.config.sigma_b**2 * self._xb.size)

@@ -25,7 +25,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from sb3_ocean.assimilation.covariance import StateSpace
 from sb3_ocean.assimilation.ensemble import sequential_analysis
 from sb3_ocean.envs.assimilation_reward import AssimilationReward, assimilation_config_for, reference_sample
 from sb3_ocean.ocean.scenario import TRUTH_FRAMES
@@ -64,7 +63,7 @@ class InformationFeatures:
             self._analysis, self._own = reward.analysis, False
         else:
             self._analysis, self._own = sequential_analysis(data.scenario, self.assimilation), True
-        space = StateSpace(data.scenario.grid, data.scenario.sea)
+        space = self._analysis.space
         self._state_index = space.state_index
         n_state = self._analysis.times_h.size * space.n_cells
         self._std_ref = float(np.sqrt(self._analysis.prior_trace / n_state))

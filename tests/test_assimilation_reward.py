@@ -14,6 +14,11 @@ import sb3_ocean.envs.assimilation_reward as ar
 from sb3_ocean.assimilation import SequentialAnalysis, analysis, assimilate
 from sb3_ocean.envs import USVFleetEnv, USVSamplingEnv, registered_rewards
 from sb3_ocean.envs.rewards import StepOutcome
+from sb3_ocean.ocean.generator import GeneratorConfig
+
+#: The homogeneous twin's static B, under which the incremental reward is exact against the batch
+#: analysis; under a flow twin's hybrid B it is the verification-lattice estimate (test_ensemble.py).
+STATIC = GeneratorConfig(twin="homogeneous")
 
 
 def _outcome(samples: np.ndarray, refused: bool = False) -> StepOutcome:
@@ -53,7 +58,7 @@ def test_registered() -> None:
 
 @pytest.mark.parametrize("n_vessels", [1, 5])
 def test_episode_variance_sum_equals_batch_analysis(n_vessels: int) -> None:
-    env = USVFleetEnv(n_vessels=n_vessels, scenario_pool_size=1, reward="assimilation")
+    env = USVFleetEnv(n_vessels=n_vessels, scenario_pool_size=1, reward="assimilation", generator=STATIC)
     terms = _straight_episode(env, seed=3)
     reward = env._runtime.reward
     assert isinstance(reward, ar.AssimilationReward)
@@ -75,7 +80,7 @@ def test_episode_variance_sum_equals_batch_analysis(n_vessels: int) -> None:
 
 
 def test_episode_rmse_sum_equals_batch_rmse() -> None:
-    env = USVFleetEnv(n_vessels=2, scenario_pool_size=1, reward="assimilation_rmse")
+    env = USVFleetEnv(n_vessels=2, scenario_pool_size=1, reward="assimilation_rmse", generator=STATIC)
     terms = _straight_episode(env, seed=5)
     reward = env._runtime.reward
     tracks = env.tracks
@@ -88,7 +93,8 @@ def test_episode_rmse_sum_equals_batch_rmse() -> None:
 
 
 def test_scale_is_order_one_and_reference_earns_one() -> None:
-    env = USVSamplingEnv(scenario_pool_size=1, reward="assimilation", start_cells=((3.0, 3.0),))
+    env = USVSamplingEnv(scenario_pool_size=1, reward="assimilation", start_cells=((3.0, 3.0),),
+                         generator=STATIC)
     env.reset(seed=0)
     reward = env._runtime.reward
     fresh = ar.AssimilationReward(env.config)
@@ -108,7 +114,7 @@ def test_scale_is_order_one_and_reference_earns_one() -> None:
 
 def test_repeated_sample_earns_less_than_a_fresh_one() -> None:
     env = USVSamplingEnv(scenario_pool_size=1, reward="assimilation", start_cells=((20.0, 25.0),),
-                         start_headings_deg=(0.0,))
+                         start_headings_deg=(0.0,), generator=STATIC)
     env.reset(seed=0)
     survey = env.survey
     gains = {}
@@ -172,8 +178,9 @@ def test_bad_inputs() -> None:
 
 
 def test_step_cost_five_vessels() -> None:
-    """Per-step cost of the reward with 5 vessels on 50 x 50 x 21 (printed; bound generous for CI)."""
-    env = USVFleetEnv(n_vessels=5, scenario_pool_size=1, reward="assimilation")
+    """Per-step cost of the reward with 5 vessels on 50 x 50 x 21 under the static B (printed, as
+    docs/planners.md quotes it; bound generous for CI)."""
+    env = USVFleetEnv(n_vessels=5, scenario_pool_size=1, reward="assimilation", generator=STATIC)
     env.reset(seed=0)
     reward = env._runtime.reward
     survey = env.survey

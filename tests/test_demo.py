@@ -58,7 +58,7 @@ def test_demo_writes_every_figure_and_summary(demo_run: dict[str, Any]) -> None:
 def test_demo_verdict_follows_the_numbers(demo_run: dict[str, Any]) -> None:
     results = demo_run["results"]
     policies = results["test"]["policies"]
-    assert list(policies) == ["d3rqn", "random", "lawnmower"]
+    assert list(policies) == ["d3rqn", "random", "lawnmower", "greedy_variance"]
     d3rqn = np.array(policies["d3rqn"]["analysis_rmse"])
     assert d3rqn.shape == (2,)
     for comparison in results["comparisons"]:
@@ -99,7 +99,9 @@ def test_demo_scores_every_policy_on_the_same_held_out_scenarios(demo_run: dict[
         assert results["timings"][phase]["wall_s"] > 0
         assert results["timings"][phase]["cpu_s"] >= 0
     summary = (demo_run["out"] / "summary.md").read_text(encoding="utf-8")
-    for label, name in (("D3RQN", "d3rqn"), ("Random", "random"), ("Lawnmower", "lawnmower")):
+    assert list(results["test"]["policies"]) == ["d3rqn", "random", "lawnmower", "greedy_variance"]
+    for label, name in (("D3RQN", "d3rqn"), ("Random", "random"), ("Lawnmower", "lawnmower"),
+                        ("Greedy (variance)", "greedy_variance")):
         s = results["test"]["policies"][name]["summary"]
         refused = f"{s['illegal_moves']['mean']:.2f} ± {s['illegal_moves']['sem']:.2f}"
         assert f"| {label} | {s['analysis_rmse']['mean']:.5f} ± {s['analysis_rmse']['sem']:.5f} |" in summary

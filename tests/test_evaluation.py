@@ -14,8 +14,9 @@ import pytest
 import torch as th
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from sb3_ocean.assimilation import AssimilationConfig, assimilate, rmse
+from sb3_ocean.assimilation import assimilate, rmse
 from sb3_ocean.envs import USVSamplingEnv, default_config
+from sb3_ocean.envs.assimilation_reward import assimilation_config_for
 from sb3_ocean.envs.survey import obs_layout
 from sb3_ocean.experiments.evaluation import (
     METRICS,
@@ -81,7 +82,8 @@ def test_rows_match_assimilate_value_by_value(winter3):
     assert len(result) == 3 and result.tracks is not None
     for i, (row, tracks) in enumerate(zip(result.rows, result.tracks, strict=True)):
         scenario = winter3[i]
-        ref = assimilate(scenario, tracks, AssimilationConfig())
+        # The evaluator's B is the twin's (hybrid for the default paper twin), R the sensor noise.
+        ref = assimilate(scenario, tracks, assimilation_config_for(default_config()))
         xb = interpolate_frames(scenario.background, scenario.background_times_h, scenario.truth_times_h)
         assert row.background_rmse == pytest.approx(rmse(xb, scenario.truth, scenario.sea), rel=1e-12)
         assert row.analysis_rmse == ref.analysis_rmse
@@ -267,6 +269,26 @@ def test_evaluator_reused_across_policies(winter3):
     c = evaluator.evaluate(GreedyEtaPolicy())
     assert a.rows == c.rows and a.rows != b.rows
     assert set(a.timings_s) == {"scenarios", "episodes", "assimilation"}
+
+
+def test_evaluate_many_equals_one_policy_at_a_time(winter3):
+    """Scenario-major evaluation gives every policy the rows and tracks it gets alone (the default paper
+    twin's hybrid B: the members are drawn once per scenario and reused, not redrawn per policy)."""
+    evaluator = AssimilationEvaluator(winter3[:2])
+    policies = {"eta": GreedyEtaPolicy(), "random": "random", "ga": "genetic"}
+    kwargs = {"ga": {"population": 6, "generations": 2, "parents": 2}}
+    many = evaluator.evaluate_many(policies, planner_kwargs=kwargs, keep_tracks=True)
+    assert list(many) == ["eta", "random", "ga"]
+    for name, spec in policies.items():
+        alone = evaluator.evaluate(spec, planner_kwargs=kwargs.get(name), keep_tracks=True)
+        assert many[name].rows == alone.rows
+        for x, y in zip(many[name].tracks, alone.tracks, strict=True):
+            assert x.tobytes() == y.tobytes()
+    assert many["eta"].rows != many["random"].rows
+    with pytest.raises(ValueError, match="at least one policy"):
+        evaluator.evaluate_many({})
+    with pytest.raises(ValueError, match=r"planner_kwargs names \['other'\]"):
+        evaluator.evaluate_many({"random": "random"}, planner_kwargs={"other": {}})
 
 
 # -- the callback ------------------------------------------------------------------------------------

@@ -54,8 +54,9 @@ def test_different_seed_or_season_differs() -> None:
 
 
 def test_background_settings_leave_the_truth_unchanged() -> None:
-    base = simulate("summer", 9)
-    doubled = simulate("summer", 9, GeneratorConfig(background_error_std=0.44))
+    # The homogeneous twin's error is linear in its std; the flow twins' own check is in test_ensemble.
+    base = simulate("summer", 9, GeneratorConfig(twin="homogeneous"))
+    doubled = simulate("summer", 9, GeneratorConfig(twin="homogeneous", background_error_std=0.44))
     assert doubled.scenario.truth.tobytes() == base.scenario.truth.tobytes()
     # background_error is background - truth: exact to the rounding of that difference.
     np.testing.assert_allclose(doubled.background_error, 2.0 * base.background_error, rtol=1e-12, atol=1e-12)
@@ -108,9 +109,9 @@ def test_scenario_layout_and_provenance() -> None:
 
 
 def test_background_is_truth_plus_error_at_forecast_times() -> None:
-    sim = simulate("winter", 3)
+    sim = simulate("winter", 3)  # any twin: background_error is background - truth at forecast times
     np.testing.assert_array_equal(sim.scenario.background, sim.scenario.truth[::2] + sim.background_error)
-    exact = simulate("winter", 3, GeneratorConfig(background_error_std=0.0))
+    exact = simulate("winter", 3, GeneratorConfig(twin="homogeneous", background_error_std=0.0))
     assert exact.scenario.background.tobytes() == exact.scenario.truth[::2].tobytes()
 
 

@@ -10,6 +10,7 @@ import pytest
 from sb3_ocean.assimilation import SequentialAnalysis, assimilate
 from sb3_ocean.envs import USVFleetEnv, USVSamplingEnv, gradient_reward
 from sb3_ocean.envs.kinematics import N_ACTIONS, FleetState
+from sb3_ocean.ocean.generator import GeneratorConfig
 from sb3_ocean.planners import (
     PLANNERS,
     TRUTH_AWARE_PLANNERS,
@@ -23,6 +24,9 @@ from sb3_ocean.planners import (
     register_planner,
 )
 from sb3_ocean.planners.moves import MoveProbe, ranked_moves
+
+#: The homogeneous twin: a static B, under which tr(Pa) is exact and a plan depends only on the geometry.
+STATIC = GeneratorConfig(twin="homogeneous")
 
 SMALL_GA = {"population": 8, "generations": 3, "parents": 4, "seed": 0}
 
@@ -234,7 +238,7 @@ def test_genetic_fly_is_the_env_path() -> None:
 
 
 def test_genetic_replays_its_plan_and_fitness_is_trace() -> None:
-    env = USVFleetEnv(n_vessels=1, scenario_pool_size=1)
+    env = USVFleetEnv(n_vessels=1, scenario_pool_size=1, generator=STATIC)
     planner = GeneticPlanner(env, **SMALL_GA)
     result = _run_fleet(env, planner, seed=0)
     plan = planner._plan
@@ -244,7 +248,8 @@ def test_genetic_replays_its_plan_and_fitness_is_trace() -> None:
 
 
 def test_greedy_choices_are_the_best_legal_moves() -> None:
-    env = USVSamplingEnv(scenario_pool_size=1, start_cells=((25.0, 25.0),), start_headings_deg=(90.0,))
+    env = USVSamplingEnv(scenario_pool_size=1, start_cells=((25.0, 25.0),), start_headings_deg=(90.0,),
+                         generator=STATIC)  # static B: the independent check below is exact
     obs, _ = env.reset(seed=0)
     moves = env.survey.moves
     action, _ = make_planner("greedy_eta", env).predict(obs)
@@ -322,7 +327,7 @@ def test_sb3_evaluate_policy_runs_a_planner() -> None:
 
 def test_genetic_plan_is_shared_by_scenarios_of_one_geometry() -> None:
     """tr(Pa) ignores the measured values, so one start on one sea and barrier map needs one GA run."""
-    env = USVFleetEnv(setting="single_barrier_free", scenario_pool_size=3)
+    env = USVFleetEnv(setting="single_barrier_free", scenario_pool_size=3, generator=STATIC)
     planner = GeneticPlanner(env, **SMALL_GA)
     runs = [_run_fleet(env, planner, seed=i, options={"scenario_index": i}) for i in range(3)]
     assert len(planner._cache) == 1
@@ -332,7 +337,8 @@ def test_genetic_plan_is_shared_by_scenarios_of_one_geometry() -> None:
     fresh = GeneticPlanner(env, **SMALL_GA)
     np.testing.assert_array_equal(_run_fleet(env, fresh, seed=0, options={"scenario_index": 2})["actions"],
                                   runs[0]["actions"])
-    other = USVFleetEnv(setting="single_barrier_free", scenario_pool_size=3, start_cells=((20.0, 20.0),))
+    other = USVFleetEnv(setting="single_barrier_free", scenario_pool_size=3, start_cells=((20.0, 20.0),),
+                        generator=STATIC)
     planner_other = GeneticPlanner(other, **SMALL_GA)
     _run_fleet(other, planner_other, seed=0)
     _run_fleet(other, planner_other, seed=0, options={"scenario_index": 1})
@@ -355,7 +361,6 @@ def test_genetic_plans_under_an_ensemble_b_per_forecast() -> None:
     depends on the forecast (the members are drawn from it), so scenarios of one geometry do not share
     a plan."""
     from sb3_ocean.assimilation.ensemble import sequential_analysis
-    from sb3_ocean.ocean.generator import GeneratorConfig
 
     env = USVFleetEnv(
         setting="single_barrier_free", scenario_pool_size=2, generator=GeneratorConfig(twin="fronts")

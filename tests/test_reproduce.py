@@ -124,6 +124,13 @@ def test_a_folder_of_another_configuration_is_not_mixed(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="holds a reproduction made with"):
         rp._check_folder(_smoke(tmp_path / "r", episodes=7), force=False)
     rp._check_folder(_smoke(tmp_path / "r"), force=False)  # the same configuration resumes
+    # A folder made when the default twin was recorded as None (0.1.0's homogeneous) is another twin.
+    old_default = {**_smoke(tmp_path / "r").fingerprint(), "twin": None}
+    (tmp_path / "r" / rp.CONFIG_FILE).write_text(json.dumps(old_default))
+    with pytest.raises(ValueError, match="holds a reproduction made with"):
+        rp._check_folder(_smoke(tmp_path / "r"), force=False)
+    assert _smoke(tmp_path / "r").fingerprint()["twin"] == "paper"
+    assert _smoke(tmp_path / "r", twin="homogeneous").fingerprint()["twin"] == "homogeneous"
     (tmp_path / "other").mkdir()
     (tmp_path / "other" / "notes.txt").write_text("mine")
     with pytest.raises(ValueError, match="non-empty folder that is not a reproduction"):

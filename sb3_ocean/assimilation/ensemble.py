@@ -117,12 +117,26 @@ def displacement_members(
     return out
 
 
+def _background_digest(scenario: Any) -> str:
+    return hashlib.blake2b(np.ascontiguousarray(scenario.background).tobytes(), digest_size=16).hexdigest()
+
+
+def member_seed(scenario: Any) -> int:
+    """The seed of the members drawn for a scenario: its own seed, or for a scenario without one (read
+    from files) a number taken from its background's values, so the same file gives the same members.
+
+    :param scenario: a :class:`~sb3_ocean.ocean.scenario.Scenario`
+    """
+    if scenario.seed is not None:
+        return int(scenario.seed)
+    return int(_background_digest(scenario)[:16], 16)
+
+
 def _member_key(scenario: Any, config: AssimilationConfig) -> tuple[Any, ...]:
-    digest = hashlib.blake2b(np.ascontiguousarray(scenario.background).tobytes(), digest_size=16).hexdigest()
     return (
-        digest,
+        _background_digest(scenario),
         scenario.grid.shape,
-        int(scenario.seed),
+        member_seed(scenario),
         config.n_members,
         config.member_displacement_km,
         config.member_displacement_length_km,
@@ -159,7 +173,7 @@ def scenario_ensemble(scenario: Any, config: AssimilationConfig) -> EnsembleCova
     """The ensemble part of B for a scenario, members drawn from its background (cached per process), or
     the members given for it inside a :func:`pinned_members` block.
 
-    The members (:func:`displacement_members`, seeded by the scenario's seed) are interpolated in time
+    The members (:func:`displacement_members`, seeded by :func:`member_seed`) are interpolated in time
     onto the truth frames, as the background is, and kept as scaled anomalies.
 
     :param scenario: a :class:`~sb3_ocean.ocean.scenario.Scenario`
@@ -176,7 +190,7 @@ def scenario_ensemble(scenario: Any, config: AssimilationConfig) -> EnsembleCova
             scenario.background,
             scenario.grid,
             config,
-            scenario.seed,
+            member_seed(scenario),
             sea=scenario.sea,
             times_h=scenario.background_times_h,
         )

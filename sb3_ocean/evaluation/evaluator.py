@@ -270,46 +270,92 @@ class AssimilationEvaluator:
         :param keep_tracks: keep each scenario's samples in the result (for figures)
         :return: the :class:`AssimilationEvaluation`
         """
-        per_episode = not hasattr(model_or_planner, "predict")
-        policy = bind_policy(model_or_planner, self.env, planner_kwargs)  # validates the names early
-        rows: list[ScenarioScore] = []
-        kept: list[np.ndarray] = []
-        t_episodes = t_assim = 0.0
-        for i, scenario in enumerate(self.scenarios):
-            t0 = time.perf_counter()
-            if per_episode:
-                policy = self._planner_for(model_or_planner, planner_kwargs, i)
-            tracks, ret, refused, collided = self.run_episode(policy, i, deterministic)
-            t1 = time.perf_counter()
-            result = assimilate(scenario, tracks, self.assimilation)
-            t_assim += time.perf_counter() - t1
-            t_episodes += t1 - t0
-            rows.append(
-                ScenarioScore(
-                    scenario_index=i,
-                    season=scenario.season,
-                    scenario_seed=scenario.seed,
-                    n_vessels=self.n_vessels,
-                    background_rmse=result.background_rmse,
-                    analysis_rmse=result.analysis_rmse,
-                    reduction_percent=result.reduction_percent,
-                    background_rmse_last=result.background_rmse_last,
-                    analysis_rmse_last=result.analysis_rmse_last,
-                    reduction_percent_last=result.reduction_percent_last,
-                    trace_ratio=result.trace_ratio,
-                    dfs=result.dfs,
-                    episode_return=ret,
-                    illegal_moves=refused,
-                    collisions=collided,
-                    n_samples=int(tracks.size),
-                )
+        kwargs = None if planner_kwargs is None else {"policy": planner_kwargs}
+        return self.evaluate_many(
+            {"policy": model_or_planner}, deterministic=deterministic, planner_kwargs=kwargs,
+            keep_tracks=keep_tracks,
+        )["policy"]
+
+    def evaluate_many(
+        self,
+        policies: Mapping[str, Any],
+        *,
+        deterministic: bool = True,
+        planner_kwargs: Mapping[str, Mapping[str, Any]] | None = None,
+        keep_tracks: bool = False,
+    ) -> dict[str, AssimilationEvaluation]:
+        """Evaluate several policies on the same scenarios, scenario by scenario.
+
+        Each policy's result equals its own :meth:`evaluate` (every episode is reset with the
+        scenario's :func:`episode_seed`, a named planner is built per scenario), but every policy's
+        survey of a scenario is assimilated while that scenario's ensemble members (an ensemble or
+        hybrid B) are in the per-process cache, so they are drawn once per scenario, not once per
+        policy and scenario.
+
+        :param policies: name -> what :meth:`evaluate` takes, at least one
+        :param deterministic: passed to ``predict``
+        :param planner_kwargs: name -> keyword arguments for that planner name or factory
+        :param keep_tracks: keep each scenario's samples in the results (for figures)
+        :return: name -> :class:`AssimilationEvaluation`, in the order of ``policies``
+        """
+        if not policies:
+            raise ValueError("evaluate_many needs at least one policy")
+        kwargs_of = dict(planner_kwargs or {})
+        unknown = sorted(set(kwargs_of) - set(policies))
+        if unknown:
+            raise ValueError(
+                f"planner_kwargs names {unknown}, which are not among the policies {list(policies)}"
             )
-            if keep_tracks:
-                kept.append(tracks)
-        timings = {"scenarios": self.setup_time_s, "episodes": t_episodes, "assimilation": t_assim}
-        return AssimilationEvaluation(
-            rows=tuple(rows), tracks=tuple(kept) if keep_tracks else None, timings_s=timings
-        )
+        per_episode = {n: not hasattr(p, "predict") for n, p in policies.items()}
+        # Binding validates the names before any episode runs.
+        bound = {n: bind_policy(p, self.env, kwargs_of.get(n)) for n, p in policies.items()}
+        rows: dict[str, list[ScenarioScore]] = {n: [] for n in policies}
+        kept: dict[str, list[np.ndarray]] = {n: [] for n in policies}
+        t_episodes = dict.fromkeys(policies, 0.0)
+        t_assim = dict.fromkeys(policies, 0.0)
+        for i, scenario in enumerate(self.scenarios):
+            for name, spec in policies.items():
+                t0 = time.perf_counter()
+                policy = self._planner_for(spec, kwargs_of.get(name), i) if per_episode[name] else bound[name]
+                tracks, ret, refused, collided = self.run_episode(policy, i, deterministic)
+                t1 = time.perf_counter()
+                result = assimilate(scenario, tracks, self.assimilation)
+                t_assim[name] += time.perf_counter() - t1
+                t_episodes[name] += t1 - t0
+                rows[name].append(
+                    ScenarioScore(
+                        scenario_index=i,
+                        season=scenario.season,
+                        scenario_seed=scenario.seed,
+                        n_vessels=self.n_vessels,
+                        background_rmse=result.background_rmse,
+                        analysis_rmse=result.analysis_rmse,
+                        reduction_percent=result.reduction_percent,
+                        background_rmse_last=result.background_rmse_last,
+                        analysis_rmse_last=result.analysis_rmse_last,
+                        reduction_percent_last=result.reduction_percent_last,
+                        trace_ratio=result.trace_ratio,
+                        dfs=result.dfs,
+                        episode_return=ret,
+                        illegal_moves=refused,
+                        collisions=collided,
+                        n_samples=int(tracks.size),
+                    )
+                )
+                if keep_tracks:
+                    kept[name].append(tracks)
+        return {
+            name: AssimilationEvaluation(
+                rows=tuple(rows[name]),
+                tracks=tuple(kept[name]) if keep_tracks else None,
+                timings_s={
+                    "scenarios": self.setup_time_s,
+                    "episodes": t_episodes[name],
+                    "assimilation": t_assim[name],
+                },
+            )
+            for name in policies
+        }
 
 
 def evaluate_assimilation(

@@ -88,11 +88,12 @@ DEMO_ENVS: dict[str, str] = {s.env_id: s.row for s in PAPER_SETTINGS if not s.is
 DEMO_REWARDS: tuple[str, ...] = ("paper", "assimilation")
 #: The demo's reward: see docs/demo.md for the measurements behind the choice.
 DEFAULT_REWARD = "paper"
-#: Training steps of the default demo (episodes of 20 steps): sized to finish, with evaluation and
-#: figures, well inside 10 minutes on one CPU core (docs/demo.md has the timings).
-DEFAULT_TIMESTEPS = 30_000
+#: Training steps of the default demo (episodes of 20 steps): sized to finish, with the evaluation of
+#: four policies under the paper twin's hybrid B and the figures, inside 10 minutes on one CPU core
+#: (docs/demo.md has the timings).
+DEFAULT_TIMESTEPS = 20_000
 #: Baselines the learned paths are compared with.
-BASELINES: tuple[str, ...] = ("random", "lawnmower")
+BASELINES: tuple[str, ...] = ("random", "lawnmower", "greedy_variance")
 #: First index of the validation scenarios in the evaluation seed stream. Test scenarios are indices
 #: 0 .. n_eval_scenarios - 1, so the two sets are disjoint for up to this many test scenarios.
 VALIDATION_START = 10_000
@@ -355,14 +356,13 @@ def run_demo(config: DemoConfig) -> DemoResult:
         evaluator = AssimilationEvaluator(
             config=survey, n_scenarios=config.n_eval_scenarios, seed=config.seed
         )
-        evaluations: dict[str, AssimilationEvaluation] = {}
-        for name in ("d3rqn", *config.baselines):
-            start = time.perf_counter()
-            policy = _load(model_path) if name == "d3rqn" else name
-            evaluations[name] = evaluator.evaluate(policy, keep_tracks=True)
-            s = evaluations[name].summary["analysis_rmse"]
-            _say(config, f"      {name:10s} analysis RMSE {s.mean:.5f} ± {s.sem:.5f} K "
-                         f"({time.perf_counter() - start:.1f} s)")
+        # Scenario by scenario, every policy in turn: a scenario's ensemble members are drawn once.
+        policies = {"d3rqn": _load(model_path), **{b: b for b in config.baselines}}
+        evaluations: dict[str, AssimilationEvaluation] = evaluator.evaluate_many(policies, keep_tracks=True)
+        for name, evaluation in evaluations.items():
+            s = evaluation.summary["analysis_rmse"]
+            spent = evaluation.timings_s["episodes"] + evaluation.timings_s["assimilation"]
+            _say(config, f"      {name:16s} analysis RMSE {s.mean:.5f} ± {s.sem:.5f} K ({spent:.1f} s)")
         assert callback.evaluator is not None
         validation_random = callback.evaluator.evaluate("random")
         random_validation = validation_random.mean("analysis_rmse")

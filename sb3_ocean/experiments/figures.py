@@ -142,7 +142,8 @@ def plot_rmse(
     colors = ["tab:red" if n == "d3rqn" else "tab:grey" for n in names]
     ax1.bar(range(len(names)), means, yerr=sems, capsize=4, color=colors)
     ax1.axhline(background_rmse, ls=":", color="k", label=f"background {background_rmse:.4f} K")
-    ax1.set_xticks(range(len(names)), [COLUMN_LABELS.get(n, n) for n in names])
+    # Slanted, so that four or more bars' labels do not overlap.
+    ax1.set_xticks(range(len(names)), [COLUMN_LABELS.get(n, n) for n in names], rotation=25, ha="right")
     # The policies differ by a few percent of the RMSE: a zero-based axis would hide the differences.
     low = min(float((means - sems).min()), background_rmse)
     high = max(float((means + sems).max()), background_rmse)

@@ -121,7 +121,8 @@ class Plan:
     :param samples: SAMPLE_DTYPE rows ordered by frame then vessel; ``value`` and ``background`` are the
         forecast (or analysis) there, degC; ``time_h`` hours since the window start
     :param posterior_std: expected analysis error standard deviation at each sample, K, shape (m,)
-    :param prior_std: background error standard deviation of the assimilation's B, K
+    :param prior_std: background error standard deviation of the assimilation's B, K: its
+        root-mean-square over the window's sea cells and frames (a hybrid B's varies from cell to cell)
     :param speed_kmh: the vessels' speed, km/h
     :param speed_cells: the same in cells per 6-hour step
     :param policy: the planner name or model that made the plan
@@ -247,13 +248,16 @@ def _policy_for(name: str, model: Any, env: Any, seed: int, assimilation: Assimi
 
 def posterior_std(
     scenario: Scenario, samples: np.ndarray, config: AssimilationConfig, ensemble: np.ndarray | None = None
-) -> np.ndarray:
-    """Expected analysis error std at each sample once all of ``samples`` are assimilated, K, (m,).
+) -> tuple[np.ndarray, float]:
+    """Expected analysis error std at each sample once all of ``samples`` are assimilated, and the
+    prior's.
 
     :param scenario: the planning scenario (its background and grid)
     :param samples: SAMPLE_DTYPE rows on the scenario's truth frames
     :param config: the assimilation's error model
     :param ensemble: members on the forecast frames (N, Tb, ny, nx) for an ensemble or hybrid B
+    :return: the std at each sample, K, (m,), and B's root-mean-square std over the window's sea cells
+        and frames, ``sqrt(tr(B) / state size)``, K (``config.sigma_b`` for a static B)
     """
     from sb3_ocean.assimilation.metrics import analysis_members
 
@@ -274,7 +278,8 @@ def posterior_std(
     index, weight = bilinear_weights(scenario.grid, samples["x"], samples["y"])
     variance = np.nan_to_num(result.variance.reshape(t, -1), nan=0.0)
     values = (variance[samples["frame"][:, None], index] * weight).sum(axis=1)
-    return np.sqrt(np.maximum(values, 0.0))
+    state_size = t * int(np.count_nonzero(scenario.sea))
+    return np.sqrt(np.maximum(values, 0.0)), float(np.sqrt(result.prior_trace / state_size))
 
 
 def run_survey(
@@ -402,13 +407,15 @@ class PlanOptions:
             return config, default_assimilation(scenario)
         return config, config
 
-    def plan(self, scenario: Scenario, tracks: np.ndarray, std: np.ndarray, cells: float) -> Plan:
-        """The :class:`Plan` of planned ``tracks`` with their posterior ``std``."""
-        config, _ = self.error_models(scenario)
+    def plan(
+        self, scenario: Scenario, tracks: np.ndarray, std: tuple[np.ndarray, float], cells: float
+    ) -> Plan:
+        """The :class:`Plan` of planned ``tracks`` with their posterior and prior std
+        (:func:`posterior_std`)."""
         return Plan(
             samples=tracks,
-            posterior_std=std,
-            prior_std=config.sigma_b,
+            posterior_std=std[0],
+            prior_std=std[1],
             speed_kmh=self.speed,
             speed_cells=cells,
             policy=self.policy,

@@ -255,5 +255,5 @@ def replan(
     tracks["frame"] += frame
     tracks["time_h"] = base.truth_times_h[tracks["frame"]]
     with_obs = np.concatenate([observations, tracks]).astype(SAMPLE_DTYPE)
-    std = posterior_std(base, with_obs, config, opts.ensemble)[observations.size :]
-    return opts.plan(base, tracks, std, cells)
+    std, prior = posterior_std(base, with_obs, config, opts.ensemble)
+    return opts.plan(base, tracks, (std[observations.size :], prior), cells)

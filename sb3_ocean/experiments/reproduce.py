@@ -43,7 +43,7 @@ from sb3_ocean.experiments.grid import (
     run_parallel,
 )
 from sb3_ocean.experiments.tables import PAPER_ROWS, TABLE_SEASONS
-from sb3_ocean.ocean.generator import TWINS
+from sb3_ocean.ocean.generator import DEFAULT_TWIN, TWINS
 from sb3_ocean.planners import PLANNERS
 from sb3_ocean.registry import ALGORITHMS, PAPER_ALGORITHMS, setting_of_row
 
@@ -169,7 +169,7 @@ class ReproduceConfig:
     :param episodes: training episodes per run (>= 1)
     :param n_scenarios: held-out scenarios per cell (>= 1)
     :param rewards: training rewards, ``"paper"`` (eq. 10-12) and/or ``"assimilation"``
-    :param twin: the generator's error model, None for the settings' (``homogeneous``)
+    :param twin: the generator's error model, None for the settings' (the default twin, ``paper``)
     :param eval_seed: evaluation seed (>= 0), the same for every cell so that they are paired
     :param checkpoint_every: steps between training checkpoints (>= 1)
     :param paths_rows: rows that get a paths figure (Figure 8: every policy's vessels on one scenario),
@@ -260,7 +260,8 @@ class ReproduceConfig:
             "format": RUN_FORMAT,
             "episodes": p.episodes,
             "n_scenarios": p.n_scenarios,
-            "twin": self.twin,
+            # The twin by name, the default resolved: a folder made under another default is not resumed.
+            "twin": DEFAULT_TWIN if self.twin is None else self.twin,
             "eval_seed": self.eval_seed,
         }
 

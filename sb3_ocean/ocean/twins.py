@@ -112,8 +112,9 @@ TWIN_PRESETS: dict[str, dict[str, ErrorModel]] = {
 }
 #: The names :class:`GeneratorConfig` accepts as ``twin``.
 TWINS: tuple[str, ...] = tuple(TWIN_PRESETS)
-#: The default twin: 0.1.0's, kept while the suite and demo are re-baselined (``docs/ocean.md``).
-DEFAULT_TWIN = "homogeneous"
+#: The default twin: ``paper``, the one whose forecast errors follow the flow as real ones do, so that
+#: where a vessel samples matters (``docs/ocean.md``, "Why paper is the default").
+DEFAULT_TWIN = "paper"
 
 
 def displacement_fields(

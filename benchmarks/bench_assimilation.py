@@ -5,6 +5,10 @@ Run: ``python benchmarks/bench_assimilation.py`` (``--short`` for a quick check,
 Cases (aims from issue 4): one episode's samples on the default 50 x 50 x 21 grid, 21 / 42 / 105 samples
 (1, 2, 5 vessels), aim < 20 ms; 100 samples on a 500 x 500 x 21 grid with localization, aim < 1 s; and
 the per-step cost of :class:`SequentialAnalysis` (the assimilation reward) over a 5-vessel episode.
+Then the same under the ensemble / hybrid B of a flow twin (``--twin``, default ``paper``; aims from
+issue 8: members <= 0.3 s per scenario, a 5-vessel episode's analysis <= 20 ms) on held-out scenarios:
+drawing a scenario's members (CPU seconds; the first scenario of a grid also builds the localisation
+taper), the batch analysis of 1 / 2 / 5 vessels' samples, and the incremental analysis per step.
 BLAS runs on one thread so that figures do not depend on what else the machine runs.
 """
 
@@ -22,6 +26,7 @@ from collections.abc import Callable  # noqa: E402
 import numpy as np  # noqa: E402
 
 from sb3_ocean.assimilation import AssimilationConfig, SequentialAnalysis, analysis  # noqa: E402
+from sb3_ocean.ocean.generator import TWINS  # noqa: E402
 from sb3_ocean.ocean.grid import Grid  # noqa: E402
 from sb3_ocean.ocean.samples import empty_samples  # noqa: E402
 
@@ -58,6 +63,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=7, help="timed repeats per case (best is reported)")
     parser.add_argument("--short", action="store_true", help="two repeats and a 200 x 200 large grid")
+    parser.add_argument("--twin", default="paper", choices=[t for t in TWINS if t != "homogeneous"],
+                        help="the flow twin whose ensemble / hybrid B is timed")
+    parser.add_argument("--member-scenarios", type=int, default=10, help="scenarios timed for the members")
     args = parser.parse_args()
     repeat = 2 if args.short else args.repeat
     times = np.arange(21) * 6.0
@@ -95,6 +103,49 @@ def main() -> None:
     print(f"{label:58s} {ms:9.2f}  < 1000 ms")
     ms = _best_ms(lambda: analysis(xb_big, big, times, s_big, loc), max(1, repeat // 3))
     print(f"{f'{n_big}x{n_big}x21, 100 samples, localized, + variance field':58s} {ms:9.2f}")
+    flow_twin(args.twin, args.member_scenarios, repeat)
+
+
+def flow_twin(twin: str, n_scenarios: int, repeat: int) -> None:
+    """The ensemble / hybrid B of a flow twin on its held-out winter scenarios."""
+    from sb3_ocean.assimilation.config import twin_assimilation_config
+    from sb3_ocean.assimilation.ensemble import EnsembleSequentialAnalysis, scenario_ensemble
+    from sb3_ocean.assimilation.metrics import analysis_members
+    from sb3_ocean.evaluation.scenarios import eval_scenarios
+    from sb3_ocean.ocean.generator import GeneratorConfig
+    from sb3_ocean.ocean.preprocessing import interpolate_frames
+
+    scenarios = eval_scenarios("winter", n_scenarios + 1, GeneratorConfig(twin=twin))
+    cfg = twin_assimilation_config(GeneratorConfig(twin=twin))
+    print(f"twin {twin}: {cfg.covariance} B, {cfg.n_members} members, ensemble localisation "
+          f"{cfg.ensemble_localization_km:g} km; CPU seconds for the members, best wall time of the rest")
+    t0 = time.process_time()
+    scenario_ensemble(scenarios[0], cfg)
+    first = time.process_time() - t0
+    t0 = time.process_time()
+    for sc in scenarios[1:]:
+        scenario_ensemble(sc, cfg)
+    each = (time.process_time() - t0) / n_scenarios
+    label = f"members of a scenario, CPU ms (first of the grid: {first * 1e3:.0f})"
+    print(f"{label:58s} {each * 1e3:9.2f}  <= 300 ms")
+    sc = scenarios[1]
+    members = analysis_members(sc, cfg)
+    xb = interpolate_frames(sc.background, sc.background_times_h, sc.truth_times_h)
+    for vessels in (1, 2, 5):
+        s = _samples(sc.grid, sc.truth_times_h, vessels, seed=vessels)
+        ms = _best_ms(lambda s=s: analysis(xb, sc.grid, sc.truth_times_h, s, cfg,
+                                           sea=sc.sea, compute_variance=False, ensemble=members), repeat)
+        print(f"{f'{cfg.covariance} B, {s.size} samples, mean + tr(Pa) + DFS':58s} {ms:9.2f}  <= 20 ms")
+    s = _samples(sc.grid, sc.truth_times_h, 5, seed=9)
+
+    def episode() -> None:
+        seq = EnsembleSequentialAnalysis(sc, cfg, with_truth=True)
+        for f in range(sc.truth_times_h.size):
+            seq.add(s[s["frame"] == f])
+
+    ms = _best_ms(episode, repeat)
+    label = f"{cfg.covariance} B, sequential, 21 steps x 5 samples, + RMSE drop"
+    print(f"{label:58s} {ms / 21:9.2f}  per step")
 
 
 if __name__ == "__main__":

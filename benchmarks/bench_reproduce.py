@@ -1,36 +1,55 @@
 """CPU cost of the reproduction's work items, the figures behind `estimate_cost` (experiments/reproduce.py).
 
-Run (one torch thread, CPU time of this process; prints figures)::
+Run (one torch thread, one BLAS thread, CPU time of this process; prints figures)::
 
-    python benchmarks/bench_reproduce.py                 # about 5 CPU minutes
-    python benchmarks/bench_reproduce.py --steps 2000 --scenarios 10
+    python benchmarks/bench_reproduce.py                       # the default twin, about 5 CPU minutes
+    python benchmarks/bench_reproduce.py --twin homogeneous --steps 2000 --scenarios 10
 
 (a) Training: CPU seconds per environment step (summed over vessel slots) of each algorithm with its
     zoo config (the paper's Table 1), on the single-vessel and the two-vessel setting, measured after
-    the replay warm-up so that every 4th step carries an update, as in most of a run.
-(b) Evaluation: CPU seconds per scenario and vessel (survey, assimilation, scoring) of a learned
-    policy and of each planner.
+    the replay warm-up so that every 4th step carries an update, as in most of a run; then the extra
+    cost per step of the assimilation reward (D3QN, single vessel, against the paper reward).
+(b) Evaluation: CPU seconds per scenario and vessel (scenario generation, the twin's ensemble
+    members, survey, assimilation, scoring) of a learned policy and of each planner, through the
+    reproduction's own evaluation cells.
 
-Compare the printed figures with ``TRAIN_STEP_COST_S`` and ``EVAL_SCENARIO_COST_S``.
+Compare the printed figures with ``TRAIN_STEP_COST_S`` and the twin's ``TWIN_COSTS`` entry.
 """
 
 from __future__ import annotations
 
 import argparse
 import platform
+import tempfile
 import time
+from pathlib import Path
 
 import torch
+from threadpoolctl import threadpool_limits
 
-from sb3_ocean.evaluation import evaluate_assimilation
+from sb3_ocean.assimilation.ensemble import _member_cache
 from sb3_ocean.experiments import reproduce as rp
+from sb3_ocean.experiments.grid import GridCell, cell_evaluator, cell_policy
+from sb3_ocean.ocean.generator import DEFAULT_TWIN, TWINS
 from sb3_ocean.registry import PAPER_ALGORITHMS, algorithm_class, setting_of_row
 from sb3_ocean.zoo import zoo_hyperparameters
 
 
-def train_cost(algo: str, row: str, steps: int) -> float:
+def cpu_name() -> str:
+    """The processor's model name (Linux), else what :mod:`platform` says."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def train_cost(algo: str, row: str, steps: int, twin: str, reward: str = "paper") -> float:
     setting = setting_of_row(row)
-    run = rp.TrainRun(row, "winter", algo, 0, episodes=1)
+    run = rp.TrainRun(row, "winter", algo, 0, episodes=1, twin=twin, reward=reward)
     env = rp._train_env(run, monitor_file=None)
     kwargs = zoo_hyperparameters(algo, setting.env_id)
     model = algorithm_class(algo)("MlpPolicy", env, seed=0, device="cpu", **kwargs)
@@ -40,9 +59,19 @@ def train_cost(algo: str, row: str, steps: int) -> float:
     return (time.process_time() - start) / steps
 
 
-def eval_cost(policy: object, row: str, n: int) -> float:
+def eval_cost(policy: str, row: str, n: int, twin: str, model_path: str | None = None) -> float:
+    """CPU seconds per scenario and vessel of one evaluation cell of ``n`` scenarios.
+
+    The scenarios are generated beforehand (a worker generates a season's once, in-process, and the
+    paper's 100 per cell stay in that cache), the ensemble members are not: the per-process member cache
+    (``MEMBER_CACHE_SIZE``, 32 scenarios) holds fewer than a paper cell's 100 scenarios, so every cell
+    draws its members, and this measures that.
+    """
+    cell = GridCell(row, "winter", policy, n_scenarios=n, twin=twin, model_path=model_path)
+    evaluator = cell_evaluator(cell)  # generates (or reads) the scenarios
+    _member_cache.clear()
     start = time.process_time()
-    evaluate_assimilation(policy, setting=setting_of_row(row).setting, season="winter", n_scenarios=n)
+    evaluator.evaluate(cell_policy(cell))
     return (time.process_time() - start) / n / setting_of_row(row).n_vessels
 
 
@@ -50,23 +79,42 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=1000, help="timed training steps per algorithm")
     parser.add_argument("--scenarios", type=int, default=5, help="timed evaluation scenarios")
+    parser.add_argument("--twin", default=DEFAULT_TWIN, choices=TWINS, help="the generator's error model")
+    parser.add_argument("--skip-training", action="store_true", help="time the evaluation only")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    print(f"CPU: {platform.processor() or platform.machine()}, torch threads 1; CPU seconds of this process")
-    print("(a) training, s per env step (paper reward)")
-    for algo in PAPER_ALGORITHMS:
-        single = train_cost(algo, "single", args.steps)
-        dual = train_cost(algo, "dual", args.steps)
-        print(f"  {algo:6s} single {single * 1000:6.2f} ms  dual {dual * 1000:6.2f} ms per slot step  "
-              f"(estimate uses {rp.TRAIN_STEP_COST_S[algo] * 1000:.2f} ms)")
-    print("(b) evaluation, s per scenario and vessel")
-    for planner in ("random", "lawnmower", "greedy_variance", "genetic"):
-        cost = eval_cost(planner, "single", args.scenarios if planner != "genetic" else 2)
-        print(f"  {planner:16s} {cost:6.3f} s")
-    env = rp._train_env(rp.TrainRun("single", "winter", "d3rqn", 0, episodes=1), monitor_file=None)
-    model = algorithm_class("d3rqn")("MlpPolicy", env, seed=0, device="cpu")
-    print(f"  {'d3rqn (untrained)':16s} {eval_cost(model, 'single', args.scenarios):6.3f} s")
-
+    costs = rp.twin_costs(args.twin)
+    print(f"CPU: {cpu_name()}, torch threads 1, one BLAS thread; "
+          f"CPU seconds of this process; twin {args.twin}")
+    with threadpool_limits(1, user_api="blas"):
+        if not args.skip_training:
+            print("(a) training, s per env step (paper reward)")
+            for algo in PAPER_ALGORITHMS:
+                single = train_cost(algo, "single", args.steps, args.twin)
+                dual = train_cost(algo, "dual", args.steps, args.twin)
+                est_single, est_dual = rp.TRAIN_STEP_COST_S[algo]
+                print(f"  {algo:6s} single {single * 1000:6.2f} ms  dual {dual * 1000:6.2f} ms "
+                      f"per slot step (estimate uses {est_single * 1000:.2f} / {est_dual * 1000:.2f} ms)")
+            paper = train_cost("d3qn", "single", args.steps, args.twin)
+            assim = train_cost("d3qn", "single", args.steps, args.twin, reward="assimilation")
+            print(f"  assimilation reward: +{(assim - paper) * 1000:.2f} ms per step "
+                  f"(D3QN single {assim * 1000:.2f} vs {paper * 1000:.2f} ms; estimate uses "
+                  f"{costs.assimilation_reward_step_s * 1000:.2f} ms)")
+        print(f"(b) evaluation, s per scenario and vessel ({args.scenarios} scenarios; genetic 2)")
+        # The first scenario of a grid builds the localisation taper (once per worker): not timed.
+        cell_evaluator(GridCell("single", "winter", "lawnmower", n_scenarios=1, twin=args.twin)).evaluate(
+            "lawnmower")
+        for planner in ("random", "lawnmower", "greedy_eta", "greedy_variance", "genetic"):
+            cost = eval_cost(planner, "single", args.scenarios if planner != "genetic" else 2, args.twin)
+            print(f"  {planner:16s} {cost:6.3f} s  (estimate uses {costs.eval_scenario_s[planner]:.2f} s)")
+        env = rp._train_env(rp.TrainRun("single", "winter", "d3rqn", 0, episodes=1, twin=args.twin),
+                            monitor_file=None)
+        with tempfile.TemporaryDirectory() as tmp:
+            path = str(Path(tmp) / "d3rqn.zip")
+            algorithm_class("d3rqn")("MlpPolicy", env, seed=0, device="cpu").save(path)
+            cost = eval_cost("d3rqn", "single", args.scenarios, args.twin, model_path=path)
+        print(f"  {'d3rqn (untrained)':16s} {cost:6.3f} s  "
+              f"(estimate uses {costs.eval_scenario_s['learned']:.2f} s)")
 
 if __name__ == "__main__":
     main()

@@ -11,6 +11,9 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 from sb3_ocean.experiments import reproduce as rp
 from sb3_ocean.experiments.report import Comparison
 from sb3_ocean.experiments.tables import INTERVAL_CSV_SUFFIXES
+from sb3_ocean.ocean.generator import DEFAULT_TWIN, TWINS
+from sb3_ocean.planners import PLANNERS
+from sb3_ocean.registry import PAPER_ALGORITHMS
 
 
 def _smoke(out: Path, **kw) -> rp.ReproduceConfig:
@@ -147,12 +150,38 @@ def test_the_cost_estimate_adds_the_measured_costs() -> None:
         r.total_timesteps * rp.train_step_cost(r.base_algo, rp.setting_of_row(r.row).n_vessels) for r in runs
     )
     assert rp.estimate_cost(config)["train_cpu_h"] == pytest.approx(expected / 3600)
+    costs = rp.twin_costs(None)
+    assert costs is rp.TWIN_COSTS[DEFAULT_TWIN]
+    cells = rp.eval_cells(config, runs)
+    expected_eval = sum(
+        c.n_scenarios * rp.setting_of_row(c.row).n_vessels
+        * costs.eval_scenario_s["learned" if c.model_path else c.policy]
+        for c in cells
+    )
+    assert rp.estimate_cost(config)["eval_cpu_h"] == pytest.approx(expected_eval / 3600)
     # The fit goes through both measured points.
+    assert set(rp.TRAIN_STEP_COST_S) == set(PAPER_ALGORITHMS)
     for algo, (single, dual) in rp.TRAIN_STEP_COST_S.items():
         assert rp.train_step_cost(algo, 1) == pytest.approx(single)
         if 2 * dual >= single:
             assert rp.train_step_cost(algo, 2) == pytest.approx(dual)
     assert "estimated cost" in rp.profile_summary(config)
+
+
+def test_every_twin_has_a_measured_cost_for_every_work_item() -> None:
+    assert set(rp.TWIN_COSTS) == set(TWINS)
+    for costs in rp.TWIN_COSTS.values():
+        assert {"learned", *PLANNERS} - {"oracle"} <= set(costs.eval_scenario_s)
+        assert all(v > 0 for v in costs.eval_scenario_s.values()) and costs.assimilation_reward_step_s > 0
+
+
+def test_the_cost_estimate_follows_the_twin() -> None:
+    # The flow twins' evaluation draws ensemble members and runs the hybrid analysis: dearer than static B.
+    def cost(twin: str) -> dict[str, float]:
+        return rp.estimate_cost(rp.ReproduceConfig(out="unused", profile="paper", twin=twin))
+
+    assert cost("paper")["eval_cpu_h"] > cost("homogeneous")["eval_cpu_h"]
+    assert rp.estimate_cost(rp.ReproduceConfig(out="unused", profile="paper")) == cost(DEFAULT_TWIN)
 
 
 def test_paired_comparison_verdicts() -> None:

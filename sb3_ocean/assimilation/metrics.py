@@ -106,7 +106,7 @@ def assimilate(
     :param compute_variance: also compute the posterior variance field (``result.analysis.variance``)
     :param ensemble: members on the forecast frames, degC, (N, Tb, ny, nx), for an ensemble or hybrid
         ``config``; None draws them from the background
-        (:func:`~sb3_ocean.assimilation.ensemble.scenario_members`)
+        (:func:`~sb3_ocean.assimilation.ensemble.scenario_ensemble`, cached per process)
     :return: the :class:`AssimilationResult`
     """
     # Imported here: preprocessing is the ocean layer's, and the numerics above do not need it.

@@ -27,7 +27,7 @@ def add_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
         "--profile",
         default="quick",
         choices=list(PROFILES),
-        help="grid size: paper (the whole grid), quick (about an hour on 2 cores), smoke",
+        help="grid size: paper (the whole grid), quick (under an hour on 2 cores), smoke",
     )
     parser.add_argument("--rows", nargs="+", help="table rows (default: the profile's)")
     parser.add_argument("--seasons", nargs="+", help="seasons (default: the profile's)")

@@ -16,7 +16,7 @@ analysis RMSE of assimilating their samples. :func:`reproduce` does all of it fr
    each of the paper's claims.
 
 Work runs through :func:`~sb3_ocean.experiments.grid.run_parallel`, on a local process pool or Ray.
-Profiles size the whole: ``smoke`` (the test suite's, minutes), ``quick`` (an hour on 2 cores),
+Profiles size the whole: ``smoke`` (the test suite's, minutes), ``quick`` (under an hour on 2 cores),
 ``paper`` (the paper's grid; :func:`estimate_cost` gives its price before it starts).
 """
 
@@ -63,26 +63,66 @@ CONFIG_FILE = "reproduce.json"
 
 #: Measured CPU seconds per environment step (summed over vessel slots) of training with the zoo
 #: configs and the paper's reward, on the single-vessel and the two-vessel setting:
-#: ``benchmarks/bench_reproduce.py`` on the 2-core x86_64 machine of docs/reproduce.md, under load
-#: (so upper bounds). A VecEnv call steps every vessel and ``train_freq`` counts calls, so the update
-#: cost per slot falls as 1/n: :func:`train_step_cost` fits ``a + b / n`` through the two points.
+#: ``benchmarks/bench_reproduce.py`` (one torch thread, one BLAS thread) on the 2-core AMD EPYC machine
+#: of docs/reproduce.md with the reproduction's other jobs beside it, the largest of the runs on the
+#: three twins (the paper's reward does not touch B, so the twins train at one cost: their runs
+#: differed by less than the runs' noise, in no consistent direction). A VecEnv call steps every vessel and
+#: ``train_freq`` counts calls, so the update cost per slot falls as 1/n: :func:`train_step_cost` fits
+#: ``a + b / n`` through the two points.
 TRAIN_STEP_COST_S: dict[str, tuple[float, float]] = {
-    "dqn": (0.00345, 0.00228),
-    "d3qn": (0.00456, 0.00240),
-    "drqn": (0.00997, 0.00543),
-    "d3rqn": (0.02208, 0.01062),
+    "dqn": (0.00221, 0.00139),
+    "d3qn": (0.00276, 0.00153),
+    "drqn": (0.00628, 0.00333),
+    "d3rqn": (0.01572, 0.00777),
 }
-#: Extra CPU seconds per slot step of the assimilation reward (the sequential analysis).
-ASSIMILATION_REWARD_STEP_COST_S = 0.010
-#: Measured CPU seconds to evaluate one scenario per vessel (survey, assimilation, scoring).
-EVAL_SCENARIO_COST_S: dict[str, float] = {
-    "learned": 0.40,
-    "random": 0.25,
-    "lawnmower": 0.19,
-    "greedy_eta": 0.25,
-    "greedy_variance": 0.34,
-    "genetic": 6.0,
+
+
+@dataclass(frozen=True)
+class TwinCosts:
+    """Measured CPU costs of the work that depends on the twin's B, behind :func:`estimate_cost`.
+
+    From ``benchmarks/bench_reproduce.py --twin TWIN``, as :data:`TRAIN_STEP_COST_S`.
+
+    :param assimilation_reward_step_s: extra CPU seconds per slot step of the assimilation reward (the
+        incremental analysis under the twin's B)
+    :param eval_scenario_s: policy kind (``learned`` or a planner) -> CPU seconds to evaluate one
+        scenario per vessel in a cell: the twin's ensemble members (drawn in every cell: the per-process
+        member cache holds fewer scenarios than a cell of the paper's profile), the survey, the
+        analysis and its scores. Generating the scenarios is left out: the grid's on-disk scenario cache
+        generates each (season, scenario) once for the whole reproduction, minutes in all.
+    """
+
+    assimilation_reward_step_s: float
+    eval_scenario_s: Mapping[str, float]
+
+
+#: Measured costs per twin (:data:`~sb3_ocean.ocean.generator.TWINS`): the static B of ``homogeneous``
+#: is a small dense solve; the flow twins' hybrid B draws 40 members per scenario and analyses every
+#: state cell against them.
+TWIN_COSTS: dict[str, TwinCosts] = {
+    # The larger of two runs per figure (5 and 10 scenarios; the genetic planner 2): upper bounds.
+    "homogeneous": TwinCosts(
+        0.00122,
+        {"learned": 0.064, "random": 0.020, "lawnmower": 0.079, "greedy_eta": 0.039, "greedy_variance": 0.115,
+         "genetic": 4.26},
+    ),
+    "paper": TwinCosts(
+        0.00291,
+        # genetic: 7.9 s per scenario over the 150 of docs/adaptation.md (the benchmark: 6.6 and 7.4)
+        {"learned": 0.234, "random": 0.218, "lawnmower": 0.221, "greedy_eta": 0.232, "greedy_variance": 0.418,
+         "genetic": 7.9},
+    ),
+    "fronts": TwinCosts(
+        0.00140,
+        {"learned": 0.352, "random": 0.236, "lawnmower": 0.374, "greedy_eta": 0.215, "greedy_variance": 0.467,
+         "genetic": 4.95},
+    ),
 }
+
+
+def twin_costs(twin: str | None) -> TwinCosts:
+    """The measured costs of ``twin`` (None: the default twin)."""
+    return TWIN_COSTS[DEFAULT_TWIN if twin is None else twin]
 
 
 def train_step_cost(algo: str, n_vessels: int) -> float:
@@ -127,7 +167,8 @@ PROFILES: dict[str, Profile] = {
         PAPER_EPISODES,
         100,
     ),
-    # About an hour on 2 cores: the single-vessel rows of one season, 3 seeds, 500 episodes.
+    # Under an hour on 2 cores (31 min on one worker, docs/results/quick): the single-vessel rows of
+    # one season, 3 seeds, 500 episodes.
     "quick": Profile(
         ("single", "single_obs"),
         ("winter",),
@@ -523,11 +564,12 @@ def estimate_cost(config: ReproduceConfig) -> dict[str, float]:
     :return: ``train_cpu_h``, ``eval_cpu_h``, ``total_cpu_h``
     """
     runs = train_runs(config)
+    costs = twin_costs(config.twin)
     train = sum(
         run.total_timesteps
         * (
             train_step_cost(run.base_algo, setting_of_row(run.row).n_vessels)
-            + (ASSIMILATION_REWARD_STEP_COST_S if run.reward == "assimilation" else 0.0)
+            + (costs.assimilation_reward_step_s if run.reward == "assimilation" else 0.0)
         )
         for run in runs
     )
@@ -536,7 +578,7 @@ def estimate_cost(config: ReproduceConfig) -> dict[str, float]:
         vessels = setting_of_row(cell.row).n_vessels
         kind = "learned" if cell.model_path else cell.policy
         evaluation += (
-            cell.n_scenarios * vessels * EVAL_SCENARIO_COST_S.get(kind, EVAL_SCENARIO_COST_S["random"])
+            cell.n_scenarios * vessels * costs.eval_scenario_s.get(kind, costs.eval_scenario_s["random"])
         )
     return {
         "train_cpu_h": train / 3600,

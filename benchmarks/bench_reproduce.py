@@ -9,9 +9,9 @@ Run (one torch thread, one BLAS thread, CPU time of this process; prints figures
     zoo config (the paper's Table 1), on the single-vessel and the two-vessel setting, measured after
     the replay warm-up so that every 4th step carries an update, as in most of a run; then the extra
     cost per step of the assimilation reward (D3QN, single vessel, against the paper reward).
-(b) Evaluation: CPU seconds per scenario and vessel (scenario generation, the twin's ensemble
-    members, survey, assimilation, scoring) of a learned policy and of each planner, through the
-    reproduction's own evaluation cells.
+(b) Evaluation: CPU seconds per scenario and vessel (the twin's ensemble members, survey,
+    assimilation, scoring; the scenarios generated beforehand) of a learned policy and of each
+    planner, through the reproduction's own evaluation cells.
 
 Compare the printed figures with ``TRAIN_STEP_COST_S`` and the twin's ``TWIN_COSTS`` entry.
 """
@@ -115,6 +115,7 @@ def main() -> None:
             cost = eval_cost("d3rqn", "single", args.scenarios, args.twin, model_path=path)
         print(f"  {'d3rqn (untrained)':16s} {cost:6.3f} s  "
               f"(estimate uses {costs.eval_scenario_s['learned']:.2f} s)")
+
 
 if __name__ == "__main__":
     main()

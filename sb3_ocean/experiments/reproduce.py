@@ -64,9 +64,9 @@ CONFIG_FILE = "reproduce.json"
 #: Measured CPU seconds per environment step (summed over vessel slots) of training with the zoo
 #: configs and the paper's reward, on the single-vessel and the two-vessel setting:
 #: ``benchmarks/bench_reproduce.py`` (one torch thread, one BLAS thread) on the 2-core AMD EPYC machine
-#: of docs/reproduce.md with the reproduction's other jobs beside it, the largest of the runs on the
-#: three twins (the paper's reward does not touch B, so the twins train at one cost: their runs
-#: differed by less than the runs' noise, in no consistent direction). A VecEnv call steps every vessel and
+#: of docs/reproduce.md with other jobs on the other core, the largest of the runs on the three twins
+#: (the paper's reward does not touch B, so the twins train at one cost: their runs differed by less
+#: than the runs' noise, in no consistent direction). A VecEnv call steps every vessel and
 #: ``train_freq`` counts calls, so the update cost per slot falls as 1/n: :func:`train_step_cost` fits
 #: ``a + b / n`` through the two points.
 TRAIN_STEP_COST_S: dict[str, tuple[float, float]] = {
@@ -88,8 +88,10 @@ class TwinCosts:
     :param eval_scenario_s: policy kind (``learned`` or a planner) -> CPU seconds to evaluate one
         scenario per vessel in a cell: the twin's ensemble members (drawn in every cell: the per-process
         member cache holds fewer scenarios than a cell of the paper's profile), the survey, the
-        analysis and its scores. Generating the scenarios is left out: the grid's on-disk scenario cache
-        generates each (season, scenario) once for the whole reproduction, minutes in all.
+        analysis and its scores, measured on one vessel and counted per vessel (the members are drawn
+        once per scenario, so a fleet's figure is an upper bound). Generating the scenarios is left
+        out: the grid's on-disk scenario cache generates each (season, scenario) once for the whole
+        reproduction, minutes in all.
     """
 
     assimilation_reward_step_s: float

@@ -19,6 +19,7 @@ from sb3_ocean.assimilation.ensemble import (
     EnsembleCovariance,
     EnsembleSequentialAnalysis,
     displacement_members,
+    member_seed,
     scenario_ensemble,
 )
 from sb3_ocean.assimilation.localization import gaspari_cohn
@@ -329,6 +330,22 @@ def test_scenario_ensemble_is_cached():
     s = generate_scenario("winter", 3, SMALL)
     config = twin_assimilation_config(SMALL, "winter")
     assert scenario_ensemble(s, config) is scenario_ensemble(s, config)
+
+
+def test_a_seedless_scenario_draws_its_members_from_its_background():
+    # A scenario read from files has no seed: the members are seeded by its background's values.
+    s = generate_scenario("winter", 3, SMALL)
+    config = twin_assimilation_config(SMALL, "winter")
+    assert member_seed(s) == 3
+    seedless = dataclasses.replace(s, seed=None)
+    again = dataclasses.replace(s, seed=None, background=s.background.copy())
+    other = dataclasses.replace(s, seed=None, background=s.background + 0.01)
+    assert member_seed(seedless) == member_seed(again) != member_seed(other)
+    a, b = scenario_ensemble(seedless, config), scenario_ensemble(again, config)
+    np.testing.assert_array_equal(a.variance, b.variance)  # the same file gives the same members
+    # and not the seeded scenario's members (another seed), nor those of another background
+    assert not np.array_equal(a.variance, scenario_ensemble(s, config).variance)
+    assert not np.array_equal(a.variance, scenario_ensemble(other, config).variance)
 
 
 @pytest.mark.parametrize("reward", ["paper", "assimilation"])

@@ -121,22 +121,25 @@ def _background_digest(scenario: Any) -> str:
     return hashlib.blake2b(np.ascontiguousarray(scenario.background).tobytes(), digest_size=16).hexdigest()
 
 
-def member_seed(scenario: Any) -> int:
+def member_seed(scenario: Any, digest: str | None = None) -> int:
     """The seed of the members drawn for a scenario: its own seed, or for a scenario without one (read
     from files) a number taken from its background's values, so the same file gives the same members.
 
     :param scenario: a :class:`~sb3_ocean.ocean.scenario.Scenario`
+    :param digest: its background's digest if already computed (it is hashed otherwise)
     """
     if scenario.seed is not None:
         return int(scenario.seed)
-    return int(_background_digest(scenario)[:16], 16)
+    return int((_background_digest(scenario) if digest is None else digest)[:16], 16)
 
 
 def _member_key(scenario: Any, config: AssimilationConfig) -> tuple[Any, ...]:
+    """The cache key of a scenario's members; its third entry is their seed (:func:`member_seed`)."""
+    digest = _background_digest(scenario)
     return (
-        _background_digest(scenario),
+        digest,
         scenario.grid.shape,
-        member_seed(scenario),
+        member_seed(scenario, digest),
         config.n_members,
         config.member_displacement_km,
         config.member_displacement_length_km,
@@ -190,7 +193,7 @@ def scenario_ensemble(scenario: Any, config: AssimilationConfig) -> EnsembleCova
             scenario.background,
             scenario.grid,
             config,
-            member_seed(scenario),
+            key[2],  # member_seed(scenario), already in the key
             sea=scenario.sea,
             times_h=scenario.background_times_h,
         )

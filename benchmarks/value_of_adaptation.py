@@ -15,7 +15,9 @@ variance planners' and the assimilation reward's objective). ``--models NAME=ALG
 trained models (e.g. ``d3rqn_s0=d3rqn:runs/d3rqn_fronts_0/best_model.zip``; a model is only
 meaningful on the twin, reward and observation it was trained for: ``--model-twin`` restricts it to
 one twin). ``--genetic-budget P G`` adds the genetic planner with a larger search (how far the
-default GA is from the best path under the variance objective).
+default GA is from the best path under the variance objective). ``--validation`` scores on the
+validation scenarios instead (the ``"eval"`` stream from ``VALIDATION_START``; ``first_scenario`` in
+the JSON), to choose among models, e.g. a run's checkpoints, without touching the test scenarios.
 
     python benchmarks/value_of_adaptation.py --n-scenarios 150 --twins fronts paper homogeneous \\
         --out docs/results/adaptation.json
@@ -35,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from sb3_ocean.envs.config import default_config
+from sb3_ocean.evaluation import VALIDATION_START, validation_scenarios
 from sb3_ocean.experiments.evaluation import AssimilationEvaluator
 from sb3_ocean.ocean.generator import TWINS, GeneratorConfig
 from sb3_ocean.ocean.scenario import SEASONS
@@ -87,6 +90,12 @@ def main(argv: list[str] | None = None) -> int:
         help="also run the genetic planner with this search budget, as 'genetic_<P>x<G>' (the "
         "default is 24 x 30)",
     )
+    parser.add_argument(
+        "--validation",
+        action="store_true",
+        help="score on the validation scenarios (the eval stream from VALIDATION_START, never a test "
+        "scenario), e.g. to choose among a run's checkpoints before testing the chosen one",
+    )
     parser.add_argument("--out", type=Path, default=None, help="write per-scenario values as JSON here")
     args = parser.parse_args(argv)
     if args.genetic_budget is not None and (args.genetic_budget[0] < 8 or args.genetic_budget[1] < 1):
@@ -98,11 +107,15 @@ def main(argv: list[str] | None = None) -> int:
     models = [load_model(spec) for spec in args.models]
 
     cpu = platform.processor() or platform.machine()
+    kind = "validation" if args.validation else "held-out test"
     print(
-        f"# value of adaptation: {args.n_scenarios} held-out {args.season} scenarios, one vessel; "
+        f"# value of adaptation: {args.n_scenarios} {kind} {args.season} scenarios, one vessel; "
         f"python {sys.version.split()[0]}, {os.cpu_count()} cores, {cpu}"
     )
-    result: dict = {"season": args.season, "n_scenarios": args.n_scenarios, "twins": {}}
+    first = VALIDATION_START if args.validation else 0
+    result: dict = {
+        "season": args.season, "n_scenarios": args.n_scenarios, "first_scenario": first, "twins": {}
+    }
     for twin in args.twins:
         config = default_config(
             generator=GeneratorConfig(twin=twin),
@@ -110,7 +123,10 @@ def main(argv: list[str] | None = None) -> int:
             reward=args.reward,
             information=args.information,
         )
-        evaluator = AssimilationEvaluator(config=config, n_scenarios=args.n_scenarios)
+        scenarios = (
+            validation_scenarios(args.season, args.n_scenarios, config.generator) if args.validation else None
+        )
+        evaluator = AssimilationEvaluator(scenarios, config=config, n_scenarios=args.n_scenarios)
         entry: dict = {
             "assimilation": repr(evaluator.assimilation),
             "policies": {},

@@ -9,12 +9,13 @@ What it does, end to end:
 1. trains :class:`sb3_ocean.D3QN` (dueling head eq. 8, double-Q target eq. 7) on
    ``sb3_ocean/USVSamplingBarrier-v0`` (one vessel, the paper's barrier map) with Table 1's settings;
 2. every ``--eval-freq`` steps, :class:`~sb3_ocean.common.callbacks.AssimilationEvalCallback`
-   flies the greedy policy over held-out scenarios, assimilates the samples and keeps the model with
-   the lowest mean analysis RMSE (``<out>/best/best_model.zip``); its scores are in
+   flies the greedy policy over validation scenarios, assimilates the samples and keeps the model
+   with the lowest mean analysis RMSE (``<out>/best/best_model.zip``); its scores are in
    ``<out>/eval/evaluations.npz`` and, with ``--tensorboard``, in TensorBoard (``eval/analysis_rmse``,
    ``eval/paths``);
-3. loads that best model and compares it with the random and lawnmower planners on the same
-   held-out scenarios, counting the moves the barriers refused (eq. 12).
+3. loads that best model and compares it with the random and lawnmower planners on held-out test
+   scenarios, which the choice of the best model never saw, counting the moves the barriers
+   refused (eq. 12).
 """
 
 from __future__ import annotations
@@ -81,7 +82,8 @@ def main() -> None:
         verbose=0,
     )
     # The callback reads the survey setting (barrier map, start cell) from the training env and draws
-    # its scenarios from the "eval" seed stream, which never meets the training stream.
+    # its validation scenarios from the "eval" seed stream at VALIDATION_START on: they never meet the
+    # training stream, nor the test scenarios (the stream's first ones) scored below.
     callback = AssimilationEvalCallback(
         env,
         season=args.season,
@@ -102,7 +104,7 @@ def main() -> None:
     print(f"best model: {best_path}")
 
     best = D3QN.load(best_path)
-    print(f"held-out {args.season} scenarios ({args.eval_scenarios}), barrier setting:")
+    print(f"held-out {args.season} test scenarios ({args.eval_scenarios}), barrier setting:")
     for name, policy in (("d3qn", best), ("random", "random"), ("lawnmower", "lawnmower")):
         result = evaluate_assimilation(
             policy,

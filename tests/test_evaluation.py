@@ -365,6 +365,26 @@ def test_callback_on_a_fleet_vec_env(tmp_path):
     assert (tmp_path / "best_model.zip").is_file()
 
 
+def test_callback_chooses_the_best_model_on_validation_scenarios_not_test_ones():
+    """Without explicit scenarios the callback scores the validation stream, never the test scenarios."""
+    from sb3_ocean.common.callbacks import AssimilationEvalCallback
+    from sb3_ocean.evaluation import VALIDATION_START, eval_scenarios, validation_scenarios
+    from sb3_ocean.ocean.generator import scenario_seed
+
+    config = default_config(scenario_pool_size=1)
+    callback = AssimilationEvalCallback(config=config, n_eval_scenarios=2, season="spring", verbose=0)
+    callback._init_callback()
+    assert callback.evaluator is not None
+    seeds = [s.seed for s in callback.evaluator.scenarios]
+    assert seeds == [scenario_seed("eval", "spring", VALIDATION_START + i) for i in range(2)]
+    assert seeds == [s.seed for s in validation_scenarios("spring", 2, config.generator)]
+    test = {s.seed for s in eval_scenarios("spring", 3, config.generator)}
+    assert not test & set(seeds)
+    # A test range may not run into the validation stream (one line, naming the fields).
+    with pytest.raises(ValueError, match="start \\+ n_scenarios must be at most 10,000"):
+        eval_scenarios("spring", 2, config.generator, start=VALIDATION_START - 1)
+
+
 def test_callback_bad_inputs():
     from sb3_ocean.common.callbacks import AssimilationEvalCallback
     from sb3_ocean.common.vec_env import make_fleet_vec_env

@@ -35,7 +35,7 @@ from sb3_ocean.common.checkpoints import (
 )
 from sb3_ocean.envs.config import SurveyConfig
 from sb3_ocean.envs.settings import barrier_mask
-from sb3_ocean.evaluation import AssimilationEvaluation, AssimilationEvaluator
+from sb3_ocean.evaluation import AssimilationEvaluation, AssimilationEvaluator, validation_scenarios
 from sb3_ocean.ocean.scenario import Scenario
 
 __all__ = [
@@ -230,7 +230,7 @@ def survey_config_of(env: Any) -> SurveyConfig:
 
 
 class AssimilationEvalCallback(EventCallback):
-    """Evaluate the model on held-out scenarios every ``eval_freq`` calls, scored by assimilation.
+    """Evaluate the model on validation scenarios every ``eval_freq`` calls, scored by assimilation.
 
     At each evaluation the model surveys every evaluation scenario (deterministic by default; the
     same scenarios and per-scenario seeds every time, so evaluations are comparable), the surveys are
@@ -256,7 +256,10 @@ class AssimilationEvalCallback(EventCallback):
 
     :param eval_env: a survey env or VecEnv describing the survey, or None to give ``config``
     :param config: the survey configuration (required when ``eval_env`` is None or a fleet VecEnv)
-    :param scenarios: explicit evaluation scenarios, or None for the ``"eval"`` seed stream
+    :param scenarios: explicit evaluation scenarios, or None for the first ``n_eval_scenarios``
+        validation scenarios (:func:`~sb3_ocean.evaluation.validation_scenarios`: the ``"eval"``
+        stream from :data:`~sb3_ocean.evaluation.VALIDATION_START`), so that ``best_model.zip`` is
+        chosen on scenarios that ``evaluate``, ``reproduce`` and the benchmarks never test on
     :param season: season of generated scenarios, default the config's
     :param n_eval_scenarios: generated evaluation scenarios, > 0
     :param assimilation: the analysis error model, default the survey's
@@ -345,7 +348,12 @@ class AssimilationEvalCallback(EventCallback):
             self.callback_on_new_best.init_callback(self.model)
         if self.evaluator is None:
             # Generated (and preprocessed) once; every evaluation reuses the same scenarios.
-            self.evaluator = AssimilationEvaluator(**self._evaluator_args)
+            args = dict(self._evaluator_args)
+            if args["scenarios"] is None:
+                config = args["config"]
+                season = config.season if args["season"] is None else args["season"]
+                args["scenarios"] = validation_scenarios(season, args.pop("n_scenarios"), config.generator)
+            self.evaluator = AssimilationEvaluator(**args)
 
     def _policy(self) -> Any:
         vec_normalize = self.model.get_vec_normalize_env()

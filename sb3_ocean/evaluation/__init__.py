@@ -3,7 +3,8 @@
 Below :mod:`sb3_ocean.common` (whose ``AssimilationEvalCallback`` is built on it) and above the
 planners (which it builds by name); imports neither torch nor SB3, only calls ``predict``.
 
-- :mod:`~sb3_ocean.evaluation.scenarios`: the held-out ``"eval"`` scenarios, cached;
+- :mod:`~sb3_ocean.evaluation.scenarios`: the held-out ``"eval"`` scenarios (test, and validation
+  from :data:`VALIDATION_START`), cached;
 - :mod:`~sb3_ocean.evaluation.evaluator`: the survey env over them, the episodes, the assimilation;
 - :mod:`~sb3_ocean.evaluation.scores`: the per-scenario rows and their summaries.
 """
@@ -18,8 +19,10 @@ from sb3_ocean.evaluation.evaluator import (
 from sb3_ocean.evaluation.scenarios import (
     MAX_EVAL_SCENARIOS,
     SCENARIO_CACHE_SIZE,
+    VALIDATION_START,
     clear_scenario_cache,
     eval_scenarios,
+    validation_scenarios,
 )
 from sb3_ocean.evaluation.scores import METRICS, AssimilationEvaluation, MetricSummary, ScenarioScore
 
@@ -27,6 +30,7 @@ __all__ = [
     "MAX_EVAL_SCENARIOS",
     "METRICS",
     "SCENARIO_CACHE_SIZE",
+    "VALIDATION_START",
     "AssimilationEvaluation",
     "AssimilationEvaluator",
     "MetricSummary",
@@ -37,4 +41,5 @@ __all__ = [
     "episode_seed",
     "eval_scenarios",
     "evaluate_assimilation",
+    "validation_scenarios",
 ]

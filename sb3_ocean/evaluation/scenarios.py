@@ -18,6 +18,12 @@ from sb3_ocean.ocean.scenario import SEASONS, Scenario
 SCENARIO_CACHE_SIZE = 128
 
 
+#: First index of the validation scenarios in the ``"eval"`` seed stream. Indices below it are test
+#: scenarios (``evaluate``, ``reproduce``, the benchmarks take them from 0 on); scenarios from it on
+#: are for choosing among models (``AssimilationEvalCallback``, the demo), so a model picked on them
+#: is never scored on the scenarios it was picked on.
+VALIDATION_START = 10_000
+
 #: Most scenarios one evaluation generates (the paper uses 100 per season; each costs about 0.2-0.5 s
 #: and 1.1 MB in the cache), so that a mistyped count is refused at once rather than running for days.
 MAX_EVAL_SCENARIOS = 10_000
@@ -124,8 +130,27 @@ def eval_scenarios(
     n = check_count("n_scenarios", n_scenarios)
     if isinstance(start, bool) or not isinstance(start, (int, np.integer)) or start < 0:
         raise ValueError(f"start must be a non-negative integer, got {start!r}")
+    if start < VALIDATION_START < start + n:
+        raise ValueError(
+            f"start + n_scenarios must be at most {VALIDATION_START:,} for test scenarios (indices from "
+            f"{VALIDATION_START:,} on are the validation scenarios), got start={start}, n_scenarios={n}"
+        )
     cache = None if cache_dir is None else str(cache_dir)
     return [_eval_scenario(season, int(start) + i, generator, cache) for i in range(n)]
+
+
+def validation_scenarios(
+    season: str, n_scenarios: int, generator: Any = None, cache_dir: str | Path | None = None
+) -> list[Scenario]:
+    """The first ``n_scenarios`` validation scenarios of a season: :func:`eval_scenarios` from
+    :data:`VALIDATION_START`, disjoint from every test scenario.
+
+    :param season: one of :data:`~sb3_ocean.ocean.scenario.SEASONS`
+    :param n_scenarios: how many, > 0
+    :param generator: a ``GeneratorConfig``, None for the defaults
+    :param cache_dir: folder of the on-disk scenario cache, or None for none
+    """
+    return eval_scenarios(season, n_scenarios, generator, start=VALIDATION_START, cache_dir=cache_dir)
 
 
 def clear_scenario_cache() -> None:

@@ -38,9 +38,10 @@ import numpy as np
 
 from sb3_ocean.evaluation import (
     METRICS,
+    VALIDATION_START,
     AssimilationEvaluation,
     AssimilationEvaluator,
-    eval_scenarios,
+    validation_scenarios,
 )
 from sb3_ocean.experiments.figures import plot_paths, plot_rmse, plot_training
 from sb3_ocean.experiments.statistics import (
@@ -94,9 +95,6 @@ DEFAULT_REWARD = "paper"
 DEFAULT_TIMESTEPS = 20_000
 #: Baselines the learned paths are compared with.
 BASELINES: tuple[str, ...] = ("random", "lawnmower", "greedy_variance")
-#: First index of the validation scenarios in the evaluation seed stream. Test scenarios are indices
-#: 0 .. n_eval_scenarios - 1, so the two sets are disjoint for up to this many test scenarios.
-VALIDATION_START = 10_000
 #: Table 1's epsilon decay: 1.0 -> 0.1 over 180 episodes = 3,600 steps (zoo_configs/d3rqn.yml).
 EXPLORATION_STEPS = 3_600
 FIGURES: tuple[str, ...] = ("training.png", "paths.png", "survey.png", "rmse.png")
@@ -253,8 +251,7 @@ def train(config: DemoConfig) -> tuple[Any, Any, Path]:
     out = Path(config.out_dir)
     env = Monitor(gym.make(config.env_id, reward=config.reward), filename=str(out / "train"))
     survey = env.unwrapped.config  # type: ignore[attr-defined]
-    validation = eval_scenarios(survey.season, config.n_validation_scenarios, survey.generator,
-                                start=VALIDATION_START)
+    validation = validation_scenarios(survey.season, config.n_validation_scenarios, survey.generator)
     callback = AssimilationEvalCallback(
         config=survey,
         scenarios=validation,

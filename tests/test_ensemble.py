@@ -100,6 +100,13 @@ def test_hybrid_analysis_equals_dense_formula(small_case):
     np.testing.assert_allclose(got.variance.reshape(-1), np.diag(Pa), atol=1e-10)
     assert got.prior_trace == pytest.approx(np.trace(B), rel=1e-12)
     assert got.posterior_trace == pytest.approx(np.trace(Pa), rel=1e-10)
+    # Without the variance field tr(Pa) comes from the columns' Gram matrix: the same value.
+    trace_only = analysis(
+        xb, scenario.grid, scenario.truth_times_h, samples, config, ensemble=members, compute_variance=False
+    )
+    assert trace_only.variance is None
+    assert trace_only.posterior_trace == pytest.approx(np.trace(Pa), rel=1e-10)
+    np.testing.assert_array_equal(trace_only.mean, got.mean)
 
 
 def test_ensemble_only_equals_dense_formula(small_case):

@@ -353,16 +353,21 @@ def _hybrid_analysis(space: StateSpace, obs: Observations, xb_state: np.ndarray,
         cols += ct[:, None, :] * G[None, :, :]
         prior_var += ws * config.sigma_b**2
     flat = cols.reshape(-1, obs.n_obs)
-    explained = np.einsum("ij,ij->i", flat @ S_inv, flat).reshape(prior_var.shape)
     prior_trace = float(prior_var.sum())
     variance = None
     if compute_variance:
+        explained = np.einsum("ij,ij->i", flat @ S_inv, flat).reshape(prior_var.shape)
         variance = _frozen(space.to_field(np.maximum(prior_var - explained, 0.0)))
+        reduction = float(explained.sum())
+    else:
+        # The trace alone from the (m, m) Gram matrix of the columns: NumPy computes C^T C as a
+        # symmetric rank-k update, half the multiplications of C S^-1 and twice as fast.
+        reduction = diagnostics.reduced_trace(S_inv, flat.T @ flat)
     return Analysis(
         mean=_frozen(space.to_field(xa_state)),
         variance=variance,
         prior_trace=prior_trace,
-        posterior_trace=prior_trace - float(explained.sum()),
+        posterior_trace=prior_trace - reduction,
         dfs=diagnostics.degrees_of_freedom_for_signal(S_inv, config.obs_error_std),
         innovation=_frozen(d),
         residual=_frozen(obs.value - obs.apply(xa_state)),

@@ -122,7 +122,8 @@ def eval_scenarios(
     :param season: one of :data:`~sb3_ocean.ocean.scenario.SEASONS`
     :param n_scenarios: how many, > 0
     :param generator: a ``GeneratorConfig``, None for the defaults
-    :param start: index of the first, >= 0
+    :param start: index of the first, >= 0; a test range (``start`` below :data:`VALIDATION_START`)
+        must end by :data:`VALIDATION_START`, so test and validation scenarios never mix
     :param cache_dir: folder of the on-disk scenario cache, or None for none
     """
     if season not in SEASONS:

@@ -101,9 +101,13 @@ def main() -> None:
     for step, rmse in zip(evaluations["timesteps"], evaluations["analysis_rmse"].mean(axis=1), strict=True):
         print(f"step {int(step):>6}: eval analysis RMSE {rmse:.4f} K")
     best_path = args.out / "best" / "best_model.zip"
-    print(f"best model: {best_path}")
-
     best = D3QN.load(best_path)
+    # Flown again over the validation scenarios it was chosen on, the best model scores its best
+    # evaluation (the evaluation is deterministic); the test below uses other scenarios.
+    assert callback.evaluator is not None
+    again = callback.evaluator.evaluate(best).mean("analysis_rmse")
+    print(f"best model: {best_path}, validation analysis RMSE {again:.4f} K")
+
     print(f"held-out {args.season} test scenarios ({args.eval_scenarios}), barrier setting:")
     for name, policy in (("d3qn", best), ("random", "random"), ("lawnmower", "lawnmower")):
         result = evaluate_assimilation(

@@ -144,11 +144,15 @@ def test_train_d3qn(tmp_path: Path) -> None:
     np.testing.assert_array_equal(evaluations["timesteps"], [250, 500])
     printed = [float(v) for v in re.findall(rf"eval analysis RMSE {NUMBER} K", out)]
     np.testing.assert_allclose(printed, evaluations["analysis_rmse"].mean(axis=1), atol=5e-5)
+    # The best model, flown again over the callback's validation scenarios with the same seed, scores
+    # its best evaluation: the callback kept the right model and the evaluation is deterministic.
+    (again,) = re.findall(rf"best model: .*, validation analysis RMSE {NUMBER} K", out)
+    assert float(again) == pytest.approx(min(printed), abs=1e-4)
     scores = policy_scores(out, ("d3qn", "random", "lawnmower"))
-    # The best model, evaluated again on the callback's scenarios with the same seed, scores its best
-    # evaluation: the callback kept the right model and the evaluation is deterministic.
-    assert scores["d3qn"]["analysis"] == pytest.approx(min(printed), abs=1e-4)
+    # The comparison runs on test scenarios, not the validation ones the model was chosen on.
     assert len({s["background"] for s in scores.values()}) == 1
+    validation_background = float(np.mean(evaluations["background_rmse"]))
+    assert scores["d3qn"]["background"] != pytest.approx(validation_background, abs=1e-4)
     assert re.search(r"lawnmower .* refused moves 0\.0", out), "the lawnmower never hits a barrier"
 
 

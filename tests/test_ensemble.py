@@ -376,6 +376,8 @@ def test_information_features_are_the_candidate_variance_drops(reward):
     for _ in range(5):
         drops = seq.candidate_variance_drops(survey.candidate_samples())
         np.testing.assert_allclose(obs[-7:], np.clip(drops / norm, 0, 1), rtol=1e-6, atol=1e-6)
+        unclipped = env.unwrapped._runtime.information.relative_drops(survey)  # before the clip
+        np.testing.assert_allclose(unclipped[0], drops / norm, rtol=1e-10)
         assert obs[-7:].max() > 0.05  # informative, not zeros
         obs, *_ = env.step(int(np.argmax(obs[-7:])))
         seq.add(survey.tracks[-1:])

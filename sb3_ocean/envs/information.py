@@ -99,11 +99,16 @@ class InformationFeatures:
         out[:, 0][sea] = np.rint(scaled[inverse]).astype(np.uint8)
         return out
 
+    def relative_drops(self, survey: Survey) -> np.ndarray:
+        """Each vessel's per-action variance drops in units of the reference sample, before the
+        observation's clip to [0, 1], (n, actions)."""
+        drops = self._analysis.candidate_variance_drops(survey.candidate_samples()) / self.norm
+        return drops.reshape(survey.n, -1)
+
     def fill(self, vectors: np.ndarray, survey: Survey) -> None:
         """Write the drops into the observation vectors (n, obs_dim) in place; zeros once done."""
         where = survey.layout["variance_drop"]
         if survey.done:
             vectors[:, where] = 0.0
             return
-        drops = self._analysis.candidate_variance_drops(survey.candidate_samples()) / self.norm
-        vectors[:, where] = np.clip(drops.reshape(survey.n, -1), 0.0, 1.0)
+        vectors[:, where] = np.clip(self.relative_drops(survey), 0.0, 1.0)

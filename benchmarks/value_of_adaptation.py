@@ -18,6 +18,9 @@ one twin). ``--genetic-budget P G`` adds the genetic planner with a larger searc
 default GA is from the best path under the variance objective). ``--validation`` scores on the
 validation scenarios instead (the ``"eval"`` stream from ``VALIDATION_START``; ``first_scenario`` in
 the JSON), to choose among models, e.g. a run's checkpoints, without touching the test scenarios.
+``--rollout BASE ...`` adds the rollout planner over each base (a model's NAME or a classical
+planner), as ``<BASE>_rollout``: a search at run time that follows each move with the base policy to
+the episode's end in a copy of the env that believes the forecast.
 
     python benchmarks/value_of_adaptation.py --n-scenarios 150 --twins fronts paper homogeneous \\
         --out docs/results/adaptation.json
@@ -32,6 +35,7 @@ import os
 import platform
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +45,7 @@ from sb3_ocean.evaluation import VALIDATION_START, validation_scenarios
 from sb3_ocean.experiments.evaluation import AssimilationEvaluator
 from sb3_ocean.ocean.generator import TWINS, GeneratorConfig
 from sb3_ocean.ocean.scenario import SEASONS
+from sb3_ocean.planners import RolloutPlanner
 
 CLASSICAL = ("random", "lawnmower", "greedy_eta", "greedy_variance", "genetic", "oracle")
 
@@ -91,6 +96,15 @@ def main(argv: list[str] | None = None) -> int:
         "default is 24 x 30)",
     )
     parser.add_argument(
+        "--rollout",
+        nargs="+",
+        default=[],
+        metavar="BASE",
+        help="also score the rollout planner (RolloutPlanner: each move followed to the episode's end by "
+        "a base policy in a copy of the env that believes the forecast) over each BASE, a NAME of "
+        "--models or a classical planner name, as '<BASE>_rollout'",
+    )
+    parser.add_argument(
         "--validation",
         action="store_true",
         help="score on the validation scenarios (the eval stream from VALIDATION_START, never a test "
@@ -105,6 +119,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.out is not None and args.out.exists() and args.out.is_dir():
         parser.error(f"--out {args.out} is a folder; give a file name")
     models = [load_model(spec) for spec in args.models]
+    bases = {name: model for name, model in models}
+    for base in args.rollout:
+        if base not in bases and base not in ("lawnmower", "greedy_eta", "greedy_variance", "genetic"):
+            parser.error(f"--rollout: {base!r} is neither a NAME of --models nor a classical planner "
+                         "(lawnmower, greedy_eta, greedy_variance, genetic)")
 
     cpu = platform.processor() or platform.machine()
     kind = "validation" if args.validation else "held-out test"
@@ -139,6 +158,10 @@ def main(argv: list[str] | None = None) -> int:
             todo.append((f"genetic_{pop}x{gen}", "genetic", {"population": pop, "generations": gen}))
         if args.model_twin in (None, twin):
             todo += [(name, model, None) for name, model in models]
+        for base in args.rollout:
+            if base in bases and args.model_twin not in (None, twin):
+                continue
+            todo.append((f"{base}_rollout", partial(RolloutPlanner, base=bases.get(base, base)), None))
         for name, policy, kwargs in todo:
             t0 = time.perf_counter()
             rows = evaluator.evaluate(policy, planner_kwargs=kwargs).rows

@@ -6,6 +6,10 @@ next sample), ``"greedy_variance"`` (largest drop of tr(Pa)), ``"genetic"`` (a G
 sequences) and the truth-aware ``"oracle"`` (:data:`TRUTH_AWARE_PLANNERS`). Each planner module
 registers its classes (:func:`~sb3_ocean.planners.base.register_planner`) with their declared
 capabilities (``accepts_seed``, ``needs_truth``, ``needs_env``); importing this package imports them all.
+
+:class:`~sb3_ocean.planners.rollout.RolloutPlanner` (one vessel) improves a base policy, a trained model
+or one of these planners, by simulating each move with it to the end of the episode in a copy of the
+env that believes the forecast; it is built directly, not by name.
 """
 
 from sb3_ocean.planners.base import (
@@ -28,6 +32,7 @@ from sb3_ocean.planners.greedy import GreedyEtaPlanner, GreedyVariancePlanner, O
 from sb3_ocean.planners.genetic import GeneticPlanner
 
 # isort: on
+from sb3_ocean.planners.rollout import RolloutPlanner  # not registered: it wraps a base policy
 
 #: The names :func:`make_planner` accepts: the attainable planners, then the truth-aware ones.
 PLANNERS: tuple[str, ...] = planner_names()
@@ -45,6 +50,7 @@ __all__ = [
     "OraclePlanner",
     "Planner",
     "RandomPlanner",
+    "RolloutPlanner",
     "make_planner",
     "planner_class",
     "planner_names",

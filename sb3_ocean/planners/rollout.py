@@ -111,22 +111,31 @@ class BeliefEnv:
 
 
 def _repeat_state(state: Any, k: int) -> Any:
-    """A recurrent state for one env repeated for ``k`` envs (None stays None)."""
+    """A recurrent state for one env repeated for ``k`` envs (None stays None).
+
+    sb3-ocean's recurrent models keep a tuple (a ``WindowState``) whose entries are batched on their
+    first axis: observation windows (1, L, *obs_shape), or a dict of them, and lengths (1,).
+    """
     if state is None:
         return None
-    from sb3_ocean.common.recurrent.policies import WindowState
 
-    if isinstance(state, WindowState) or (isinstance(state, tuple) and len(state) == 2):
-        observations, lengths = state
-        if isinstance(observations, dict):
-            observations = {key: np.repeat(value, k, axis=0) for key, value in observations.items()}
-        else:
-            observations = np.repeat(np.asarray(observations), k, axis=0)
-        return WindowState(observations, np.repeat(np.asarray(lengths), k, axis=0))
-    raise ValueError(
-        f"RolloutPlanner base: only feed-forward models and sb3_ocean's recurrent models (window "
-        f"state) are supported, got a state of type {type(state).__name__}"
-    )
+    def repeat(value: Any) -> Any:
+        if isinstance(value, dict):
+            return {key: repeat(v) for key, v in value.items()}
+        value = np.asarray(value)
+        if value.ndim == 0 or value.shape[0] != 1:
+            raise ValueError(
+                "RolloutPlanner base: a recurrent state must be batched on its first axis (one env), "
+                f"as sb3-ocean's recurrent models' windows are; got an entry of shape {value.shape}"
+            )
+        return np.repeat(value, k, axis=0)
+
+    if not isinstance(state, tuple):
+        raise ValueError(
+            f"RolloutPlanner base: a recurrent state must be a tuple of arrays, got {type(state).__name__}"
+        )
+    entries = [repeat(value) for value in state]
+    return type(state)(*entries) if hasattr(state, "_fields") else tuple(entries)
 
 
 def _stack(observations: list[Any]) -> Any:

@@ -60,6 +60,9 @@ def test_move_returns_are_the_base_followed_by_hand() -> None:
     candidates, returns = planner.move_returns()
     assert candidates.size >= 3 and candidates.tolist() == np.flatnonzero(env.survey.moves.legal[0]).tolist()
     assert np.ptp(returns) > 0  # the moves differ, so the comparison below is not vacuous
+    # A fresh planner with the same seed draws the same noise and takes the best of these moves.
+    action = int(RolloutPlanner(env, base="greedy_eta", seed=3).predict(obs)[0])
+    assert returns[candidates == action][0] == returns.max()
     step_seed = int(np.random.default_rng(3).integers(2**63))
     for move, value in zip(candidates, returns, strict=True):
         copy = BeliefEnv.of(runtime_of(env))
@@ -79,7 +82,8 @@ def test_rollout_is_never_worse_than_a_state_feedback_base(seed: int) -> None:
     env = USVSamplingEnv(scenario_pool_size=1)
     base_return, _, _ = _episode(env, make_planner("greedy_eta", env), seed)
     rollout_return, actions, avoidable = _episode(env, RolloutPlanner(env, base="greedy_eta"), seed)
-    assert rollout_return >= base_return - 1e-9
+    assert rollout_return >= base_return - 1e-9  # the theorem
+    assert rollout_return > base_return + 5.0  # measured: 46-53 against 34-39 on these seeds
     assert avoidable == 0 and len(actions) == 20
 
 
@@ -97,7 +101,7 @@ def test_rollout_over_models_keeps_their_state_and_is_deterministic() -> None:
     assert runs[0][1] == runs[1][1] and runs[0][1][:2] == [int(action), int(action2)]
     assert runs[0][2] == 0  # only legal moves are candidates
     feed_forward = D3QN("MlpPolicy", env, seed=0, device="cpu")
-    total, actions, avoidable = _episode(env, RolloutPlanner(env, base=feed_forward), seed=4)
+    _, actions, avoidable = _episode(env, RolloutPlanner(env, base=feed_forward), seed=4)
     assert len(actions) == 20 and avoidable == 0
 
 

@@ -50,6 +50,28 @@ class Planner(Protocol):
         """
 
 
+def env_attribute(env: Any, name: str, kind: type) -> Any:
+    """The first attribute ``name`` of type ``kind`` on ``env`` or the envs it wraps, or None.
+
+    :param env: an env, possibly wrapped (gymnasium and PettingZoo wrappers both lead to ``unwrapped``
+        or ``env``)
+    :param name: the attribute, e.g. ``"survey"``
+    :param kind: the type it must have
+    """
+    candidate = env
+    for _ in range(32):
+        value = getattr(candidate, name, None)
+        if isinstance(value, kind):
+            return value
+        inner = getattr(candidate, "unwrapped", None)
+        if inner is None or inner is candidate:
+            inner = getattr(candidate, "env", None)
+        if inner is None or inner is candidate:
+            break
+        candidate = inner
+    return None
+
+
 def survey_of(env: Any) -> Survey:
     """The survey core behind ``env``: a USVSamplingEnv (wrapped or not) or a USVFleetEnv.
 
@@ -58,17 +80,9 @@ def survey_of(env: Any) -> Survey:
     """
     from sb3_ocean.envs.survey import Survey
 
-    candidate = env
-    for _ in range(32):  # gymnasium wrappers and PettingZoo wrappers both lead to ``unwrapped``
-        survey = getattr(candidate, "survey", None)
-        if isinstance(survey, Survey):
-            return survey
-        inner = getattr(candidate, "unwrapped", None)
-        if inner is None or inner is candidate:
-            inner = getattr(candidate, "env", None)
-        if inner is None or inner is candidate:
-            break
-        candidate = inner
+    survey = env_attribute(env, "survey", Survey)
+    if survey is not None:
+        return survey
     raise ValueError(
         f"env must be a USVSamplingEnv or USVFleetEnv (or a wrapper of one) with a survey core, "
         f"got {type(env).__name__}"

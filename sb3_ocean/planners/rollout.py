@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_ocean.planners.base import BasePlanner, planner_class
+from sb3_ocean.planners.base import BasePlanner, env_attribute, planner_class
 
 #: Returns closer than this (in reward units) count as equal; the base policy's move wins a tie.
 TIE_TOLERANCE = 1e-12
@@ -44,17 +44,9 @@ def runtime_of(env: Any) -> Any:
     """
     from sb3_ocean.envs.core import SurveyRuntime
 
-    candidate = env
-    for _ in range(32):
-        runtime = getattr(candidate, "_runtime", None)
-        if isinstance(runtime, SurveyRuntime):
-            return runtime
-        inner = getattr(candidate, "unwrapped", None)
-        if inner is None or inner is candidate:
-            inner = getattr(candidate, "env", None)
-        if inner is None or inner is candidate:
-            break
-        candidate = inner
+    runtime = env_attribute(env, "_runtime", SurveyRuntime)
+    if runtime is not None:
+        return runtime
     raise ValueError(f"env must be a USVSamplingEnv (or a wrapper of one), got {type(env).__name__}")
 
 

@@ -31,6 +31,21 @@ from sb3_ocean.ocean.scenario import SEASONS
 ALGOS = ("d3rqn", "drqn", "d3qn")
 
 
+class RunDecay:
+    """A learning rate falling linearly from ``base`` to 0 over one ``learn`` call.
+
+    :param base: the rate at the call's first step
+    :param start_progress: SB3's ``progress_remaining`` at that step (1 for a fresh run, less when a
+        saved model's count of steps goes on)
+    """
+
+    def __init__(self, base: float, start_progress: float) -> None:
+        self.base, self.start_progress = base, start_progress
+
+    def __call__(self, progress_remaining: float) -> float:
+        return self.base * min(1.0, progress_remaining / self.start_progress)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--algo", default="d3rqn", choices=ALGOS)
@@ -57,12 +72,26 @@ def main(argv: list[str] | None = None) -> int:
         "goes on at the rate its schedule reached, learning restarts after a fresh learning_starts)",
     )
     parser.add_argument(
+        "--learning-rate",
+        type=float,
+        default=None,
+        help="learning rate (> 0; default: the algo's constructor default, or the --init model's)",
+    )
+    parser.add_argument(
+        "--lr-decay",
+        action="store_true",
+        help="decay the learning rate linearly to 0 over this run's --timesteps (with --init: over the "
+        "continued steps only)",
+    )
+    parser.add_argument(
         "--checkpoint-every", type=int, default=5000, help="save a checkpoint every this many steps"
     )
     parser.add_argument("--out", type=Path, required=True, help="model .zip to write")
     args = parser.parse_args(argv)
     if args.timesteps <= 0 or args.pool <= 0 or args.seed < 0:
         parser.error("--timesteps and --pool must be > 0 and --seed >= 0")
+    if args.learning_rate is not None and not args.learning_rate > 0:
+        parser.error(f"--learning-rate must be > 0, got {args.learning_rate}")
     if args.out.exists():
         parser.error(f"--out {args.out} exists: choose a new file")
     import sb3_ocean
@@ -89,6 +118,14 @@ def main(argv: list[str] | None = None) -> int:
         model.set_random_seed(args.seed)
         # The replay buffer starts empty: refill it before the first update.
         model.learning_starts = model.num_timesteps + model.learning_starts
+    if args.learning_rate is not None or args.lr_decay:
+        base_lr = args.learning_rate if args.learning_rate is not None else model.learning_rate
+        if not isinstance(base_lr, float):
+            parser.error("--lr-decay needs a constant learning rate: give --learning-rate")
+        # SB3's progress_remaining runs from timesteps / (num_timesteps + timesteps) to 0 over this run.
+        start_progress = args.timesteps / (model.num_timesteps + args.timesteps)
+        model.learning_rate = RunDecay(base_lr, start_progress) if args.lr_decay else base_lr
+        model._setup_lr_schedule()
     checkpoints = CheckpointCallback(args.checkpoint_every, str(args.out.with_suffix("")) + "_checkpoints")
     start = time.perf_counter()
     model.learn(args.timesteps, callback=checkpoints, reset_num_timesteps=args.init is None)
@@ -105,6 +142,8 @@ def main(argv: list[str] | None = None) -> int:
         "pool": args.pool,
         "seed": args.seed,
         "window_length": args.window_length,
+        "learning_rate": args.learning_rate,
+        "lr_decay": args.lr_decay,
         "seconds": round(seconds, 1),
     }
     args.out.with_suffix(".json").write_text(json.dumps(info, indent=1))

@@ -65,6 +65,13 @@ def main(argv: list[str] | None = None) -> int:
         "RMSE against the truth (an OSSE-only training signal: the policy still sees only observations)",
     )
     parser.add_argument(
+        "--observation",
+        default="vector",
+        choices=("vector", "dict"),
+        help="vector: the per-move features (MlpPolicy); dict: also the patch image around the vessel "
+        "with its analysis error std map (MultiInputPolicy)",
+    )
+    parser.add_argument(
         "--init",
         type=Path,
         default=None,
@@ -102,6 +109,7 @@ def main(argv: list[str] | None = None) -> int:
         season=args.season,
         reward=args.reward,
         information=True,
+        observation=args.observation,
         scenario_pool_size=args.pool,
         split="train",
     )
@@ -110,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
         {} if args.window_length is None or args.algo == "d3qn" else {"window_length": args.window_length}
     )
     if args.init is None:
-        model = cls("MlpPolicy", env, seed=args.seed, verbose=0, **kwargs)
+        policy = "MultiInputPolicy" if args.observation == "dict" else "MlpPolicy"
+        model = cls(policy, env, seed=args.seed, verbose=0, **kwargs)
     else:
         if not args.init.is_file():
             parser.error(f"--init {args.init} is not a file")
@@ -136,6 +145,7 @@ def main(argv: list[str] | None = None) -> int:
         "algo": args.algo,
         "twin": args.twin,
         "reward": args.reward,
+        "observation": args.observation,
         "init": None if args.init is None else str(args.init),
         "season": args.season,
         "timesteps": args.timesteps,

@@ -87,6 +87,12 @@ def main(argv: list[str] | None = None) -> int:
         "--information", action="store_true", help="the information observation (for --models)"
     )
     parser.add_argument(
+        "--observation",
+        default="vector",
+        choices=("vector", "dict"),
+        help="the observation --models were trained with (dict: the vector and the patch image)",
+    )
+    parser.add_argument(
         "--genetic-budget",
         type=int,
         nargs=2,
@@ -141,6 +147,7 @@ def main(argv: list[str] | None = None) -> int:
             season=args.season,
             reward=args.reward,
             information=args.information,
+            observation=args.observation,
         )
         scenarios = (
             validation_scenarios(args.season, args.n_scenarios, config.generator) if args.validation else None

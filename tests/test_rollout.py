@@ -63,15 +63,19 @@ def test_move_returns_are_the_base_followed_by_hand() -> None:
     # A fresh planner with the same seed draws the same noise and takes the best of these moves.
     action = int(RolloutPlanner(env, base="greedy_eta", seed=3).predict(obs)[0])
     assert returns[candidates == action][0] == returns.max()
+    # With the discount of a model's Q-values: the same moves, rewards weighted 0.9**k.
+    _, discounted = RolloutPlanner(env, base="greedy_eta", seed=3).move_returns(discount=0.9)
     step_seed = int(np.random.default_rng(3).integers(2**63))
-    for move, value in zip(candidates, returns, strict=True):
+    for move, value, value_09 in zip(candidates, returns, discounted, strict=True):
         copy = BeliefEnv.of(runtime_of(env))
         rng = np.random.default_rng(step_seed)
-        total = copy.step(int(move), rng)
+        rewards = [copy.step(int(move), rng)]
         base = make_planner("greedy_eta", copy)
         while not copy.survey.done:
-            total += copy.step(int(base.predict(copy.observation())[0]), rng)
-        assert value == pytest.approx(total, rel=1e-12, abs=1e-12)
+            rewards.append(copy.step(int(base.predict(copy.observation())[0]), rng))
+        assert value == pytest.approx(sum(rewards), rel=1e-12, abs=1e-12)
+        assert value_09 == pytest.approx(np.polyval(rewards[::-1], 0.9), rel=1e-12, abs=1e-12)
+        assert abs(value_09 - value) > 1e-3  # the rewards after the first step are not all zero
     assert env.survey.frame == 2  # the look-ahead never stepped the env
 
 
@@ -121,3 +125,5 @@ def test_rollout_refuses_what_it_cannot_plan_for() -> None:
         RolloutPlanner(env, base=3)
     with pytest.raises(ValueError, match="USVSamplingEnv"):
         runtime_of(object())
+    with pytest.raises(ValueError, match=r"discount must be in \[0, 1\]"):
+        RolloutPlanner(env).move_returns(discount=1.5)

@@ -234,14 +234,20 @@ class RolloutPlanner(BasePlanner):
             base_state = None
         return np.array([self._choose(base_action, base_state)])
 
-    def move_returns(self, base_state: Any = None) -> tuple[np.ndarray, np.ndarray]:
+    def move_returns(self, base_state: Any = None, discount: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
         """Each legal move's return in the belief env: the move, then the base policy to the last frame.
 
         :param base_state: the base model's recurrent state after the current observation (None for a
             classical base or a feed-forward model)
+        :param discount: the reward k steps on is weighted ``discount**k``, in [0, 1]; 1 (the default,
+            what the rollout maximises) is the survey's finite-horizon sum, a model's ``gamma`` makes
+            the returns comparable with its Q-values
         :return: the legal moves (k,) and their returns (k,), in reward units; empty when every move
             is refused
+        :raises ValueError: ``discount`` outside [0, 1]
         """
+        if not 0.0 <= discount <= 1.0:
+            raise ValueError(f"discount must be in [0, 1], got {discount}")
         legal = np.asarray(self.survey.moves.legal[0], dtype=bool)
         candidates = np.flatnonzero(legal)
         if candidates.size == 0:
@@ -252,22 +258,29 @@ class RolloutPlanner(BasePlanner):
         rngs = [np.random.default_rng(step_seed) for _ in candidates]
         returns = np.array([c.step(int(a), r) for c, a, r in zip(copies, candidates, rngs, strict=True)])
         k = candidates.size
+        weight = 1.0
         if isinstance(self.base, str):
             planners = [self._planner_for(c) for c in copies]
             while not copies[0].survey.done:
+                weight *= discount
                 actions = [int(np.asarray(p.predict(c.observation())[0]).reshape(-1)[0])
                            for p, c in zip(planners, copies, strict=True)]
-                returns += [c.step(a, r) for c, a, r in zip(copies, actions, rngs, strict=True)]
+                returns += weight * np.array(
+                    [c.step(a, r) for c, a, r in zip(copies, actions, rngs, strict=True)]
+                )
         else:
             states = _repeat_state(base_state, k)
             starts = np.zeros(k, dtype=bool)
             while not copies[0].survey.done:
+                weight *= discount
                 obs = _stack([c.observation() for c in copies])
                 actions, states = self.base.predict(
                     obs, state=states, episode_start=starts, deterministic=True
                 )
                 moves = np.asarray(actions).reshape(-1)
-                returns += [c.step(int(a), r) for c, a, r in zip(copies, moves, rngs, strict=True)]
+                returns += weight * np.array(
+                    [c.step(int(a), r) for c, a, r in zip(copies, moves, rngs, strict=True)]
+                )
         return candidates, returns
 
     def _choose(self, base_action: int, base_state: Any) -> int:

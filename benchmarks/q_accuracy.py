@@ -1,0 +1,170 @@
+"""Does a trained Q-network rank its moves right? Its Q-values against the returns of following it.
+
+At every step of a trained recurrent model's greedy episodes on held-out scenarios (the evaluator's
+scenarios, starts and noise, as in ``value_of_adaptation.py``), each legal move's return of "this
+move, then the model to the last frame" is measured with the rollout planner's belief copies
+(:meth:`~sb3_ocean.planners.RolloutPlanner.move_returns`, discounted by the model's ``gamma``, so it is
+on the scale of the model's Q-values). That return is the model's own Q^pi(s, a) under the
+forecast: the Q-values a perfect fit of its policy's value would give. Printed, over every step with
+two or more legal moves:
+
+- how often the network's move is the move with the best return, and the return it gives up (the
+  regret, per step and summed per episode: what one step of policy improvement, the rollout, gains);
+- the action gap of the returns (best minus second best) against the network's error on the
+  differences between moves (its Q-values and the returns each centred on their median over the
+  legal moves; the median absolute difference, robust to the moves after which the policy runs into
+  a refused move and its penalty);
+- the rank correlation (Spearman) between the Q-values and the returns over the legal moves;
+- the mean live episode return, and how far the copies' undiscounted return of the model's own path
+  at the first step is from it (the belief's error on the return).
+
+    python benchmarks/q_accuracy.py --twin fronts --n-scenarios 30 \\
+        --models d3rqn_s0=d3rqn:runs/adaptive/d3rqn_fronts_200k_0.zip
+
+Under ``reward="assimilation"`` the returns do not depend on the measured values (the posterior
+covariance of a linear analysis does not), but a copy's innovations are sensor noise alone, so the
+policy's later moves there can differ from the live env's: the returns are the rollout's estimate of
+Q^pi, exact where the policy ignores its innovation feature.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch as th
+from scipy.stats import spearmanr
+
+from sb3_ocean.envs.config import default_config
+from sb3_ocean.evaluation import AssimilationEvaluator
+from sb3_ocean.ocean.generator import TWINS, GeneratorConfig
+from sb3_ocean.planners import RolloutPlanner
+
+
+class Probe:
+    """A model's own greedy policy that records, at each step, its Q-values and the moves' returns."""
+
+    def __init__(self, model: Any, env: Any) -> None:
+        self.model, self.env = model, env
+        self.rollout: RolloutPlanner | None = None
+        self.steps: list[dict[str, Any]] = []
+        self.first_returns: list[float] = []
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        action, state = self.model.predict(
+            observation, state=state, episode_start=episode_start, deterministic=True
+        )
+        policy = self.model.policy
+        obs, lengths = policy.window_to_tensor(state, th.device("cpu"))
+        with th.no_grad():
+            q = policy.q_net(obs, lengths).cpu().numpy()[0]
+        if self.rollout is None or np.asarray(episode_start).any():
+            # Bound to this episode; its undiscounted own-move return is checked against the live one.
+            self.rollout = RolloutPlanner(self.env, base=self.model, seed=len(self.steps))
+            moves, returns = self.rollout.move_returns(state)
+            own = moves == int(np.asarray(action).reshape(-1)[0])
+            self.first_returns.append(float(returns[own][0]) if own.any() else float("nan"))
+        moves, returns = self.rollout.move_returns(state, discount=self.model.gamma)
+        self.steps.append(
+            {"action": int(np.asarray(action).reshape(-1)[0]), "moves": moves, "q": q[moves], "g": returns}
+        )
+        return action, state
+
+
+def summarise(steps: list[dict[str, Any]], n_episodes: int) -> dict[str, float]:
+    """The statistics of the module docstring over steps with >= 2 legal moves."""
+    agree, regret, gaps, errors, rhos = [], [], [], [], []
+    for s in steps:
+        moves, q, g = s["moves"], s["q"], s["g"]
+        if moves.size < 2:
+            continue
+        own = moves == s["action"]
+        best = float(g.max())
+        agree.append(bool(own.any() and g[own][0] >= best - 1e-12))
+        # A refused move (not among the legal ones) gives up the whole best return's lead over the worst.
+        regret.append(best - float(g[own][0]) if own.any() else best - float(g.min()))
+        ordered = np.sort(g)
+        gaps.append(ordered[-1] - ordered[-2])
+        # Robust to the few moves after which the policy runs into a refused move (-50 in the return).
+        errors.append(np.median(np.abs((q - np.median(q)) - (g - np.median(g)))))
+        if np.ptp(q) > 0 and np.ptp(g) > 0:
+            rhos.append(spearmanr(q, g).statistic)
+    regret_a = np.array(regret)
+    return {
+        "steps": len(agree),
+        "best_move_percent": 100.0 * float(np.mean(agree)),
+        "regret_per_step": float(regret_a.mean()),
+        "regret_per_episode": float(regret_a.sum() / n_episodes),
+        "median_action_gap": float(np.median(gaps)),
+        "median_centred_q_error": float(np.median(errors)),
+        "gap_below_error_percent": 100.0 * float(np.mean(np.array(gaps) < np.array(errors))),
+        "median_spearman": float(np.median(rhos)),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--twin", default="fronts", choices=TWINS)
+    parser.add_argument("--season", default="winter")
+    parser.add_argument("--n-scenarios", type=int, default=30, help="held-out scenarios (>= 1)")
+    parser.add_argument("--observation", default="vector", choices=("vector", "dict"))
+    parser.add_argument("--models", nargs="+", required=True, help="recurrent models, NAME=ALGO:PATH")
+    parser.add_argument("--out", type=Path, default=None, help="write the figures as JSON")
+    args = parser.parse_args(argv)
+    if args.n_scenarios < 1:
+        parser.error(f"--n-scenarios must be >= 1, got {args.n_scenarios}")
+    import sb3_ocean
+
+    classes = {"drqn": sb3_ocean.DRQN, "d3rqn": sb3_ocean.D3RQN}
+    specs = []
+    for spec in args.models:
+        name, _, target = spec.partition("=")
+        algo, _, path = target.partition(":")
+        if not name or algo not in classes or not path:
+            parser.error(f"--models: expected NAME=ALGO:PATH with ALGO in {sorted(classes)}, got {spec!r}")
+        specs.append((name, classes[algo], path))
+    th.set_num_threads(1)
+    config = default_config(
+        generator=GeneratorConfig(twin=args.twin), season=args.season, reward="assimilation",
+        information=True, observation=args.observation,
+    )
+    evaluator = AssimilationEvaluator(config=config, n_scenarios=args.n_scenarios)
+    cpu = platform.processor() or platform.machine()
+    print(f"# Q-values against the returns of following the model: {args.n_scenarios} held-out "
+          f"{args.season} scenarios on {args.twin}; python {sys.version.split()[0]}, "
+          f"{os.cpu_count()} cores, {cpu}")
+    print("| model | steps | best move % | regret / step | regret / episode | median gap | "
+          "median Q error | gap < error % | median Spearman | return | belief - live | s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    result = {}
+    for name, cls, path in specs:
+        model = cls.load(path, device="cpu")
+        probe = Probe(model, evaluator.env)
+        t0 = time.perf_counter()
+        live = [evaluator.run_episode(probe, i)[1] for i in range(len(evaluator))]
+        row = summarise(probe.steps, len(evaluator))
+        # How far the belief copies' return of the model's own path is from the live episode's.
+        row["episode_return"] = float(np.mean(live))
+        row["belief_minus_live_return"] = float(np.nanmean(np.array(probe.first_returns) - live))
+        row["seconds"] = round(time.perf_counter() - t0, 1)
+        result[name] = row
+        print(f"| {name} | {row['steps']} | {row['best_move_percent']:.1f} | {row['regret_per_step']:.4f} | "
+              f"{row['regret_per_episode']:.3f} | {row['median_action_gap']:.4f} | "
+              f"{row['median_centred_q_error']:.4f} | {row['gap_below_error_percent']:.1f} | "
+              f"{row['median_spearman']:.2f} | {row['episode_return']:.2f} | "
+              f"{row['belief_minus_live_return']:+.3f} | {row['seconds']} |", flush=True)
+    if args.out is not None:
+        args.out.write_text(json.dumps(result, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

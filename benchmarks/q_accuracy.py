@@ -9,7 +9,8 @@ forecast: the Q-values a perfect fit of its policy's value would give. Printed, 
 two or more legal moves:
 
 - how often the network's move is the move with the best return, and the return it gives up (the
-  regret, per step and summed per episode: what one step of policy improvement, the rollout, gains);
+  regret: what taking the rollout's move at that one step, the model steering on, would add; per
+  step, and summed per episode, a sum over different counterfactual paths, not one path's gain);
 - the action gap of the returns (best minus second best) against the network's error on the
   differences between moves (its Q-values and the returns each centred on their median over the
   legal moves; the median absolute difference, robust to the moves after which the policy runs into

@@ -9,8 +9,11 @@ forecast: the Q-values a perfect fit of its policy's value would give. Printed, 
 two or more legal moves:
 
 - how often the network's move is the move with the best return, and the return it gives up (the
-  regret: what taking the rollout's move at that one step, the model steering on, would add; per
-  step, and summed per episode, a sum over different counterfactual paths, not one path's gain);
+  regret: what taking the rollout's move at that one step, the model steering on, would add): its
+  median; the share of steps where the own move's return carries a refused move's penalty (the
+  policy ran into a refusal in the copy, whose innovations differ from the live env's); the mean
+  over the other steps, and their sum per episode (a sum over different counterfactual paths, not
+  one path's gain);
 - the action gap of the returns (best minus second best) against the network's error on the
   differences between moves (its Q-values and the returns each centred on their median over the
   legal moves; the median absolute difference, robust to the moves after which the policy runs into
@@ -47,6 +50,9 @@ from sb3_ocean.envs.config import default_config
 from sb3_ocean.evaluation import AssimilationEvaluator
 from sb3_ocean.ocean.generator import TWINS, GeneratorConfig
 from sb3_ocean.planners import RolloutPlanner
+
+#: Regret from which a step's own-move return is taken to carry a refusal's penalty (half of it).
+PENALISED = 25.0
 
 
 class Probe:
@@ -99,11 +105,16 @@ def summarise(steps: list[dict[str, Any]], n_episodes: int) -> dict[str, float]:
         if np.ptp(q) > 0 and np.ptp(g) > 0:
             rhos.append(spearmanr(q, g).statistic)
     regret_a = np.array(regret)
+    # A return 25 or more below the best carries a refused move's penalty (-50): the policy ran into a
+    # refusal in the copy, where its innovations differ from the live env's. Kept apart.
+    penalised = regret_a >= PENALISED
     return {
         "steps": len(agree),
         "best_move_percent": 100.0 * float(np.mean(agree)),
-        "regret_per_step": float(regret_a.mean()),
-        "regret_per_episode": float(regret_a.sum() / n_episodes),
+        "median_regret": float(np.median(regret_a)),
+        "penalised_own_percent": 100.0 * float(penalised.mean()),
+        "regret_per_step": float(regret_a[~penalised].mean()),
+        "regret_per_episode": float(regret_a[~penalised].sum() / n_episodes),
         "median_action_gap": float(np.median(gaps)),
         "median_centred_q_error": float(np.median(errors)),
         "gap_below_error_percent": 100.0 * float(np.mean(np.array(gaps) < np.array(errors))),
@@ -142,9 +153,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"# Q-values against the returns of following the model: {args.n_scenarios} held-out "
           f"{args.season} scenarios on {args.twin}; python {sys.version.split()[0]}, "
           f"{os.cpu_count()} cores, {cpu}")
-    print("| model | steps | best move % | regret / step | regret / episode | median gap | "
-          "median Q error | gap < error % | median Spearman | return | belief - live | s |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| model | steps | best move % | median regret | penalised own % | regret / step | "
+          "regret / episode | median gap | median Q error | gap < error % | median Spearman | return | "
+          "belief - live | s |")
+    print("|" + "---|" * 14)
     result = {}
     for name, cls, path in specs:
         model = cls.load(path, device="cpu")
@@ -157,7 +169,8 @@ def main(argv: list[str] | None = None) -> int:
         row["belief_minus_live_return"] = float(np.nanmean(np.array(probe.first_returns) - live))
         row["seconds"] = round(time.perf_counter() - t0, 1)
         result[name] = row
-        print(f"| {name} | {row['steps']} | {row['best_move_percent']:.1f} | {row['regret_per_step']:.4f} | "
+        print(f"| {name} | {row['steps']} | {row['best_move_percent']:.1f} | {row['median_regret']:.3f} | "
+              f"{row['penalised_own_percent']:.1f} | {row['regret_per_step']:.4f} | "
               f"{row['regret_per_episode']:.3f} | {row['median_action_gap']:.4f} | "
               f"{row['median_centred_q_error']:.4f} | {row['gap_below_error_percent']:.1f} | "
               f"{row['median_spearman']:.2f} | {row['episode_return']:.2f} | "

@@ -11,7 +11,7 @@ two or more legal moves:
 - how often the network's move is the move with the best return, and the return it gives up (the
   regret: what taking the rollout's move at that one step, the model steering on, would add): its
   median; the share of steps where the own move's return carries a refused move's penalty (the
-  policy ran into a refusal in the copy, whose innovations differ from the live env's); the mean
+  policy ran into a trap in the copy, a state with no legal move); the mean
   over the other steps, and their sum per episode (a sum over different counterfactual paths, not
   one path's gain);
 - the action gap of the returns (best minus second best) against the network's error on the
@@ -106,7 +106,7 @@ def summarise(steps: list[dict[str, Any]], n_episodes: int) -> dict[str, float]:
             rhos.append(spearmanr(q, g).statistic)
     regret_a = np.array(regret)
     # A return 25 or more below the best carries a refused move's penalty (-50): the policy ran into a
-    # refusal in the copy, where its innovations differ from the live env's. Kept apart.
+    # trap (no legal move) in the copy. Kept apart.
     penalised = regret_a >= PENALISED
     return {
         "steps": len(agree),

@@ -45,7 +45,9 @@ from typing import Any
 import numpy as np
 import torch as th
 from scipy.stats import spearmanr
+from value_of_adaptation import load_model  # the same NAME=ALGO:PATH specs (this folder)
 
+from sb3_ocean import DRQN
 from sb3_ocean.envs.config import default_config
 from sb3_ocean.evaluation import AssimilationEvaluator
 from sb3_ocean.ocean.generator import TWINS, GeneratorConfig
@@ -69,10 +71,7 @@ class Probe:
         action, state = self.model.predict(
             observation, state=state, episode_start=episode_start, deterministic=True
         )
-        policy = self.model.policy
-        obs, lengths = policy.window_to_tensor(state, th.device("cpu"))
-        with th.no_grad():
-            q = policy.q_net(obs, lengths).cpu().numpy()[0]
+        q = self.model.policy.window_q_values(state).cpu().numpy()[0]
         if self.rollout is None or np.asarray(episode_start).any():
             # Bound to this episode; its undiscounted own-move return is checked against the live one.
             self.rollout = RolloutPlanner(self.env, base=self.model, seed=len(self.steps))
@@ -133,16 +132,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.n_scenarios < 1:
         parser.error(f"--n-scenarios must be >= 1, got {args.n_scenarios}")
-    import sb3_ocean
-
-    classes = {"drqn": sb3_ocean.DRQN, "d3rqn": sb3_ocean.D3RQN}
-    specs = []
-    for spec in args.models:
-        name, _, target = spec.partition("=")
-        algo, _, path = target.partition(":")
-        if not name or algo not in classes or not path:
-            parser.error(f"--models: expected NAME=ALGO:PATH with ALGO in {sorted(classes)}, got {spec!r}")
-        specs.append((name, classes[algo], path))
+    models = [load_model(spec) for spec in args.models]
+    for name, model in models:
+        if not isinstance(model, DRQN):
+            parser.error(f"--models {name}: a recurrent model (drqn or d3rqn) is needed, "
+                         f"got {type(model).__name__}")
     th.set_num_threads(1)
     config = default_config(
         generator=GeneratorConfig(twin=args.twin), season=args.season, reward="assimilation",
@@ -158,8 +152,7 @@ def main(argv: list[str] | None = None) -> int:
           "belief - live | s |")
     print("|" + "---|" * 14)
     result = {}
-    for name, cls, path in specs:
-        model = cls.load(path, device="cpu")
+    for name, model in models:
         probe = Probe(model, evaluator.env)
         t0 = time.perf_counter()
         live = [evaluator.run_episode(probe, i)[1] for i in range(len(evaluator))]

@@ -155,10 +155,9 @@ def test_training_window_q_equals_step_by_step_acting_q(policy_class):
     for t in range(n_steps):
         start = np.array([buffer.episode_steps[t, 0] == 0])
         state = policy.advance_window(buffer.observations[t], state, start)
-        obs, lengths = policy.window_to_tensor(state)
-        with th.no_grad():
-            q_acting = policy.q_net(obs, lengths).numpy()
+        q_acting = policy.window_q_values(state).numpy()
         np.testing.assert_allclose(q_acting[0], q_training[t], rtol=0, atol=1e-5)
+        assert policy.window_actions(state).tolist() == [int(np.argmax(q_training[t]))]
         np.testing.assert_array_equal(state.observations[0], samples.observations[t, :-1].numpy())
 
 

@@ -382,17 +382,23 @@ class DRQNPolicy(RecurrentWindowPolicy):
     def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> th.Tensor:
         return self.q_net.first_step_actions(observation)
 
+    def window_q_values(self, state: WindowState) -> th.Tensor:
+        """Q-values of the online network for the windows' last steps, shape (n, n_actions), no grad.
+
+        :param state: windows, every length >= 1 (``predict``'s returned state)
+        """
+        # The device of a known parameter: SB3's `device` property walks all modules on every call.
+        obs, lengths = self.window_to_tensor(state, self.q_net.lstm.device)
+        with th.no_grad():
+            return self.q_net(obs, lengths)
+
     def window_actions(self, state: WindowState, deterministic: bool = True) -> np.ndarray:
         """Greedy actions of the online network, shape (n,), int64.
 
         :param state: windows, every length >= 1
         :param deterministic: unused (greedy)
         """
-        # The device of a known parameter: SB3's `device` property walks all modules on every call.
-        obs, lengths = self.window_to_tensor(state, self.q_net.lstm.device)
-        with th.no_grad():
-            q_values = self.q_net(obs, lengths)
-        return q_values.argmax(dim=1).cpu().numpy()
+        return self.window_q_values(state).argmax(dim=1).cpu().numpy()
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()

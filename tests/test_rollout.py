@@ -127,3 +127,31 @@ def test_rollout_refuses_what_it_cannot_plan_for() -> None:
         runtime_of(object())
     with pytest.raises(ValueError, match=r"discount must be in \[0, 1\]"):
         RolloutPlanner(env).move_returns(discount=1.5)
+
+
+def test_move_returns_with_refused_moves_cover_every_action() -> None:
+    # At x = 2 heading north, the two sharpest left turns (120 and 135 degrees) leave the box: refused.
+    env = USVSamplingEnv(scenario_pool_size=1, reward="assimilation", start_cells=((2.0, 25.0),),
+                         start_headings_deg=(90.0,))
+    env.reset(seed=2)
+    legal = env.survey.moves.legal[0].copy()
+    assert legal.any() and not legal.all()
+    planner = RolloutPlanner(env, base="greedy_eta", seed=5)
+    moves, returns = planner.move_returns(discount=0.95, refused=True)
+    assert moves.tolist() == list(range(7))
+    # The legal moves' returns are those of the default call, from a planner with the same seed.
+    legal_moves, legal_returns = RolloutPlanner(env, base="greedy_eta", seed=5).move_returns(discount=0.95)
+    np.testing.assert_array_equal(legal_moves, np.flatnonzero(legal))
+    np.testing.assert_allclose(returns[legal], legal_returns, rtol=0, atol=1e-12)
+    # A refused move's return carries the env's penalty and is the by-hand loop's.
+    step_seed = int(np.random.default_rng(5).integers(2**63))
+    for move in np.flatnonzero(~legal):
+        copy = BeliefEnv.of(runtime_of(env))
+        rng = np.random.default_rng(step_seed)
+        rewards = [copy.step(int(move), rng)]
+        assert rewards[0] <= env.config.penalty + 1.0  # the penalty, plus at most a repeated sample's gain
+        base = make_planner("greedy_eta", copy)
+        while not copy.survey.done:
+            rewards.append(copy.step(int(base.predict(copy.observation())[0]), rng))
+        assert returns[move] == pytest.approx(np.polyval(rewards[::-1], 0.95), rel=1e-12, abs=1e-12)
+    assert returns[~legal].max() < returns[legal].min()

@@ -234,7 +234,9 @@ class RolloutPlanner(BasePlanner):
             base_state = None
         return np.array([self._choose(base_action, base_state)])
 
-    def move_returns(self, base_state: Any = None, discount: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    def move_returns(
+        self, base_state: Any = None, discount: float = 1.0, refused: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Each legal move's return in the belief env: the move, then the base policy to the last frame.
 
         :param base_state: the base model's recurrent state after the current observation (None for a
@@ -242,14 +244,16 @@ class RolloutPlanner(BasePlanner):
         :param discount: the reward k steps on is weighted ``discount**k``, in [0, 1]; 1 (the default,
             what the rollout maximises) is the survey's finite-horizon sum, a model's ``gamma`` makes
             the returns comparable with its Q-values
-        :return: the legal moves (k,) and their returns (k,), in reward units; empty when every move
-            is refused
+        :param refused: also the moves the env would refuse (their penalty and the sample where the
+            vessel stands are in their return): every action, a full target for a Q-network
+        :return: the moves (k,) and their returns (k,), in reward units; empty when every move is
+            refused and ``refused`` is False
         :raises ValueError: ``discount`` outside [0, 1]
         """
         if not 0.0 <= discount <= 1.0:
             raise ValueError(f"discount must be in [0, 1], got {discount}")
         legal = np.asarray(self.survey.moves.legal[0], dtype=bool)
-        candidates = np.flatnonzero(legal)
+        candidates = np.arange(legal.size) if refused else np.flatnonzero(legal)
         if candidates.size == 0:
             return candidates, np.zeros(0)
         root = BeliefEnv.of(self._runtime)

@@ -161,6 +161,12 @@ def fit(args: argparse.Namespace) -> int:
         return loss, row
 
     print(f"{train_idx.size} training states, {val_idx.size} validation states ({val_eps.size} episodes)")
+    # For scale: the one-step choice, each move's own variance drop (the observation's last 7 entries,
+    # the information features; the current observation is the window's last slot).
+    features = windows[val_idx, -1, -targets.shape[1]:]
+    one_step = fit_metrics(features, targets[val_idx], legal[val_idx])
+    print(json.dumps({"information_feature_argmax": {  # its centred error is on another scale
+        k: round(one_step[k], 4) for k in ("best_move_percent", "mean_regret")}}))
     best_loss, best_row = report(0)
     history = [best_row]
     best_state = {k: v.clone() for k, v in net.state_dict().items()}

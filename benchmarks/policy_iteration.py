@@ -71,8 +71,8 @@ def collect(args: argparse.Namespace) -> int:
         while not done:
             _, state = model.predict(obs, state=state, episode_start=first, deterministic=True)
             first = np.array([False])
-            moves, returns = rollout.move_returns(state if base is model else None, discount=model.gamma,
-                                                  refused=True)
+            _, returns = rollout.move_returns(state if base is model else None, discount=model.gamma,
+                                              refused=True)
             ok = np.asarray(env.survey.moves.legal[0], dtype=bool)
             windows.append(state.observations[0].copy())
             lengths.append(int(state.lengths[0]))
@@ -114,8 +114,8 @@ def fit_metrics(q: np.ndarray, g: np.ndarray, legal: np.ndarray) -> dict[str, fl
         agree.append(gl[pick] >= gl.max() - 1e-12)
         regret.append(gl.max() - gl[pick])
         errors.append(np.median(np.abs((ql - np.median(ql)) - (gl - np.median(gl)))))
-    return {"best_move_percent": 100.0 * float(np.mean(agree)), "median_centred_error": float(np.median(errors)),
-            "mean_regret": float(np.mean(regret))}
+    return {"best_move_percent": 100.0 * float(np.mean(agree)),
+            "median_centred_error": float(np.median(errors)), "mean_regret": float(np.mean(regret))}
 
 
 def fit(args: argparse.Namespace) -> int:
@@ -138,7 +138,7 @@ def fit(args: argparse.Namespace) -> int:
         raise SystemExit(f"--data were discounted by {sorted(gammas)}, the model's gamma is {model.gamma}")
     rng = np.random.default_rng(args.seed)
     unique = np.unique(episodes)
-    val_eps = rng.choice(unique, size=max(1, int(round(args.val_fraction * unique.size))), replace=False)
+    val_eps = rng.choice(unique, size=max(1, round(args.val_fraction * unique.size)), replace=False)
     val = np.isin(episodes, val_eps)
     train_idx, val_idx = np.flatnonzero(~val), np.flatnonzero(val)
     net = model.policy.q_net
@@ -232,8 +232,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.out.exists():
             parser.error(f"--out {args.out} exists: choose a new file")
         return collect(args)
-    if args.epochs <= 0 or args.batch_size <= 0 or not args.learning_rate > 0 or not 0 < args.val_fraction < 1:
-        parser.error("--epochs, --batch-size and --learning-rate must be > 0, --val-fraction in (0, 1)")
+    if args.epochs <= 0 or args.batch_size <= 0 or not args.learning_rate > 0:
+        parser.error("--epochs, --batch-size and --learning-rate must be > 0")
+    if not 0 < args.val_fraction < 1:
+        parser.error(f"--val-fraction must be in (0, 1), got {args.val_fraction}")
     return fit(args)
 
 

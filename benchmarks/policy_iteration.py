@@ -15,7 +15,7 @@ steered by the best measured move (the rollout's choice), or with probability ``
 random legal move.
 
 ``fit``: regress the model's Q-network on those targets (Huber loss over all 7 actions, Adam), with
-whole episodes held out for validation; the epoch with the lowest validation loss is kept, copied into
+whole pool scenarios held out for validation; the epoch with the lowest validation loss is kept, copied into
 the target network, and saved as a model ``.zip`` that ``value_of_adaptation.py`` scores. The greedy
 policy of a perfect fit is the rollout's (policy improvement over the base).
 
@@ -61,11 +61,13 @@ def collect(args: argparse.Namespace) -> int:
     model = load_recurrent(args.algo, args.init)
     base: Any = model if args.base == "model" else args.base
     rng = np.random.default_rng(args.seed)
-    windows, lengths, targets, legal, episode = [], [], [], [], []
+    windows, lengths, targets, legal, episode, scenarios = [], [], [], [], [], []
     start = time.perf_counter()
     for ep in range(args.episodes):
         seed = args.seed * 1_000_003 + ep
-        obs, _ = env.reset(seed=seed)
+        # The pool's scenarios in turn (each seed starts elsewhere), random starts.
+        scenario = (ep + args.seed * 7) % args.pool
+        obs, _ = env.reset(seed=seed, options={"scenario_index": scenario})
         rollout = RolloutPlanner(env, base=base, seed=seed)
         state, first, done = None, np.array([True]), False
         while not done:
@@ -79,6 +81,7 @@ def collect(args: argparse.Namespace) -> int:
             targets.append(returns)
             legal.append(ok)
             episode.append(ep)
+            scenarios.append(scenario)
             # Exploration stays off moves that run into a refusal later (a return 25 or more below the
             # best carries the -50 penalty): traps are in the targets, not in the visited states.
             safe = ok & (returns > returns.max() - 25.0)
@@ -96,7 +99,7 @@ def collect(args: argparse.Namespace) -> int:
             partial = args.out.with_name(args.out.stem + ".partial.npz")
             np.savez_compressed(partial, windows=np.stack(windows), lengths=np.array(lengths),
                                 targets=np.stack(targets), legal=np.stack(legal), episode=np.array(episode),
-                                info=json.dumps(info))
+                                scenario=np.array(scenarios), info=json.dumps(info))
             partial.replace(args.out)
             print(json.dumps(info), flush=True)
     return 0
@@ -124,22 +127,19 @@ def fit(args: argparse.Namespace) -> int:
     th.manual_seed(args.seed)
     model = load_recurrent(args.algo, args.init)
     parts = [np.load(p) for p in args.data]
-    offset, ep_ids = 0, []
-    for part in parts:  # episode ids made unique across files
-        ep_ids.append(part["episode"] + offset)
-        offset = int(ep_ids[-1].max()) + 1
     windows = np.concatenate([p["windows"] for p in parts]).astype(np.float32)
     lengths = np.concatenate([p["lengths"] for p in parts]).astype(np.int64)
     targets = np.concatenate([p["targets"] for p in parts]).astype(np.float32)
     legal = np.concatenate([p["legal"] for p in parts])
-    episodes = np.concatenate(ep_ids)
+    scenario = np.concatenate([p["scenario"] for p in parts])
     gammas = {json.loads(str(p["info"]))["gamma"] for p in parts}
     if gammas != {model.gamma}:
         raise SystemExit(f"--data were discounted by {sorted(gammas)}, the model's gamma is {model.gamma}")
+    # Whole training-pool scenarios are held out, so the validation figures are on unseen water.
     rng = np.random.default_rng(args.seed)
-    unique = np.unique(episodes)
-    val_eps = rng.choice(unique, size=max(1, round(args.val_fraction * unique.size)), replace=False)
-    val = np.isin(episodes, val_eps)
+    unique = np.unique(scenario)
+    val_scenarios = rng.choice(unique, size=max(1, round(args.val_fraction * unique.size)), replace=False)
+    val = np.isin(scenario, val_scenarios)
     train_idx, val_idx = np.flatnonzero(~val), np.flatnonzero(val)
     net = model.policy.q_net
     optimizer = th.optim.Adam(net.parameters(), lr=args.learning_rate)
@@ -160,7 +160,8 @@ def fit(args: argparse.Namespace) -> int:
         print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in row.items()}), flush=True)
         return loss, row
 
-    print(f"{train_idx.size} training states, {val_idx.size} validation states ({val_eps.size} episodes)")
+    print(f"{train_idx.size} training states, {val_idx.size} validation states "
+          f"(scenarios {sorted(val_scenarios.tolist())} of the pool)")
     # For scale: the one-step choice, each move's own variance drop (the observation's last 7 entries,
     # the information features; the current observation is the window's last slot).
     features = windows[val_idx, -1, -targets.shape[1]:]
@@ -221,7 +222,7 @@ def main(argv: list[str] | None = None) -> int:
     f.add_argument("--epochs", type=int, default=30, help="epochs (> 0)")
     f.add_argument("--learning-rate", type=float, default=1e-4, help="Adam's rate (> 0)")
     f.add_argument("--batch-size", type=int, default=64, help="(> 0)")
-    f.add_argument("--val-fraction", type=float, default=0.1, help="episodes held out, (0, 1)")
+    f.add_argument("--val-fraction", type=float, default=0.1, help="pool scenarios held out, (0, 1)")
     f.add_argument("--seed", type=int, default=0)
     f.add_argument("--out", type=Path, required=True, help="model .zip to write")
     args = parser.parse_args(argv)

@@ -237,7 +237,7 @@ class RolloutPlanner(BasePlanner):
     def move_returns(
         self, base_state: Any = None, discount: float = 1.0, refused: bool = False
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Each legal move's return in the belief env: the move, then the base policy to the last frame.
+        """Each legal move's (or each move's) return in the belief env: the move, then the base to the end.
 
         :param base_state: the base model's recurrent state after the current observation (None for a
             classical base or a feed-forward model)

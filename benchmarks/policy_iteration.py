@@ -130,6 +130,10 @@ def fit(args: argparse.Namespace) -> int:
     windows = np.concatenate([p["windows"] for p in parts]).astype(np.float32)
     lengths = np.concatenate([p["lengths"] for p in parts]).astype(np.int64)
     targets = np.concatenate([p["targets"] for p in parts]).astype(np.float32)
+    if args.floor is not None:
+        # How deep below the best a trapped move's return lies does not change the argmax: raising it
+        # to `best - floor` keeps the fit's capacity for the differences between the good moves.
+        targets = np.maximum(targets, targets.max(axis=1, keepdims=True) - args.floor)
     legal = np.concatenate([p["legal"] for p in parts])
     scenario = np.concatenate([p["scenario"] for p in parts])
     gammas = {json.loads(str(p["info"]))["gamma"] for p in parts}
@@ -141,9 +145,16 @@ def fit(args: argparse.Namespace) -> int:
     val_scenarios = rng.choice(unique, size=max(1, round(args.val_fraction * unique.size)), replace=False)
     val = np.isin(scenario, val_scenarios)
     train_idx, val_idx = np.flatnonzero(~val), np.flatnonzero(val)
+    if args.fresh:  # the same architecture, freshly initialised: what the targets alone teach
+        model.policy.q_net = model.policy.make_q_net()
     net = model.policy.q_net
     optimizer = th.optim.Adam(net.parameters(), lr=args.learning_rate)
     obs_t, len_t, tgt_t = th.as_tensor(windows), th.as_tensor(lengths), th.as_tensor(targets)
+
+    def loss_fn(q: th.Tensor, g: th.Tensor) -> th.Tensor:
+        if args.differences:  # only the differences between moves: both centred on their mean
+            q, g = q - q.mean(dim=1, keepdim=True), g - g.mean(dim=1, keepdim=True)
+        return F.smooth_l1_loss(q, g)
 
     def predict(idx: np.ndarray) -> np.ndarray:
         net.set_training_mode(False)
@@ -153,10 +164,10 @@ def fit(args: argparse.Namespace) -> int:
 
     def report(epoch: int) -> tuple[float, dict[str, Any]]:
         q = predict(val_idx)
-        loss = float(F.smooth_l1_loss(th.as_tensor(q), tgt_t[val_idx]))
+        loss = float(loss_fn(th.as_tensor(q), tgt_t[val_idx]))
         row = {"epoch": epoch, "val_loss": loss, **fit_metrics(q, targets[val_idx], legal[val_idx])}
         train_q = predict(train_idx)
-        row["train_loss"] = float(F.smooth_l1_loss(th.as_tensor(train_q), tgt_t[train_idx]))
+        row["train_loss"] = float(loss_fn(th.as_tensor(train_q), tgt_t[train_idx]))
         print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in row.items()}), flush=True)
         return loss, row
 
@@ -177,7 +188,7 @@ def fit(args: argparse.Namespace) -> int:
         order = rng.permutation(train_idx)
         for i in range(0, order.size, args.batch_size):
             b = order[i:i + args.batch_size]
-            loss = F.smooth_l1_loss(net(obs_t[b], len_t[b]), tgt_t[b])
+            loss = loss_fn(net(obs_t[b], len_t[b]), tgt_t[b])
             optimizer.zero_grad()
             loss.backward()
             th.nn.utils.clip_grad_norm_(net.parameters(), model.max_grad_norm)
@@ -192,7 +203,8 @@ def fit(args: argparse.Namespace) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     model.save(args.out)
     info = {"init": str(args.init), "data": [str(p) for p in args.data], "epochs": args.epochs,
-            "learning_rate": args.learning_rate, "batch_size": args.batch_size, "seed": args.seed,
+            "learning_rate": args.learning_rate, "batch_size": args.batch_size, "floor": args.floor,
+            "differences": args.differences, "fresh": args.fresh, "seed": args.seed,
             "kept_epoch": best_row["epoch"], "seconds": round(time.perf_counter() - start, 1),
             "history": history}
     args.out.with_suffix(".json").write_text(json.dumps(info, indent=1))
@@ -223,6 +235,11 @@ def main(argv: list[str] | None = None) -> int:
     f.add_argument("--learning-rate", type=float, default=1e-4, help="Adam's rate (> 0)")
     f.add_argument("--batch-size", type=int, default=64, help="(> 0)")
     f.add_argument("--val-fraction", type=float, default=0.1, help="pool scenarios held out, (0, 1)")
+    f.add_argument("--floor", type=float, default=None,
+                   help="raise every target to at least the state's best minus this (> 0; default: none)")
+    f.add_argument("--fresh", action="store_true", help="start from a freshly initialised network")
+    f.add_argument("--differences", action="store_true",
+                   help="fit only the differences between moves (Q and targets centred per state)")
     f.add_argument("--seed", type=int, default=0)
     f.add_argument("--out", type=Path, required=True, help="model .zip to write")
     args = parser.parse_args(argv)
@@ -235,6 +252,8 @@ def main(argv: list[str] | None = None) -> int:
         return collect(args)
     if args.epochs <= 0 or args.batch_size <= 0 or not args.learning_rate > 0:
         parser.error("--epochs, --batch-size and --learning-rate must be > 0")
+    if args.floor is not None and not args.floor > 0:
+        parser.error(f"--floor must be > 0, got {args.floor}")
     if not 0 < args.val_fraction < 1:
         parser.error(f"--val-fraction must be in (0, 1), got {args.val_fraction}")
     return fit(args)

@@ -56,12 +56,12 @@ def load_recurrent(algo: str, path: Path) -> DRQN:
 def collect(args: argparse.Namespace) -> int:
     env = USVSamplingEnv(
         generator=GeneratorConfig(twin=args.twin), season=args.season, reward="assimilation",
-        information=True, scenario_pool_size=args.pool, split="train",
+        information=True, observation=args.observation, scenario_pool_size=args.pool, split="train",
     )
     model = load_recurrent(args.algo, args.init)
     base: Any = model if args.base == "model" else args.base
     rng = np.random.default_rng(args.seed)
-    windows, lengths, targets, legal, episode, scenarios = [], [], [], [], [], []
+    windows, patches, lengths, targets, legal, episode, scenarios = [], [], [], [], [], [], []
     start = time.perf_counter()
     for ep in range(args.episodes):
         seed = args.seed * 1_000_003 + ep
@@ -76,7 +76,11 @@ def collect(args: argparse.Namespace) -> int:
             _, returns = rollout.move_returns(state if base is model else None, discount=model.gamma,
                                               refused=True)
             ok = np.asarray(env.survey.moves.legal[0], dtype=bool)
-            windows.append(state.observations[0].copy())
+            if isinstance(state.observations, dict):  # the dict observation: the vector and the patch
+                windows.append(state.observations["vector"][0].copy())
+                patches.append(state.observations["patch"][0].copy())
+            else:
+                windows.append(state.observations[0].copy())
             lengths.append(int(state.lengths[0]))
             targets.append(returns)
             legal.append(ok)
@@ -92,14 +96,16 @@ def collect(args: argparse.Namespace) -> int:
             obs, _, done, _, _ = env.step(action)
         if (ep + 1) % 10 == 0 or ep + 1 == args.episodes:
             # Written every 10 episodes (whole, then renamed): a stopped run keeps what it measured.
-            info = {"twin": args.twin, "season": args.season, "pool": args.pool, "base": args.base,
+            info = {"twin": args.twin, "season": args.season, "observation": args.observation,
+                    "pool": args.pool, "base": args.base,
                     "init": str(args.init), "gamma": model.gamma, "epsilon": args.epsilon,
                     "seed": args.seed, "episodes": ep + 1, "seconds": round(time.perf_counter() - start, 1)}
             args.out.parent.mkdir(parents=True, exist_ok=True)
             partial = args.out.with_name(args.out.stem + ".partial.npz")
             np.savez_compressed(partial, windows=np.stack(windows), lengths=np.array(lengths),
                                 targets=np.stack(targets), legal=np.stack(legal), episode=np.array(episode),
-                                scenario=np.array(scenarios), info=json.dumps(info))
+                                scenario=np.array(scenarios), info=json.dumps(info),
+                                **({"patches": np.stack(patches)} if patches else {}))
             partial.replace(args.out)
             print(json.dumps(info), flush=True)
     return 0
@@ -149,7 +155,16 @@ def fit(args: argparse.Namespace) -> int:
         model.policy.q_net = model.policy.make_q_net()
     net = model.policy.q_net
     optimizer = th.optim.Adam(net.parameters(), lr=args.learning_rate)
-    obs_t, len_t, tgt_t = th.as_tensor(windows), th.as_tensor(lengths), th.as_tensor(targets)
+    len_t, tgt_t = th.as_tensor(lengths), th.as_tensor(targets)
+    kinds = {"patches" in p.files for p in parts}
+    if len(kinds) > 1:
+        raise SystemExit("--data mixes vector and dict observations")
+    obs_all: Any = th.as_tensor(windows)
+    if kinds == {True}:  # dict windows: the vector and the patch image (uint8, scaled by the policy)
+        obs_all = {"vector": obs_all, "patch": th.as_tensor(np.concatenate([p["patches"] for p in parts]))}
+
+    def obs_t(idx: Any) -> Any:
+        return {k: v[idx] for k, v in obs_all.items()} if isinstance(obs_all, dict) else obs_all[idx]
 
     def loss_fn(q: th.Tensor, g: th.Tensor) -> th.Tensor:
         if args.differences:  # only the differences between moves: both centred on their mean
@@ -159,8 +174,8 @@ def fit(args: argparse.Namespace) -> int:
     def predict(idx: np.ndarray) -> np.ndarray:
         net.set_training_mode(False)
         with th.no_grad():
-            return np.concatenate([net(obs_t[idx[i:i + 1024]], len_t[idx[i:i + 1024]]).numpy()
-                                   for i in range(0, idx.size, 1024)])
+            return np.concatenate([net(obs_t(idx[i:i + 256]), len_t[idx[i:i + 256]]).numpy()
+                                   for i in range(0, idx.size, 256)])
 
     def report(epoch: int) -> tuple[float, dict[str, Any]]:
         q = predict(val_idx)
@@ -188,7 +203,7 @@ def fit(args: argparse.Namespace) -> int:
         order = rng.permutation(train_idx)
         for i in range(0, order.size, args.batch_size):
             b = order[i:i + args.batch_size]
-            loss = loss_fn(net(obs_t[b], len_t[b]), tgt_t[b])
+            loss = loss_fn(net(obs_t(b), len_t[b]), tgt_t[b])
             optimizer.zero_grad()
             loss.backward()
             th.nn.utils.clip_grad_norm_(net.parameters(), model.max_grad_norm)
@@ -220,6 +235,8 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--algo", default="d3rqn", choices=("d3rqn", "drqn"), help="the --init model's")
     c.add_argument("--base", default="greedy_variance",
                    help="the base policy: an attainable planner's name, or 'model' (the --init model)")
+    c.add_argument("--observation", default="vector", choices=("vector", "dict"),
+                   help="the env's observation (the --init model's)")
     c.add_argument("--twin", default="fronts", choices=TWINS)
     c.add_argument("--season", default="winter", choices=SEASONS)
     c.add_argument("--pool", type=int, default=64, help="training scenarios (> 0)")

@@ -12,12 +12,18 @@ last frame" is measured in the rollout planner's belief copies, discounted by th
 bootstrapping and no sampling noise (under ``reward="assimilation"`` the returns do not depend on the
 measured values). The model's observation window at that step is stored beside them. The episode is
 steered by the best measured move (the rollout's choice), or with probability ``--epsilon`` by a
-random legal move.
+random legal move that runs into no later refusal. ``--observation dict`` stores the patch windows
+too (for a ``MultiInputPolicy`` model).
 
 ``fit``: regress the model's Q-network on those targets (Huber loss over all 7 actions, Adam), with
-whole pool scenarios held out for validation; the epoch with the lowest validation loss is kept, copied into
-the target network, and saved as a model ``.zip`` that ``value_of_adaptation.py`` scores. The greedy
-policy of a perfect fit is the rollout's (policy improvement over the base).
+whole pool scenarios held out for validation; the epoch with the lowest validation loss is kept,
+copied into the target network, and saved as a model ``.zip`` that ``value_of_adaptation.py``
+scores. The greedy policy of a perfect fit is the rollout's (policy improvement over the base).
+``--differences`` fits only the differences between moves, ``--floor F`` raises a trapped move's
+target to the state's best minus F, ``--fresh`` starts from a freshly initialised network. Each
+epoch prints the validation states' share of best moves picked (over the legal moves), the median
+error on the differences between moves and the mean regret; for scale, the same for the one-step
+choice of the information features.
 
     python benchmarks/policy_iteration.py collect --init runs/adaptive/d3rqn.zip --base greedy_variance \\
         --episodes 240 --seed 0 --out runs/api/greedy_0.npz

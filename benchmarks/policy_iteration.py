@@ -42,6 +42,8 @@ from typing import Any
 import numpy as np
 import torch as th
 import torch.nn.functional as F
+from q_accuracy import centred_error  # this folder's scripts
+from value_of_adaptation import load_algo
 
 from sb3_ocean import DRQN
 from sb3_ocean.envs.usv_env import USVSamplingEnv
@@ -52,11 +54,9 @@ from sb3_ocean.planners import RolloutPlanner
 
 def load_recurrent(algo: str, path: Path) -> DRQN:
     """A saved DRQN or D3RQN model, on the CPU."""
-    import sb3_ocean
-
     if not path.is_file():
         raise SystemExit(f"--init {path} is not a file")
-    return {"d3rqn": sb3_ocean.D3RQN, "drqn": sb3_ocean.DRQN}[algo].load(path, device="cpu")
+    return load_algo(algo, path)
 
 
 def collect(args: argparse.Namespace) -> int:
@@ -128,7 +128,7 @@ def fit_metrics(q: np.ndarray, g: np.ndarray, legal: np.ndarray) -> dict[str, fl
         pick = int(np.argmax(ql))
         agree.append(gl[pick] >= gl.max() - 1e-12)
         regret.append(gl.max() - gl[pick])
-        errors.append(np.median(np.abs((ql - np.median(ql)) - (gl - np.median(gl)))))
+        errors.append(centred_error(ql, gl))
     return {"best_move_percent": 100.0 * float(np.mean(agree)),
             "median_centred_error": float(np.median(errors)), "mean_regret": float(np.mean(regret))}
 
@@ -187,7 +187,7 @@ def fit(args: argparse.Namespace) -> int:
         q = predict(val_idx)
         loss = float(loss_fn(th.as_tensor(q), tgt_t[val_idx]))
         row = {"epoch": epoch, "val_loss": loss, **fit_metrics(q, targets[val_idx], legal[val_idx])}
-        train_q = predict(train_idx)
+        train_q = predict(train_idx)  # at the same weights as the validation figures: the overfit shows
         row["train_loss"] = float(loss_fn(th.as_tensor(train_q), tgt_t[train_idx]))
         print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in row.items()}), flush=True)
         return loss, row

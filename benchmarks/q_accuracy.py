@@ -85,6 +85,13 @@ class Probe:
         return action, state
 
 
+def centred_error(q: np.ndarray, g: np.ndarray) -> float:
+    """The error on the differences between moves: Q-values and returns each centred on their median
+    over the moves, the median absolute difference (robust to the few moves whose return carries a
+    refusal's -50)."""
+    return float(np.median(np.abs((q - np.median(q)) - (g - np.median(g)))))
+
+
 def summarise(steps: list[dict[str, Any]], n_episodes: int) -> dict[str, float]:
     """The statistics of the module docstring over steps with >= 2 legal moves."""
     agree, regret, gaps, errors, rhos = [], [], [], [], []
@@ -99,8 +106,7 @@ def summarise(steps: list[dict[str, Any]], n_episodes: int) -> dict[str, float]:
         regret.append(best - float(g[own][0]) if own.any() else best - float(g.min()))
         ordered = np.sort(g)
         gaps.append(ordered[-1] - ordered[-2])
-        # Robust to the few moves after which the policy runs into a refused move (-50 in the return).
-        errors.append(np.median(np.abs((q - np.median(q)) - (g - np.median(g)))))
+        errors.append(centred_error(q, g))
         if np.ptp(q) > 0 and np.ptp(g) > 0:
             rhos.append(spearmanr(q, g).statistic)
     regret_a = np.array(regret)

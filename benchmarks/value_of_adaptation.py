@@ -37,6 +37,7 @@ import sys
 import time
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -57,17 +58,22 @@ def paired(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     return float(diff.mean()), half
 
 
+def load_algo(algo: str, path: str | Path) -> Any:
+    """A saved model of one of our algorithms (``d3qn``, ``drqn``, ``d3rqn``), on the CPU."""
+    import sb3_ocean
+
+    classes = {"d3qn": sb3_ocean.D3QN, "drqn": sb3_ocean.DRQN, "d3rqn": sb3_ocean.D3RQN}
+    if algo.lower() not in classes:
+        raise SystemExit(f"ALGO must be one of {sorted(classes)}, got {algo!r}")
+    return classes[algo.lower()].load(path, device="cpu")
+
+
 def load_model(spec: str) -> tuple[str, object]:
     name, _, target = spec.partition("=")
     algo, _, path = target.partition(":")
     if not name or not algo or not path:
         raise SystemExit(f"--models: expected NAME=ALGO:PATH, got {spec!r}")
-    import sb3_ocean
-
-    classes = {"d3qn": sb3_ocean.D3QN, "drqn": sb3_ocean.DRQN, "d3rqn": sb3_ocean.D3RQN}
-    if algo.lower() not in classes:
-        raise SystemExit(f"--models: ALGO must be one of {sorted(classes)}, got {algo!r}")
-    return name, classes[algo.lower()].load(path, device="cpu")
+    return name, load_algo(algo, path)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -17,6 +17,7 @@ Then score it against the classical planners on the held-out scenarios:
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import time
 from pathlib import Path
@@ -44,6 +45,20 @@ class RunDecay:
 
     def __call__(self, progress_remaining: float) -> float:
         return self.base * min(1.0, progress_remaining / self.start_progress)
+
+
+def fresh_learning_starts(cls: type) -> int:
+    """The constructor default of ``learning_starts`` (the recipe's: it never sets it).
+
+    A saved model's own ``learning_starts`` cannot be used for a continued run: a model continued
+    once stores ``num_timesteps + learning_starts`` there, and adding its ``num_timesteps`` again
+    would put the first update past the end of the run.
+    """
+    for klass in cls.__mro__:
+        param = inspect.signature(klass.__init__).parameters.get("learning_starts")
+        if param is not None and param.default is not inspect.Parameter.empty:
+            return int(param.default)
+    raise TypeError(f"{cls.__name__} has no learning_starts default")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -126,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
         model = cls.load(args.init, env=env, verbose=0, **kwargs)
         model.set_random_seed(args.seed)
         # The replay buffer starts empty: refill it before the first update.
-        model.learning_starts = model.num_timesteps + model.learning_starts
+        model.learning_starts = model.num_timesteps + fresh_learning_starts(cls)
     if args.learning_rate is not None or args.lr_decay:
         base_lr = args.learning_rate if args.learning_rate is not None else model.learning_rate
         if not isinstance(base_lr, float):

@@ -17,7 +17,8 @@ noise for every policy (one vessel, winter, the twin's own B in the scoring anal
   is greedy_variance (checked by ``--inflation 50,1e12,1``);
 - **the truth's inflation** (``--truth-inflation``, unattainable): ``lambda = e**2 / var_B`` cell by cell,
   the background's true squared error over its B variance, so a move scores the error it would remove
-  if the B's share of each cell's variance applied to the true error: the bound of the inflation family;
+  if the B's share of each cell's variance applied to the true error: the inflation family with
+  perfect weights;
 - **another planning B** (``--planning-b COVARIANCE,SIGMA_S,L_KM[,LOC_KM]``): greedy_variance planning
   under a B other than the one that scores, e.g. ``hybrid,0.085,40`` adds a static floor of 0.085 K
   where the ensemble says the forecast is right (the deficit measured by the calibration).
@@ -97,7 +98,7 @@ class InnovationInflation(InflatedGreedyVariance):
 
 
 class TruthInflation(InflatedGreedyVariance):
-    """Weights ``e**2 / var_B`` from the truth (unattainable: the bound of the inflation family)."""
+    """Weights ``e**2 / var_B`` from the truth (unattainable: the family with perfect weights)."""
 
     needs_truth = True
 

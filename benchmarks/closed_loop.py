@@ -23,6 +23,13 @@ noise for every policy (one vessel, winter, the twin's own B in the scoring anal
   under a B other than the one that scores, e.g. ``hybrid,0.085,40`` adds a static floor of 0.085 K
   where the ensemble says the forecast is right (the deficit measured by the calibration).
 
+A positive control (``--error-scale SIGMA,L_KM``): each scenario's background error is multiplied by
+a smooth random field ``s = exp(SIGMA g - SIGMA**2)`` (g a unit Gaussian random field of correlation
+length L km, fixed in time, drawn from the scenario's seed; E[s**2] = 1, so RMSE_raw keeps its mean),
+and the members are drawn from that background as always: the forecast is wrong by more in some
+regions than in others, and B does not know where. There the measured values do say where to go,
+and an inflation that reads them should gain.
+
 Scores on the validation scenarios (``"eval"`` stream from ``VALIDATION_START``), never the test ones:
 nothing here is chosen on the scenarios the tables report. Differences are paired, mK, 95 % intervals.
 
@@ -113,6 +120,20 @@ class TruthInflation(InflatedGreedyVariance):
         return self._lam
 
 
+def scale_errors(scenario: Any, sigma: float, length_km: float) -> Any:
+    """The scenario with its background error multiplied by a smooth log-normal field (E[s**2] = 1)."""
+    from sb3_ocean.ocean.random_fields import gaussian_random_field
+
+    grid = scenario.grid
+    rng = np.random.default_rng([int(scenario.seed), 8008])
+    g = gaussian_random_field(rng, grid.shape, (length_km / grid.dy_km, length_km / grid.dx_km))[0]
+    s = np.exp(sigma * g - sigma**2)
+    truth_b = interpolate_frames(scenario.truth, scenario.truth_times_h, scenario.background_times_h)
+    background = truth_b + s[None] * (scenario.background - truth_b)
+    return dataclasses.replace(scenario, background=background,
+                               provenance=f"{scenario.provenance}; error scale {sigma:g}, {length_km:g} km")
+
+
 def calibration(scenarios: list, assimilation: Any) -> dict[str, Any]:
     """Mean squared background error over mean B variance, overall and per decile of B variance."""
     mse, var, by_decile = [], [], []
@@ -144,6 +165,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--inflation", nargs="*", default=[], metavar="L,ALPHA,POWER")
     parser.add_argument("--truth-inflation", action="store_true")
     parser.add_argument("--planning-b", nargs="*", default=[], metavar="COV,SIGMA_S,L_KM[,LOC_KM]")
+    parser.add_argument("--error-scale", default=None, metavar="SIGMA,L_KM",
+                        help="positive control: scale each background error by a smooth log-normal field")
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
     if args.n_scenarios < 2:
@@ -176,13 +199,23 @@ def main(argv: list[str] | None = None) -> int:
                      {"assimilation": dataclasses.replace(base_b, **kw)}))
 
     scenarios = validation_scenarios("winter", args.n_scenarios, gen)
+    if args.error_scale is not None:
+        try:
+            sigma, length = (float(v) for v in args.error_scale.split(","))
+        except ValueError:
+            parser.error(f"--error-scale: expected SIGMA,L_KM (numbers), got {args.error_scale!r}")
+        if not (sigma >= 0 and length > 0):
+            parser.error(f"--error-scale: SIGMA must be >= 0 and L_KM > 0, got {args.error_scale!r}")
+        scenarios = [scale_errors(sc, sigma, length) for sc in scenarios]
     evaluator = AssimilationEvaluator(scenarios, config=default_config(generator=gen, season="winter"),
                                       n_scenarios=args.n_scenarios)
     cal = calibration(scenarios, evaluator.assimilation)
-    print(f"# closed-loop variants, twin {args.twin}, {args.n_scenarios} validation winter scenarios")
+    scaled = "" if args.error_scale is None else f", background errors scaled ({args.error_scale})"
+    print(f"# closed-loop variants, twin {args.twin}, {args.n_scenarios} validation winter scenarios{scaled}")
     print(f"B calibration: mean e^2 / mean var_B {cal['mse_over_var']:.3f}; "
           f"by decile of var_B (lowest first) {cal['by_decile']}")
-    result: dict[str, Any] = {"twin": args.twin, "n_scenarios": args.n_scenarios, "calibration": cal,
+    result: dict[str, Any] = {"twin": args.twin, "n_scenarios": args.n_scenarios,
+                              "error_scale": args.error_scale, "calibration": cal,
                               "policies": {}, "trace_ratio": {}, "seconds": {}}
     for name, policy, kwargs in todo:
         t0 = time.perf_counter()

@@ -115,7 +115,7 @@ class TruthInflation(InflatedGreedyVariance):
             config = a.config
             prior = a.ens.variance[np.ix_(a._frames, a._cells)] * config.ensemble_weight
             prior = prior.reshape(-1) + config.static_share * config.sigma_b**2
-            self._lam = (a._xb_lat - a._truth_lat) ** 2 / prior
+            self._lam = (a._xb_lat - a._truth_lat) ** 2 / np.maximum(prior, 1e-12)  # var_B > 3e-5 K^2 seen
             self._for = a._xb_lat
         return self._lam
 

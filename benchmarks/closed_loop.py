@@ -28,7 +28,8 @@ a smooth random field ``s = exp(SIGMA g - SIGMA**2)`` (g a unit Gaussian random 
 length L km, fixed in time, drawn from the scenario's seed; E[s**2] = 1, so RMSE_raw keeps its mean),
 and the members are drawn from that background as always: the forecast is wrong by more in some
 regions than in others, and B does not know where. There the measured values do say where to go,
-and an inflation that reads them should gain.
+and an inflation that reads them should gain (on ``fronts``: the truth's inflation is worth 8.3 mK
+there against 3.4 without the scaling; the innovation inflations recover at most 0.9 of it).
 
 Scores on the validation scenarios (``"eval"`` stream from ``VALIDATION_START``), never the test ones:
 nothing here is chosen on the scenarios the tables report. Differences are paired, mK, 95 % intervals.

@@ -36,7 +36,11 @@ nothing here is chosen on the scenarios the tables report. Differences are paire
 
     python benchmarks/closed_loop.py --n-scenarios 100 --baselines lawnmower greedy_variance genetic \\
         --inflation 30,2,1 60,2,1 120,2,1 60,0.5,1 60,8,1 60,2,2 --truth-inflation \\
-        --planning-b hybrid,0.085,40 hybrid,0.085,80 ensemble,0.22,40,250 --out closed_loop.json
+        --planning-b hybrid,0.085,40 hybrid,0.085,80 ensemble,0.22,40,250 ensemble,0.22,40,1000 \\
+        --out docs/results/closed_loop_fronts_100.json
+    python benchmarks/closed_loop.py --n-scenarios 100 --error-scale 0.7,150 \\
+        --baselines lawnmower greedy_variance genetic --inflation 30,2,1 60,2,1 120,2,1 60,0.5,1 60,8,1 \\
+        --truth-inflation --out docs/results/closed_loop_fronts_scaled_100.json
 """
 
 from __future__ import annotations
@@ -162,7 +166,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--n-scenarios", type=int, default=100, help="validation scenarios (>= 2)")
     parser.add_argument("--twin", default="fronts", choices=[t for t in TWINS if t != "homogeneous"])
-    parser.add_argument("--baselines", nargs="*", default=["lawnmower", "greedy_variance"])
+    parser.add_argument("--baselines", nargs="*", default=["lawnmower", "greedy_variance"],
+                        choices=("random", "lawnmower", "greedy_eta", "greedy_variance", "genetic", "oracle"))
     parser.add_argument("--inflation", nargs="*", default=[], metavar="L,ALPHA,POWER")
     parser.add_argument("--truth-inflation", action="store_true")
     parser.add_argument("--planning-b", nargs="*", default=[], metavar="COV,SIGMA_S,L_KM[,LOC_KM]")
@@ -174,6 +179,16 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--n-scenarios must be >= 2")
     if "greedy_variance" not in args.baselines:
         parser.error("--baselines must include greedy_variance (the reference)")
+    scale = None
+    if args.error_scale is not None:
+        try:
+            scale = tuple(float(v) for v in args.error_scale.split(","))
+        except ValueError:
+            scale = ()
+        if len(scale) != 2:
+            parser.error(f"--error-scale: expected SIGMA,L_KM (numbers), got {args.error_scale!r}")
+        if not (scale[0] >= 0 and scale[1] > 0):
+            parser.error(f"--error-scale: SIGMA must be >= 0 and L_KM > 0, got {args.error_scale!r}")
     todo: list[tuple[str, Any, dict | None]] = [(b, b, None) for b in args.baselines]
     for spec in args.inflation:
         try:
@@ -190,24 +205,25 @@ def main(argv: list[str] | None = None) -> int:
     base_b = twin_assimilation_config(gen, "winter")
     for spec in args.planning_b:
         parts = spec.split(",")
-        if len(parts) not in (3, 4) or parts[0] not in ("static", "ensemble", "hybrid"):
-            parser.error(f"--planning-b: expected COVARIANCE,SIGMA_S,L_KM[,LOC_KM], got {spec!r}")
-        kw: dict[str, Any] = {"covariance": parts[0], "sigma_b": float(parts[1]),
-                              "length_scale_km": float(parts[2])}
-        if len(parts) == 4:
-            kw["ensemble_localization_km"] = float(parts[3])
-        todo.append((f"planning_b_{spec}", "greedy_variance",
-                     {"assimilation": dataclasses.replace(base_b, **kw)}))
+        try:
+            numbers = [float(v) for v in parts[1:]]
+        except ValueError:
+            numbers = []
+        if len(parts) not in (3, 4) or parts[0] not in ("static", "ensemble", "hybrid") or not numbers:
+            parser.error(f"--planning-b: expected COVARIANCE,SIGMA_S,L_KM[,LOC_KM] (COVARIANCE static, "
+                         f"ensemble or hybrid; numbers), got {spec!r}")
+        kw: dict[str, Any] = {"covariance": parts[0], "sigma_b": numbers[0], "length_scale_km": numbers[1]}
+        if len(numbers) == 3:
+            kw["ensemble_localization_km"] = numbers[2]
+        try:
+            planning_b = dataclasses.replace(base_b, **kw)
+        except ValueError as error:
+            parser.error(f"--planning-b {spec}: {error}")
+        todo.append((f"planning_b_{spec}", "greedy_variance", {"assimilation": planning_b}))
 
     scenarios = validation_scenarios("winter", args.n_scenarios, gen)
-    if args.error_scale is not None:
-        try:
-            sigma, length = (float(v) for v in args.error_scale.split(","))
-        except ValueError:
-            parser.error(f"--error-scale: expected SIGMA,L_KM (numbers), got {args.error_scale!r}")
-        if not (sigma >= 0 and length > 0):
-            parser.error(f"--error-scale: SIGMA must be >= 0 and L_KM > 0, got {args.error_scale!r}")
-        scenarios = [scale_errors(sc, sigma, length) for sc in scenarios]
+    if scale is not None:
+        scenarios = [scale_errors(sc, *scale) for sc in scenarios]
     evaluator = AssimilationEvaluator(scenarios, config=default_config(generator=gen, season="winter"),
                                       n_scenarios=args.n_scenarios)
     cal = calibration(scenarios, evaluator.assimilation)

@@ -48,13 +48,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
-import time
 from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from value_of_adaptation import paired, score
 
 from sb3_ocean.assimilation.config import twin_assimilation_config
 from sb3_ocean.assimilation.ensemble import scenario_ensemble
@@ -157,9 +156,10 @@ def calibration(scenarios: list, assimilation: Any) -> dict[str, Any]:
     }
 
 
-def _interval(diff: np.ndarray) -> str:
-    half = 1.96 * float(np.std(diff, ddof=1)) / math.sqrt(diff.size)
-    return f"{diff.mean():+.1f} [{diff.mean() - half:+.1f}, {diff.mean() + half:+.1f}]"
+def _interval(a: np.ndarray, b: np.ndarray) -> str:
+    """``a - b`` in mK, mean [95 % interval] (:func:`value_of_adaptation.paired`)."""
+    mean, half = paired(1000 * a, 1000 * b)
+    return f"{mean:+.1f} [{mean - half:+.1f}, {mean + half:+.1f}]"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -234,15 +234,9 @@ def main(argv: list[str] | None = None) -> int:
     result: dict[str, Any] = {"twin": args.twin, "n_scenarios": args.n_scenarios,
                               "error_scale": args.error_scale, "calibration": cal,
                               "policies": {}, "trace_ratio": {}, "seconds": {}}
-    for name, policy, kwargs in todo:
-        t0 = time.perf_counter()
-        rows = evaluator.evaluate(policy, planner_kwargs=kwargs).rows
-        result["policies"][name] = [r.analysis_rmse for r in rows]
-        result["trace_ratio"][name] = [r.trace_ratio for r in rows]
-        result["background_rmse"] = [r.background_rmse for r in rows]
-        result["seconds"][name] = round(time.perf_counter() - t0, 1)
-        if args.out is not None:
-            args.out.write_text(json.dumps(result, indent=1))
+    out = args.out
+    score(evaluator, todo, result,
+          after_each=None if out is None else lambda: out.write_text(json.dumps(result, indent=1)))
     bg = np.array(result["background_rmse"])
     refs = [b for b in ("lawnmower", "greedy_variance", "genetic") if b in result["policies"]]
     print("| policy | reduction % | analysis MSE / background MSE | tr(Pa)/tr(B) | "
@@ -250,7 +244,7 @@ def main(argv: list[str] | None = None) -> int:
     print("|---|---|---|---|" + "---|" * len(refs) + "---|")
     for name, values in result["policies"].items():
         a = np.array(values)
-        cells = [_interval(1000 * (a - np.array(result["policies"][r]))) if r != name else "-" for r in refs]
+        cells = [_interval(a, np.array(result["policies"][r])) if r != name else "-" for r in refs]
         print(f"| {name} | {100 * (1 - a.mean() / bg.mean()):.2f} | {np.mean(a**2) / np.mean(bg**2):.3f} "
               f"| {np.mean(result['trace_ratio'][name]):.3f} | " + " | ".join(cells)
               + f" | {result['seconds'][name]} |", flush=True)

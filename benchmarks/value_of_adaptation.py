@@ -35,6 +35,7 @@ import os
 import platform
 import sys
 import time
+from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -56,6 +57,23 @@ def paired(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     diff = np.asarray(a) - np.asarray(b)
     half = 1.96 * float(np.std(diff, ddof=1)) / math.sqrt(diff.size) if diff.size > 1 else float("nan")
     return float(diff.mean()), half
+
+
+def score(evaluator: AssimilationEvaluator, todo: list[tuple[str, Any, dict | None]], entry: dict,
+          after_each: Callable[[], None] | None = None) -> None:
+    """Evaluate each ``(name, policy, planner_kwargs)`` of ``todo`` and record, under ``name``, the
+    per-scenario analysis RMSE (``entry["policies"]``), tr(Pa) / tr(B) (``entry["trace_ratio"]``) and
+    the wall seconds (``entry["seconds"]``), and the scenarios' ``entry["background_rmse"]``;
+    ``after_each()`` runs after every policy (e.g. to write what was measured so far)."""
+    for name, policy, kwargs in todo:
+        t0 = time.perf_counter()
+        rows = evaluator.evaluate(policy, planner_kwargs=kwargs).rows
+        entry["policies"][name] = [r.analysis_rmse for r in rows]
+        entry["trace_ratio"][name] = [r.trace_ratio for r in rows]
+        entry["background_rmse"] = [r.background_rmse for r in rows]
+        entry["seconds"][name] = round(time.perf_counter() - t0, 1)
+        if after_each is not None:
+            after_each()
 
 
 def load_algo(algo: str, path: str | Path) -> Any:
@@ -175,13 +193,7 @@ def main(argv: list[str] | None = None) -> int:
             if base in bases and args.model_twin not in (None, twin):
                 continue
             todo.append((f"{base}_rollout", partial(RolloutPlanner, base=bases.get(base, base)), None))
-        for name, policy, kwargs in todo:
-            t0 = time.perf_counter()
-            rows = evaluator.evaluate(policy, planner_kwargs=kwargs).rows
-            entry["policies"][name] = [r.analysis_rmse for r in rows]
-            entry["trace_ratio"][name] = [r.trace_ratio for r in rows]
-            entry["background_rmse"] = [r.background_rmse for r in rows]
-            entry["seconds"][name] = round(time.perf_counter() - t0, 1)
+        score(evaluator, todo, entry)
         result["twins"][twin] = entry
         background = np.array(entry["background_rmse"])
         print(

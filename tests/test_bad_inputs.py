@@ -398,6 +398,41 @@ def test_buffer_size_zero_is_refused(cls: type) -> None:
         cls("MlpPolicy", "CartPole-v1", buffer_size=0)
 
 
+@pytest.mark.parametrize("cls", [D3QN, DRQN, D3RQN])
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"gamma": 1.5}, r"gamma must be a number in \[0.0, 1.0\], got 1.5"),
+        ({"gamma": -0.1}, r"gamma must be a number in \[0.0, 1.0\], got -0.1"),
+        ({"tau": 0.0}, r"tau must be > 0"),
+        ({"tau": 2.0}, r"tau must be a number in \[0.0, 1.0\], got 2.0"),
+        ({"exploration_fraction": 1.5}, r"exploration_fraction must be a number in \[0.0, 1.0\]"),
+        ({"exploration_final_eps": 2.0}, r"exploration_final_eps must be a number in \[0.0, 1.0\]"),
+        ({"target_update_interval": 0}, r"target_update_interval must be an integer >= 1, got 0"),
+        ({"batch_size": 0}, r"batch_size must be an integer >= 1, got 0"),
+        ({"batch_size": -5}, r"batch_size must be an integer >= 1, got -5"),
+        # a negative norm makes clip_grad_norm_ flip the gradients' sign: training climbs the loss
+        ({"max_grad_norm": -10.0}, r"max_grad_norm must be a number > 0 \(math.inf: no clipping\), got -10"),
+        ({"max_grad_norm": 0}, r"max_grad_norm must be a number > 0"),
+        ({"double_q": "no"}, r"double_q must be True or False, got 'no'"),
+    ],
+)
+def test_q_learning_arguments_out_of_range_are_refused(cls: type, kwargs: dict, message: str) -> None:
+    # SB3's DQN takes all of these silently; every algorithm here refuses them before building anything.
+    with pytest.raises(ValueError, match="^" + message):
+        cls("MlpPolicy", "CartPole-v1", buffer_size=100, **kwargs)
+
+
+@pytest.mark.parametrize("cls", [DRQN, D3RQN])
+def test_recurrent_algorithms_take_dqns_n_steps_and_memory_flag_at_their_only_values(cls: type) -> None:
+    model = cls("MlpPolicy", "CartPole-v1", buffer_size=100, n_steps=1, optimize_memory_usage=False)
+    assert model.n_steps == 1 and model.optimize_memory_usage is False
+    with pytest.raises(ValueError, match=r"^n_steps must be 1 for DRQN / D3RQN .*got 3"):
+        cls("MlpPolicy", "CartPole-v1", buffer_size=100, n_steps=3)
+    with pytest.raises(ValueError, match=r"^optimize_memory_usage must be False for DRQN / D3RQN"):
+        cls("MlpPolicy", "CartPole-v1", buffer_size=100, optimize_memory_usage=True)
+
+
 @pytest.mark.parametrize("cls", [DRQN, D3RQN])
 def test_window_length_is_bounded(cls: type) -> None:
     with pytest.raises(ValueError, match=f"^window_length must be an integer in 1..{MAX_WINDOW_LENGTH}"):

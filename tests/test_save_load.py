@@ -126,3 +126,17 @@ def test_excluded_runtime_state(tmp_path, algo):
     data, _, _ = load_from_zip_file(tmp_path / "model.zip")
     assert "_last_window_state" not in data and "q_net" not in data and "replay_buffer" not in data
     assert data["window_length"] == 5
+
+
+@pytest.mark.parametrize("algo", [DRQN, D3RQN])
+def test_load_with_the_policy_kwargs_of_training(tmp_path, algo):
+    # SB3's load compares policy_kwargs= with the saved ones; the window the algorithm adds to them
+    # must not make the training dict differ (DQN.load accepts its own), while another dict is refused.
+    kwargs = dict(net_arch=[32])
+    model = algo("MlpPolicy", "CartPole-v1", buffer_size=10, window_length=5, policy_kwargs=kwargs)
+    model.save(tmp_path / "m")
+    loaded = algo.load(tmp_path / "m", policy_kwargs=kwargs)
+    assert loaded.window_length == loaded.policy.window_length == 5
+    assert kwargs == dict(net_arch=[32])  # the caller's dict is not changed
+    with pytest.raises(ValueError, match="do not equal the stored policy kwargs"):
+        algo.load(tmp_path / "m", policy_kwargs=dict(net_arch=[64]))

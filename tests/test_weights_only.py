@@ -97,6 +97,8 @@ def test_weights_only_load_predicts_as_a_normal_load(algorithm: type, kwargs: di
     assert type(rebuilt.policy) is type(normal.policy)
     assert rebuilt.observation_space == normal.observation_space
     assert rebuilt.action_space == normal.action_space
+    # predict(deterministic=False) explores with the saved epsilon, as after SB3's load
+    assert rebuilt.exploration_rate == normal.exploration_rate > 0
     for key, value in normal.policy.state_dict().items():
         assert th.equal(rebuilt.policy.state_dict()[key], value), key
     rng = np.random.default_rng(0)

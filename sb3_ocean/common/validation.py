@@ -48,6 +48,52 @@ def check_buffer_size(buffer_size: Any) -> None:
         raise ValueError(f"buffer_size must be an integer >= 1 transition, got {buffer_size!r}")
 
 
+def check_q_learning_arguments(
+    *,
+    tau: Any,
+    gamma: Any,
+    exploration_fraction: Any,
+    exploration_initial_eps: Any,
+    exploration_final_eps: Any,
+    target_update_interval: Any,
+    batch_size: Any,
+    max_grad_norm: Any,
+    double_q: Any,
+) -> None:
+    """The Q-learning constructor arguments SB3's DQN takes unchecked (D3QN, DRQN, D3RQN).
+
+    SB3 accepts, for example, ``gamma=1.5``, ``tau=0`` (the target network never moves),
+    ``batch_size=0`` (NaN losses) and a negative ``max_grad_norm`` (``clip_grad_norm_`` then flips
+    the gradients' sign, so training climbs the loss).
+
+    :raises ValueError: naming the first argument outside its allowed range
+    """
+    for name, value in (
+        ("tau", tau),
+        ("gamma", gamma),
+        ("exploration_fraction", exploration_fraction),
+        ("exploration_initial_eps", exploration_initial_eps),
+        ("exploration_final_eps", exploration_final_eps),
+    ):
+        if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating) or not (
+            0.0 <= value <= 1.0
+        ):
+            raise ValueError(f"{name} must be a number in [0.0, 1.0], got {value!r}")
+    if tau == 0.0:
+        raise ValueError("tau must be > 0 (0 never updates the target network)")
+    for name, value in (("target_update_interval", target_update_interval), ("batch_size", batch_size)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    if (
+        isinstance(max_grad_norm, bool)
+        or not isinstance(max_grad_norm, int | float | np.integer | np.floating)
+        or not max_grad_norm > 0
+    ):
+        raise ValueError(f"max_grad_norm must be a number > 0 (math.inf: no clipping), got {max_grad_norm!r}")
+    if not isinstance(double_q, bool):
+        raise ValueError(f"double_q must be True or False, got {double_q!r}")
+
+
 def check_window_length(window_length: Any) -> None:
     """``window_length``: a whole number of observations in 1..:data:`MAX_WINDOW_LENGTH`.
 
@@ -91,6 +137,19 @@ def saved_policy_module(path: str | Path) -> str | None:
     :return: e.g. ``"sb3_ocean.d3rqn.policies"``, or None when the file does not record one
     :raises ValueError: for a file that is not an SB3 model zip
     """
+    data = saved_data(path)
+    policy = data.get("policy_class")
+    module = policy.get("__module__") if isinstance(policy, dict) else None
+    return module if isinstance(module, str) else None
+
+
+def saved_data(path: str | Path) -> dict[str, Any]:
+    """The ``data`` JSON of an SB3 ``.zip``, read as plain JSON: nothing is unpickled (entries SB3
+    pickled stay base64 text).
+
+    :param path: the model file (``.zip`` added as SB3 does when missing)
+    :raises ValueError: for a file that is not an SB3 model zip
+    """
     file = Path(path)
     if not file.is_file() and Path(f"{path}.zip").is_file():
         file = Path(f"{path}.zip")
@@ -99,9 +158,7 @@ def saved_policy_module(path: str | Path) -> str | None:
             data = json.loads(archive.read("data"))
     except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, UnicodeDecodeError) as error:
         raise ValueError(f"model file {path} is not an SB3 model zip ({error})") from None
-    policy = data.get("policy_class") if isinstance(data, dict) else None
-    module = policy.get("__module__") if isinstance(policy, dict) else None
-    return module if isinstance(module, str) else None
+    return data if isinstance(data, dict) else {}
 
 
 def check_saved_algorithm(algorithm: type, path: Any) -> None:

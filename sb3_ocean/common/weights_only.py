@@ -225,4 +225,10 @@ def load_weights_only(
     except RuntimeError as error:
         first = str(error).splitlines()[0]
         raise ValueError(f"model file {path}: policy.pth does not fit the rebuilt policy ({first})") from None
+    # The epsilon of predict(deterministic=False), restored as SB3's load restores it.
+    rate = data.get("exploration_rate")
+    if hasattr(model, "exploration_rate") and isinstance(rate, int | float) and not isinstance(rate, bool):
+        if not 0.0 <= rate <= 1.0:
+            raise ValueError(f"model file {path}: exploration_rate must lie in [0, 1], got {rate}")
+        model.exploration_rate = float(rate)
     return model

@@ -18,6 +18,7 @@ from sb3_ocean.common.torch_layers import TDLoss, check_td_loss, td_error_loss, 
 from sb3_ocean.common.validation import (
     check_buffer_size,
     check_finite_observation,
+    check_q_learning_arguments,
     check_saved_algorithm,
     check_total_timesteps,
 )
@@ -109,9 +110,18 @@ class D3QN(DQN):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
+        check_q_learning_arguments(
+            tau=tau,
+            gamma=gamma,
+            exploration_fraction=exploration_fraction,
+            exploration_initial_eps=exploration_initial_eps,
+            exploration_final_eps=exploration_final_eps,
+            target_update_interval=target_update_interval,
+            batch_size=batch_size,
+            max_grad_norm=max_grad_norm,
+            double_q=double_q,
+        )
         check_buffer_size(buffer_size)
-        if not isinstance(double_q, bool):
-            raise ValueError(f"double_q must be True or False, got {double_q!r}")
         check_td_loss(td_loss)
         # Set before DQN.__init__, which calls _setup_model() when _init_setup_model is True.
         self.double_q = double_q

@@ -20,8 +20,10 @@ from sb3_ocean.common.torch_layers import TDLoss, check_td_loss, td_error_loss, 
 from sb3_ocean.common.validation import (
     check_buffer_size,
     check_finite_observation,
+    check_q_learning_arguments,
     check_saved_algorithm,
     check_total_timesteps,
+    saved_data,
 )
 from sb3_ocean.drqn.policies import CnnPolicy, DRQNPolicy, MlpPolicy, MultiInputPolicy, RecurrentQNetwork
 
@@ -61,6 +63,9 @@ class DRQN(RecurrentOffPolicyAlgorithm):
     :param gradient_steps: gradient steps per update (-1: as many as env steps collected)
     :param replay_buffer_class: a :class:`SequenceReplayBuffer` subclass, or None (the default buffer)
     :param replay_buffer_kwargs: extra buffer arguments
+    :param optimize_memory_usage: SB3's DQN argument, taken only at False (the sequence buffer stores
+        what windows need)
+    :param n_steps: SB3's DQN argument, taken only at 1 (one-step targets over windows)
     :param target_update_interval: env steps between target updates
     :param exploration_fraction: fraction of training over which epsilon decays
     :param exploration_initial_eps: initial epsilon
@@ -103,6 +108,8 @@ class DRQN(RecurrentOffPolicyAlgorithm):
         gradient_steps: int = 1,
         replay_buffer_class: type[Any] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
+        optimize_memory_usage: bool = False,
+        n_steps: int = 1,
         target_update_interval: int = 1000,
         exploration_fraction: float = 0.1,
         exploration_initial_eps: float = 1.0,
@@ -119,7 +126,7 @@ class DRQN(RecurrentOffPolicyAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
-        _check_arguments(
+        check_q_learning_arguments(
             tau=tau,
             gamma=gamma,
             exploration_fraction=exploration_fraction,
@@ -127,9 +134,22 @@ class DRQN(RecurrentOffPolicyAlgorithm):
             exploration_final_eps=exploration_final_eps,
             target_update_interval=target_update_interval,
             batch_size=batch_size,
+            max_grad_norm=max_grad_norm,
+            double_q=double_q,
         )
         check_td_loss(td_loss)
         check_buffer_size(buffer_size)
+        # Accepted for SB3's DQN signature (so a DQN config can name them), at their only values: the
+        # sequence buffer keeps next observations itself and the windows' targets are one-step.
+        if optimize_memory_usage is not False:
+            raise ValueError(
+                "optimize_memory_usage must be False for DRQN / D3RQN (the sequence buffer), "
+                f"got {optimize_memory_usage!r}"
+            )
+        if isinstance(n_steps, bool) or n_steps != 1:
+            raise ValueError(
+                f"n_steps must be 1 for DRQN / D3RQN (one-step targets over windows), got {n_steps!r}"
+            )
         super().__init__(
             policy,
             env,
@@ -325,6 +345,13 @@ class DRQN(RecurrentOffPolicyAlgorithm):
         :raises ValueError: naming the algorithm the file holds
         """
         check_saved_algorithm(cls, path)
+        given = kwargs.get("policy_kwargs")
+        if isinstance(given, dict) and "window_length" not in given and isinstance(path, str | pathlib.Path):
+            # The policy's kwargs are saved with the window (set from the algorithm's window_length):
+            # the dict the model was built with must compare equal to them in SB3's load.
+            window = saved_data(path).get("window_length")
+            if isinstance(window, int):
+                kwargs["policy_kwargs"] = {**given, "window_length": window}
         return super().load(path, *args, **kwargs)  # type: ignore[return-value]
 
     def _excluded_save_params(self) -> list[str]:
@@ -332,34 +359,6 @@ class DRQN(RecurrentOffPolicyAlgorithm):
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer"], []
-
-
-def _check_arguments(
-    *,
-    tau: float,
-    gamma: float,
-    exploration_fraction: float,
-    exploration_initial_eps: float,
-    exploration_final_eps: float,
-    target_update_interval: int,
-    batch_size: int,
-) -> None:
-    """ValueError naming the first of DRQN's arguments outside its allowed range."""
-    for name, value in (
-        ("tau", tau),
-        ("gamma", gamma),
-        ("exploration_fraction", exploration_fraction),
-        ("exploration_initial_eps", exploration_initial_eps),
-        ("exploration_final_eps", exploration_final_eps),
-    ):
-        if not 0.0 <= value <= 1.0:
-            raise ValueError(f"{name} must lie in [0.0, 1.0], got {value}")
-    if tau == 0.0:
-        raise ValueError("tau must be > 0 (0 never updates the target network)")
-    if target_update_interval < 1:
-        raise ValueError(f"target_update_interval must be >= 1, got {target_update_interval}")
-    if batch_size < 1:
-        raise ValueError(f"batch_size must be >= 1, got {batch_size}")
 
 
 def _cut(obs: Any, start: int, stop: int | None) -> Any:

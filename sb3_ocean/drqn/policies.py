@@ -371,6 +371,15 @@ class DRQNPolicy(RecurrentWindowPolicy):
         net_args = self._update_features_extractor(self.net_args, features_extractor=None)
         return RecurrentQNetwork(**net_args).to(self.device)
 
+    def set_training_mode(self, mode: bool) -> None:
+        """Training or evaluation mode (dropout, batch norm) for the online network only, as SB3's
+        ``DQNPolicy`` does: the target network stays in evaluation mode.
+
+        :param mode: True for training mode
+        """
+        self.q_net.set_training_mode(mode)
+        self.training = mode
+
     def forward(self, obs: TensorObs, lengths: th.Tensor) -> th.Tensor:  # type: ignore[override]
         """Q-values of the online network, shape (batch, n_actions); see :meth:`RecurrentQNetwork.forward`.
 

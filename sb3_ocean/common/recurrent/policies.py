@@ -8,6 +8,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.preprocessing import is_image_space, maybe_transpose
 
 from sb3_ocean.common.recurrent.type_aliases import NumpyObs, TensorObs, WindowState
 
@@ -53,15 +54,24 @@ class RecurrentWindowPolicy(BasePolicy):
         :return: the batch and the vectorized flag
         """
         vectorized = self.is_vectorized_observation(observation)
+
+        def as_batch(value: Any, space: spaces.Space) -> np.ndarray:
+            # Channel-last images become channel-first first, as SB3's obs_to_tensor does
+            # (maybe_transpose): a plain reshape would scramble their pixels.
+            array = np.asarray(value)
+            if is_image_space(space):
+                array = maybe_transpose(array, space)
+            return array.reshape((-1, *space.shape))  # type: ignore[misc]
+
         if isinstance(self.observation_space, spaces.Dict):
             if not isinstance(observation, dict):
                 raise ValueError("observation must be a dict for a Dict observation space")
             batch: NumpyObs = {
-                key: np.asarray(observation[key]).reshape((-1, *subspace.shape))  # type: ignore[misc]
+                key: as_batch(observation[key], subspace)
                 for key, subspace in self.observation_space.spaces.items()
             }
         else:
-            batch = np.asarray(observation).reshape((-1, *self.observation_space.shape))  # type: ignore[misc]
+            batch = as_batch(observation, self.observation_space)
         return batch, vectorized
 
     def initial_window(self, n_envs: int) -> WindowState:

@@ -19,9 +19,11 @@ from sb3_ocean.ocean.io import (
     ReadOptions,
     convert,
     infer_season,
+    read_forecast,
     read_scenario,
     write_scenario,
 )
+from sb3_ocean.ocean.preprocessing import interpolate_frames
 from sb3_ocean.ocean.scenario import Scenario
 
 EPOCH = np.datetime64("2021-01-01T00:00:00", "s")
@@ -483,6 +485,18 @@ def test_write_read_round_trip_is_exact(tmp_path: Path, seed: int | None) -> Non
 def test_round_trip_keeps_non_default_frames(tmp_path: Path) -> None:
     scenario = make_scenario(np.array([0.0, 3.0, 6.0, 9.0, 12.0]), np.array([0.0, 4.0, 12.0]))
     assert_same_scenario(scenario, read_scenario(write_scenario(scenario, tmp_path / "s.nc")))
+
+
+def test_read_forecast_of_a_scenario_file_leaves_its_truth_out(tmp_path: Path) -> None:
+    # The truth slot of a forecast read alone holds the forecast on the truth frames, never the truth
+    # a scenario file also stores.
+    scenario = make_scenario(seed=7)
+    forecast = read_forecast(write_scenario(scenario, tmp_path / "s.nc"))
+    np.testing.assert_array_equal(forecast.background, scenario.background)
+    on_truth = interpolate_frames(scenario.background, scenario.background_times_h, scenario.truth_times_h)
+    np.testing.assert_array_equal(forecast.truth, on_truth)
+    np.testing.assert_array_equal(forecast.truth_times_h, scenario.truth_times_h)
+    assert not np.allclose(forecast.truth[:, scenario.sea], scenario.truth[:, scenario.sea])
 
 
 def test_written_file_is_cf(tmp_path: Path) -> None:

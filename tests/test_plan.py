@@ -37,7 +37,7 @@ from sb3_ocean.experiments.plan import (
 )
 from sb3_ocean.experiments.waypoints import output_format, plan_text, write_plan
 from sb3_ocean.ocean.generator import generate_scenario
-from sb3_ocean.ocean.grid import EARTH_RADIUS_KM, Grid
+from sb3_ocean.ocean.grid import EARTH_RADIUS_KM, Grid, bilinear
 from sb3_ocean.ocean.scenario import Scenario
 
 geojson = pytest.importorskip("geojson")
@@ -294,6 +294,9 @@ def test_starts_on_land_outside_or_boxed_in_are_refused(forecast_file: Path) -> 
         (["--start", "125,17", "--model", "ppo:x.zip"], "--model must be ALGO:PATH"),
         (["--start", "125,17", "--model", "d3qn:missing.zip"], "--model: file missing.zip does not exist"),
         (["--start", "125"], "LON,LAT"),
+        (["--start", "125,17,400"], "heading_deg must lie in [0, 360] degrees"),
+        (["--start", "125,17", "--start", "125.1,17"],
+         "vessels 0 (125, 17) and 1 (125.1, 17) are 1 cells apart"),
     ],
 )
 def test_cli_errors_are_one_line_with_status_2(
@@ -360,11 +363,15 @@ def test_replanning_assimilates_the_samples_and_plans_the_rest() -> None:
     for v in range(2):
         rows = again.vessel(v)
         assert (rows["lon"][0], rows["lat"][0]) == pytest.approx((positions[v].lon, positions[v].lat))
-    # The plan is made over the analysis: the values it expects differ from the forecast near the samples.
+    # The plan is made over the analysis: the values it expects (``value``) differ from the forecast
+    # near the samples, while ``background`` (the waypoints' forecast_sst_c) is the forecast's.
     reference = planning_scenario(forecast)
-    index = np.rint(again.samples["y"]).astype(int), np.rint(again.samples["x"]).astype(int)
-    forecast_there = reference.truth[again.samples["frame"], index[0], index[1]]
-    assert np.max(np.abs(again.samples["background"] - forecast_there)) > 0.01
+    forecast_there = np.array([
+        bilinear(reference.truth[r["frame"]], reference.grid, np.array([r["x"]]), np.array([r["y"]]))[0]
+        for r in again.samples
+    ])
+    np.testing.assert_allclose(again.samples["background"], forecast_there, rtol=0, atol=1e-12)
+    assert np.max(np.abs(again.samples["value"] - forecast_there)) > 0.01
     # The expected posterior std counts the day-1 samples: never above the open-loop plan's there.
     assert np.all(again.posterior_std > 0) and np.all(again.posterior_std < 0.22)
     with pytest.raises(ValueError, match="before the re-plan frame"):
@@ -387,10 +394,15 @@ def test_observations_csv_with_iso_times(forecast_file: Path, tmp_path: Path) ->
     with pytest.raises(ValueError, match=r"missing column\(s\) \['lat'\]"):
         read_observations(path, scenario, start)
     path.write_text("time,lon,lat,value\n2021-02-01T00:00,125,17,22\n", encoding="utf-8")
-    with pytest.raises(ValueError, match=r"observations\[0\]: time .* outside the window"):
+    with pytest.raises(ValueError, match=r"obs.csv' line 2: time .* outside the window"):
         read_observations(path, scenario, start)
     with pytest.raises(ValueError, match="lies on or next to land"):
         observation_samples(scenario, [0.0], [126.5], [19.5], [22.0])
+    # in a file, the error names the line (the header is line 1)
+    path.write_text("time,lon,lat,value\n0,125,17,22\n6,126.5,19.5,22\n", encoding="utf-8")
+    on_land = r"^observations file .*obs.csv' line 3 at \(126.5, 19.5\) lies on or next to land"
+    with pytest.raises(ValueError, match=on_land):
+        read_observations(path, scenario, start)
 
 
 def test_cli_replan_from_an_observations_file(

@@ -118,8 +118,9 @@ def ensemble_assimilation(scenario: Scenario) -> AssimilationConfig:
 class Plan:
     """Waypoints of a survey plan: one row per planned sample.
 
-    :param samples: SAMPLE_DTYPE rows ordered by frame then vessel; ``value`` and ``background`` are the
-        forecast (or analysis) there, degC; ``time_h`` hours since the window start
+    :param samples: SAMPLE_DTYPE rows ordered by frame then vessel; ``background`` is the forecast
+        there, degC (also after a re-plan, which plans on the analysis: ``value`` holds the field planned
+        on); ``time_h`` hours since the window start
     :param posterior_std: expected analysis error standard deviation at each sample, K, shape (m,)
     :param prior_std: background error standard deviation of the assimilation's B, K: its
         root-mean-square over the window's sea cells and frames (a hybrid B's varies from cell to cell)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -86,6 +87,14 @@ def observation_samples(
     return rows
 
 
+def _forecast_at(scenario: Scenario, samples: np.ndarray) -> np.ndarray:
+    """The forecast (``scenario.truth`` of a planning scenario) at samples' frames and positions, degC."""
+    index, weight = bilinear_weights(scenario.grid, samples["x"], samples["y"])
+    values = scenario.truth.reshape(scenario.truth_times_h.size, -1)[samples["frame"][:, None], index]
+    # A land corner has weight 0 and a NaN value: it adds nothing.
+    return np.where(weight > 0, values * weight, 0.0).sum(axis=1)
+
+
 def read_observations(path: str | Path, scenario: Scenario, start_time: np.datetime64 | None) -> np.ndarray:
     """Read an observations CSV (columns ``time, lon, lat, value``, optional ``vessel``) into samples.
 
@@ -120,14 +129,22 @@ def read_observations(path: str | Path, scenario: Scenario, start_time: np.datet
                 raise ValueError(f"observations file {str(path)!r} line {line}: {err}") from None
     if not columns["time"]:
         raise ValueError(f"observations file {str(path)!r} has no rows")
-    return observation_samples(
-        scenario,
-        columns["time"],
-        columns["lon"],
-        columns["lat"],
-        columns["value"],
-        np.asarray(columns["vessel"], dtype=np.int64),
-    )
+    try:
+        return observation_samples(
+            scenario,
+            columns["time"],
+            columns["lon"],
+            columns["lat"],
+            columns["value"],
+            np.asarray(columns["vessel"], dtype=np.int64),
+        )
+    except ValueError as err:
+        # "observations[k]: ..." names the k-th data row: the file's line k + 2 (after the header).
+        found = re.match(r"observations\[(\d+)\](.*)", str(err), flags=re.DOTALL)
+        if found is None:
+            raise
+        line = int(found.group(1)) + 2
+        raise ValueError(f"observations file {str(path)!r} line {line}{found.group(2)}") from None
 
 
 def _hours(text: str, start_time: np.datetime64 | None) -> float:
@@ -254,6 +271,8 @@ def replan(
     tracks = tracks[tracks["frame"] <= n - 1 - frame].copy()
     tracks["frame"] += frame
     tracks["time_h"] = base.truth_times_h[tracks["frame"]]
+    # The remaining window was planned on the analysis; the waypoints' forecast SST is the forecast's.
+    tracks["background"] = _forecast_at(base, tracks)
     with_obs = np.concatenate([observations, tracks]).astype(SAMPLE_DTYPE)
     std, prior = posterior_std(base, with_obs, config, opts.ensemble)
     return opts.plan(base, tracks, (std[observations.size :], prior), cells)

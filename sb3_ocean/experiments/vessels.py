@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sb3_ocean.envs.config import HEADING_STEP_DEG, paper_grid
+from sb3_ocean.envs.config import HEADING_STEP_DEG, SurveyConfig, paper_grid
 from sb3_ocean.ocean.grid import KM_PER_DEG_LAT, Grid, bilinear_weights
 from sb3_ocean.ocean.scenario import TRUTH_STEP_H, Scenario
 
@@ -96,8 +96,8 @@ class VesselStart:
 
     :param lon: longitude, degrees east
     :param lat: latitude, degrees north, in [-90, 90]
-    :param heading_deg: compass heading, degrees clockwise from north, or None (towards the box centre);
-        rounded to the env's 15-degree lattice
+    :param heading_deg: compass heading, degrees clockwise from north in [0, 360], or None (towards the
+        box centre); rounded to the env's 15-degree lattice
     """
 
     lon: float
@@ -113,6 +113,11 @@ class VesselStart:
                 raise ValueError(f"VesselStart.{name} must be a finite number (degrees), got {value!r}")
         if not -90 <= self.lat <= 90:
             raise ValueError(f"VesselStart.lat must lie in [-90, 90] degrees, got {self.lat}")
+        if self.heading_deg is not None and not 0 <= self.heading_deg <= 360:
+            raise ValueError(
+                "VesselStart.heading_deg must lie in [0, 360] degrees clockwise from north, "
+                f"got {self.heading_deg}"
+            )
 
     @classmethod
     def parse(cls, text: str) -> VesselStart:
@@ -165,4 +170,14 @@ def start_cells(starts: Sequence[VesselStart], scenario: Scenario) -> tuple[np.n
             raise ValueError(f"{where} lies on {kind}: allowed: a water cell of the forecast")
         xy[v] = (x, y)
         headings.append(_env_heading(start, x, y, grid))
+    safety = SurveyConfig.safety_distance_cells
+    for a in range(len(starts)):
+        for b in range(a + 1, len(starts)):
+            apart = math.hypot(*(xy[a] - xy[b]))
+            if apart < safety:
+                raise ValueError(
+                    f"the starts of vessels {a} ({starts[a].lon:g}, {starts[a].lat:g}) and {b} "
+                    f"({starts[b].lon:g}, {starts[b].lat:g}) are {apart:.2g} cells apart; allowed: at "
+                    f"least {safety:g} cells (the survey's safety distance)"
+                )
     return xy, tuple(headings)

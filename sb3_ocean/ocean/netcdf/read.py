@@ -29,6 +29,7 @@ every frame of the window.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -47,6 +48,7 @@ from sb3_ocean.ocean.netcdf.cf import (
     time_axis,
 )
 from sb3_ocean.ocean.netcdf.options import ReadOptions, infer_season, parse_time
+from sb3_ocean.ocean.preprocessing import interpolate_frames
 from sb3_ocean.ocean.regrid import (
     SNAP,
     Box,
@@ -205,7 +207,15 @@ def read_forecast(
         variable=variable, box=box, resolution=resolution, start=parse_time("start", start), season=season
     )
     with _opened(forecast, "forecast") as (ds, label):
-        return _read(options, barrier, ds, label, ds, label, same_source=False)
+        scenario = _read(options, barrier, ds, label, ds, label, same_source=False)
+        if is_scenario_file(ds):
+            # A scenario file's forecast is its background, on the file's own frames: its truth must
+            # not reach the truth slot, which holds the forecast interpolated onto the truth frames
+            # (as the frames of any other forecast file are).
+            on_truth = interpolate_frames(scenario.background, scenario.background_times_h,
+                                          scenario.truth_times_h)
+            scenario = dataclasses.replace(scenario, truth=on_truth)
+        return scenario
 
 
 #: Names of an ensemble file's member dimension, tried in order by :func:`read_members`.

@@ -129,6 +129,72 @@ def test_code_strings_in_a_config_file_are_refused_and_not_run(
     assert not (tmp_path / "logs").exists()
 
 
+@pytest.mark.parametrize(
+    ("key", "value", "expected"),
+    [
+        # rl_zoo3 would import these and call them with the file's keyword arguments
+        ("callback", "[{{subprocess.Popen: {{args: 'touch {pwned}', shell: true}}}}]",
+         "'subprocess.Popen' is not a class of a trusted module"),
+        ("env_wrapper", "[{{subprocess.Popen: {{args: 'touch {pwned}', shell: true}}}}]",
+         "'subprocess.Popen' is not a class of a trusted module"),
+        ("vec_env_wrapper", "os.system", "'os.system' is not a class of a trusted module"),
+        ("policy", "os.system", "'os.system' is not a class of a trusted module"),
+        # a trusted module, but not the kind of class the key takes
+        ("callback", "gymnasium.wrappers.TimeLimit", "'gymnasium.wrappers.TimeLimit' is not a subclass of"),
+        ("env_wrapper", "[5]", "expected a dotted class name"),
+    ],
+)
+def test_class_names_in_a_config_file_are_trusted_classes_only(
+    key: str, value: str, expected: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    pwned = tmp_path / "pwned"
+    conf = tmp_path / "conf.yml"
+    conf.write_text(
+        f"CartPole-v1:\n  n_timesteps: 100\n  policy: MlpPolicy\n  {key}: {value.format(pwned=pwned)}\n"
+    )
+    line = _one_line_error([*TRAIN, "-conf", str(conf), "-f", "logs", "--verbose", "0"], capsys)
+    assert f"conf.yml [CartPole-v1] {key}: " in line and expected in line
+    assert not pwned.exists()
+    assert not (tmp_path / "logs").exists()
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("CartPole-v1: 5\n", "[CartPole-v1] must be a mapping of hyperparameters, got 5"),
+        ("CartPole-v1:\n  n_timesteps: 100\n  policy: MlpPolicy\n  n_envs: 0\n",
+         "n_envs must be an integer >= 1, got 0"),
+        ("CartPole-v1:\n  n_timesteps: 100\n  policy: MlpPolicy\n  frame_stack: 0\n",
+         "frame_stack must be an integer >= 1, got 0"),
+    ],
+)
+def test_malformed_config_entries_are_one_line_errors(
+    text: str,
+    expected: str,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    conf = tmp_path / "conf.yml"
+    conf.write_text(text)
+    line = _one_line_error([*TRAIN, "-conf", str(conf), "-f", "logs", "--verbose", "0"], capsys)
+    assert expected in line
+    assert not (tmp_path / "logs").exists()
+
+
+def test_trusted_classes_in_a_config_file_are_taken() -> None:
+    entry = {
+        "policy": "MlpPolicy",
+        "env_wrapper": [{"gymnasium.wrappers.TimeLimit": {"max_episode_steps": 5}}],
+        "vec_env_wrapper": "stable_baselines3.common.vec_env.VecMonitor",
+        "callback": "stable_baselines3.common.callbacks.StopTrainingOnMaxEpisodes",
+    }
+    zoo.check_named_classes(entry, "conf.yml")
+
+
 def test_literal_config_values_turn_strings_into_data() -> None:
     import torch
 
@@ -166,6 +232,8 @@ def _fake_run(tmp_path: Path, config: str | None = None, args: str | None = None
         ("config", "a: !!python/object/new:os.system ['touch {pwned}']\n", "python/object/new:os.system"),
         ("args", "env: [CartPole-v1\n", "is not valid YAML"),
         ("config", "normalize: \"__import__('os').system('touch {pwned}')\"\n", "normalize: "),
+        ("config", "env_wrapper:\n- subprocess.Popen:\n    args: touch {pwned}\n    shell: true\n",
+         "env_wrapper: 'subprocess.Popen' is not a class of a trusted module"),
     ],
 )
 def test_enjoy_reads_run_files_as_data_before_rl_zoo3(
@@ -217,6 +285,18 @@ def test_run_files_as_rl_zoo3_writes_them_are_read(tmp_path: Path) -> None:
         ([*TRAIN, "--device", "gpu"], "--device must be auto, cpu, cuda or cuda:N, got 'gpu'"),
         (["enjoy", "--algo", "dqn", "--env", "CartPole-v1", "--device", "cuda:7"], "--device cuda:7: no"),
         (["demo", "--device", "cuda:7", "--out", "demo"], "--device cuda:7: no"),
+        ([*TRAIN, "--eval-episodes", "0"], "--eval-episodes must be >= 1, got 0"),
+        ([*TRAIN, "--n-eval-envs", "0"], "--n-eval-envs must be >= 1, got 0"),
+        ([*TRAIN, "--eval-freq", "-5"], "--eval-freq must be a positive number of steps or -1"),
+        ([*TRAIN, "--eval-freq", "0"], "--eval-freq must be a positive number of steps or -1"),
+        (["optimize", "--algo", "dqn", "--env", "CartPole-v1", "--n-trials", "0"], "--n-trials must be >= 1"),
+        (["optimize", "--algo", "dqn", "--env", "CartPole-v1", "--n-jobs", "0"], "--n-jobs must be >= 1"),
+        (["optimize", "--algo", "dqn", "--env", "CartPole-v1", "--n-evaluations", "0"],
+         "--n-evaluations must be >= 1"),
+        (["evaluate", "--model", "d3rqn:runs/{foo}/x.zip", "--seasons", "winter"],
+         "names ['foo']; allowed fields: {row}, {setting}, {season}"),
+        (["evaluate", "--model", "d3rqn:runs/{season/x.zip", "--seasons", "winter"],
+         "path 'runs/{season/x.zip'"),
     ],
 )
 def test_counts_and_devices_out_of_range(

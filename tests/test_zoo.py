@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 import optuna
 import pytest
 import yaml
@@ -202,14 +203,19 @@ def test_fleet_setting_trains_and_plays_through_rl_zoo3(
     zoo.run_train(
         [
             "--algo", "dqn", "--env", "sb3_ocean/USVFleet2-v0", "-n", "120", "--seed", "0", "--verbose", "0",
-            "-f", logs, "-tb", str(tmp_path / "tb"), "--eval-freq", "-1", "--num-threads", "1",
-            "-conf", str(ZOO_CONFIGS / "dqn.yml"), "-params", "learning_starts:40", "buffer_size:500",
+            "-f", logs, "-tb", str(tmp_path / "tb"), "--eval-freq", "40", "--eval-episodes", "1",
+            "--num-threads", "1", "-conf", str(ZOO_CONFIGS / "dqn.yml"), "-params", "learning_starts:40",
+            "buffer_size:500",
         ]
     )  # fmt: skip
     run = tmp_path / "logs" / "dqn" / "sb3_ocean-USVFleet2-v0_1"
     model = DQN.load(run / "sb3_ocean-USVFleet2-v0.zip")
     assert model.n_envs == 2
     assert model.num_timesteps == 120  # 60 env steps x 2 vessel slots
+    # --eval-freq counts env steps summed over the slots, --eval-episodes episodes per slot
+    evaluations = np.load(run / "evaluations.npz")
+    assert evaluations["timesteps"].tolist() == [40, 80, 120]
+    assert evaluations["results"].shape == (3, 2)
     assert (run / "fleet.monitor.csv").is_file()
     (event_file,) = (tmp_path / "tb" / "sb3_ocean-USVFleet2-v0" / "DQN_1").glob("events.out.tfevents.*")
     hparams = _hparams(event_file)
@@ -348,3 +354,61 @@ def test_zoo_hyperparameters_give_constructor_kwargs_from_the_yaml():
         zoo_hyperparameters("drqn", "NoSuchEnv-v0")
     with pytest.raises(ValueError, match="algo"):
         zoo_hyperparameters("ppo_unknown", "CartPole-v1")
+
+
+@pytest.mark.parametrize("env_id", ["sb3_ocean/USVSampling-v0", "sb3_ocean/USVFleet2-v0"])
+def test_train_evaluates_on_validation_scenarios(env_id: str) -> None:
+    # best_model.zip (and Optuna's pruning) is chosen on the eval env: never the training pool, nor
+    # the test scenarios (the "eval" stream from 0) that evaluate and reproduce score.
+    from sb3_ocean.zoo.manager import OceanExperimentManager, OceanOptions
+
+    def manager(**kwargs: Any) -> OceanExperimentManager:
+        return OceanExperimentManager(
+            argparse.Namespace(), "d3qn", env_id, log_folder="unused", verbose=0, ocean=OceanOptions(),
+            **kwargs,
+        )
+
+    assert manager().eval_env_kwargs == {"split": "validation"}
+    assert manager(eval_env_kwargs={"split": "eval"}).eval_env_kwargs == {"split": "eval"}  # the user's
+
+
+def test_the_validation_split_draws_the_validation_scenarios() -> None:
+    from sb3_ocean.envs import USVSamplingEnv
+    from sb3_ocean.evaluation import validation_scenarios
+
+    env = USVSamplingEnv(split="validation", scenario_pool_size=2)
+    env.reset(seed=0, options={"scenario_index": 1})
+    expected = validation_scenarios("winter", 2)[1]
+    assert env.unwrapped.scenario.seed == expected.seed
+
+
+@pytest.mark.parametrize(("key", "value"), [("frame_stack", 2), ("normalize", True)])
+def test_enjoy_plays_a_fleet_wrapped_as_it_was_trained(
+    key: str, value: object, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # rl_zoo3's create_test_env loads VecNormalize statistics and stacks frames for a single env; a
+    # fleet's test env does the same (it played raw observations, or failed on the stacked shape).
+    conf = tmp_path / "fleet.yml"
+    entry = {"n_timesteps": 80, "policy": "MlpPolicy", "learning_starts": 10, "buffer_size": 500, key: value}
+    conf.write_text(yaml.safe_dump({"sb3_ocean/USVFleet2-v0": entry}))
+    logs = str(tmp_path / "logs")
+    common = ["--algo", "dqn", "--env", "sb3_ocean/USVFleet2-v0", "-f", logs, "--seed", "0",
+              "--num-threads", "1"]
+    zoo.run_train([*common, "-conf", str(conf), "--eval-freq", "-1", "--verbose", "0"])
+    capsys.readouterr()
+    zoo.run_enjoy([*common, "--no-render", "-n", "20"])
+    out = capsys.readouterr().out
+    assert ("Loading running average" in out) == (key == "normalize")
+    assert [line.split(":")[0] for line in out.splitlines() if "episode reward" in line] == [
+        "Fleet 0 vessel 0", "Fleet 0 vessel 1"
+    ]
+
+
+def test_a_fleet_refuses_a_gymnasium_env_wrapper(tmp_path: Path) -> None:
+    conf = tmp_path / "fleet.yml"
+    entry = {"n_timesteps": 80, "policy": "MlpPolicy",
+             "env_wrapper": [{"gymnasium.wrappers.TimeLimit": {"max_episode_steps": 5}}]}
+    conf.write_text(yaml.safe_dump({"sb3_ocean/USVFleet2-v0": entry}))
+    with pytest.raises(ValueError, match="env_wrapper: a fleet's slots are one PettingZoo env"):
+        zoo.run_train(["--algo", "dqn", "--env", "sb3_ocean/USVFleet2-v0", "-f", str(tmp_path / "logs"),
+                       "-conf", str(conf), "--verbose", "0"])

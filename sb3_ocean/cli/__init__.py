@@ -225,8 +225,8 @@ def add_config(parser: argparse.ArgumentParser) -> None:
         "--n-timesteps",
         type=int,
         default=-1,
-        help="environment steps to train, summed over env slots (a 21-step episode of a 2-vessel fleet "
-        "counts 42); -1: the config's n_timesteps (Table 1: 10,000 episodes)",
+        help="environment steps to train, summed over env slots (a 20-step episode of a 2-vessel fleet "
+        "counts 40); -1: the config's n_timesteps (Table 1: 10,000 episodes)",
     )
     parser.add_argument(
         "-f", "--log-folder", default="logs", help="folder for models, checkpoints and monitor files"
@@ -304,6 +304,12 @@ def check_config(conf_file: str | None, algo: str, env_id: str) -> str | None:
         raise UsageError(
             f"--conf-file {conf_file} has no entry for {env_id!r} and no 'default' entry; "
             f"it configures: {', '.join(map(str, content))}"
+        )
+    entry = content.get(env_id, content.get("default"))
+    if not isinstance(entry, dict):
+        key = env_id if env_id in content else "default"
+        raise UsageError(
+            f"--conf-file {conf_file} [{key}] must be a mapping of hyperparameters, got {entry!r}"
         )
     return conf_file
 
@@ -440,6 +446,13 @@ def check_output_folder(flag: str, path: str | Path, *, force: bool | None = Non
         raise UsageError(f"{flag} {folder}: no permission to write in {existing}")
     if force is False and folder.is_dir() and any(folder.iterdir()):
         raise UsageError(f"{flag} {folder} exists and is not empty: give --force to write into it")
+
+
+def check_evaluation_counts(args: argparse.Namespace) -> None:
+    """``--eval-episodes`` and ``--n-eval-envs``: at least one each (0 evaluated NaN or crashed)."""
+    for flag, value in (("--eval-episodes", args.eval_episodes), ("--n-eval-envs", args.n_eval_envs)):
+        if value < 1:
+            raise UsageError(f"{flag} must be >= 1, got {value}")
 
 
 def check_n_timesteps(n_timesteps: int) -> None:

@@ -446,7 +446,7 @@ def _cells(
         for row, setting in rows:
             fields = {"row": row, "setting": setting if setting is not None else "", "season": season}
             for name, algo, template in args.model:
-                path = template.format(**fields) if "{" in template else template
+                path = model_path(name, template, fields)
                 if not Path(path).is_file():
                     raise UsageError(f"--model {name}: file {path} does not exist")
                 check_saved_algorithm(algorithm_class(algo), path)
@@ -488,3 +488,25 @@ def _write_csv(tables: dict[str, Any], path: str) -> None:
             lines.append("season," + body[0])
         lines += [f"{season},{line}" for line in body[1:]]
     Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def model_path(name: str, template: str, fields: dict[str, str]) -> str:
+    """``--model NAME=ALGO:PATH``'s path, its ``{row}``, ``{setting}`` and ``{season}`` filled in.
+
+    :raises UsageError: for any other ``{...}`` field, or braces that do not pair
+    """
+    import string
+
+    if "{" not in template and "}" not in template:
+        return template
+    try:
+        names = [field for _, field, _, _ in string.Formatter().parse(template) if field is not None]
+    except ValueError as error:
+        raise UsageError(f"--model {name}: path {template!r}: {error}") from None
+    unknown = sorted({field for field in names if field not in fields})
+    if unknown:
+        raise UsageError(
+            f"--model {name}: path {template!r} names {unknown}; "
+            "allowed fields: {row}, {setting}, {season}"
+        )
+    return template.format(**fields)

@@ -7,9 +7,11 @@ import argparse
 from sb3_ocean.cli import (
     CONFIG_FLAGS,
     Subparsers,
+    UsageError,
     add_algo_env,
     add_config,
     check_config,
+    check_evaluation_counts,
     check_n_timesteps,
     check_output_folder,
     check_storage,
@@ -88,6 +90,16 @@ def run(args: argparse.Namespace) -> int:
     from sb3_ocean import zoo
 
     check_n_timesteps(args.n_timesteps)
+    check_evaluation_counts(args)
+    for flag, value, minimum in (
+        ("--n-trials", args.n_trials, 1),
+        ("--n-jobs", args.n_jobs, 1),
+        ("--n-startup-trials", args.n_startup_trials, 0),
+        ("--n-evaluations", args.n_evaluations, 1),
+        ("--max-total-trials", args.max_total_trials, 1),
+    ):
+        if value is not None and value < minimum:
+            raise UsageError(f"{flag} must be >= {minimum}, got {value}")
     shared = prepare(args)
     conf = check_config(args.conf_file, args.algo, args.env)
     check_storage(args.storage, args.study_name)

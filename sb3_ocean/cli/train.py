@@ -12,6 +12,7 @@ from sb3_ocean.cli import (
     add_algo_env,
     add_config,
     check_config,
+    check_evaluation_counts,
     check_n_timesteps,
     check_output_folder,
     check_storage,
@@ -120,6 +121,11 @@ def run(args: argparse.Namespace) -> int:
         check_output_folder("-tb/--tensorboard-log", args.tensorboard_log)
     if args.save_freq == 0 or args.save_freq < -1:
         raise UsageError(f"--save-freq must be a positive number of steps or -1, got {args.save_freq}")
+    if args.eval_freq == 0 or args.eval_freq < -1:
+        raise UsageError(
+            f"--eval-freq must be a positive number of steps or -1 (no evaluation), got {args.eval_freq}"
+        )
+    check_evaluation_counts(args)
     if args.resume is not None and args.resume != "latest" and not Path(args.resume).is_dir():
         raise UsageError(f"--resume: run folder {args.resume} does not exist")
     options = zoo.OceanOptions(

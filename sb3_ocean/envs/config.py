@@ -15,7 +15,10 @@ from sb3_ocean.ocean.scenario import SEASONS
 #: The paper's box (Table 2): 124-129 E, 16-21 N at 1/10 degree, 50 x 50 cells.
 PAPER_BOX = (124.0, 129.0, 16.0, 21.0)
 PAPER_RESOLUTION_DEG = 0.1
-SPLITS: tuple[str, ...] = ("train", "eval")
+#: The env's scenario streams: ``"train"`` and ``"eval"`` (the generator's seed streams, entry ``i``
+#: the stream's ``i``-th scenario) and ``"validation"`` (entry ``i`` the ``"eval"`` stream's
+#: ``VALIDATION_START + i``-th: disjoint from the test scenarios, for choosing among models).
+SPLITS: tuple[str, ...] = ("train", "eval", "validation")
 OBSERVATIONS: tuple[str, ...] = ("vector", "dict")
 
 
@@ -45,7 +48,8 @@ class SurveyConfig:
 
     :param n_vessels: vessels in the fleet (the paper: 1, 2, 5)
     :param season: scenario season, one of ``SEASONS``
-    :param split: scenario seed stream, ``"train"`` or ``"eval"`` (disjoint; evaluation envs use ``"eval"``)
+    :param split: scenario stream, ``"train"``, ``"eval"`` (the test scenarios) or ``"validation"``
+        (for choosing among models: the evaluation env of ``sb3-ocean train``); disjoint (:data:`SPLITS`)
     :param scenario_pool_size: scenarios in the per-season pool, generated and preprocessed lazily
         once each and reused across episodes
     :param generator: ``sb3_ocean.ocean.generator.GeneratorConfig`` for the pool, None for its defaults

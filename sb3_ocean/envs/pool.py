@@ -2,8 +2,9 @@
 
 Generating a nature run and preprocessing it costs far more than an episode, so each pool entry is
 generated and preprocessed once (on first use) and then drawn again and again. Entry ``i`` of a pool is
-the scenario of ``scenario_seed(split, season, i)``: the ``"train"`` and ``"eval"`` streams never
-share a scenario. Generated entries are also cached per process, so the envs of a vector env share them.
+the scenario of ``scenario_seed(split, season, i)`` (``"validation"``: the ``"eval"`` stream from
+``VALIDATION_START`` on): the three streams never share a scenario. Generated entries are also cached
+per process, so the envs of a vector env share them.
 """
 
 from __future__ import annotations
@@ -27,8 +28,10 @@ from sb3_ocean.ocean.scenario import Scenario
 
 @lru_cache(maxsize=512)
 def _generated(season: str, split: str, index: int, generator: Any) -> tuple[Scenario, Preprocessed]:
-    from sb3_ocean.ocean.generator import generate_scenario, scenario_seed
+    from sb3_ocean.ocean.generator import VALIDATION_START, generate_scenario, scenario_seed
 
+    if split == "validation":  # the eval stream's validation scenarios
+        split, index = "eval", VALIDATION_START + index
     scenario = generate_scenario(season, scenario_seed(split, season, index), generator)
     return scenario, preprocess(scenario)
 

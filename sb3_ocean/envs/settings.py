@@ -195,6 +195,9 @@ def load_setting(name_or_path: str, **overrides: Any) -> SurveyConfig:
     packaged = path.resolve().parent == settings_dir().resolve()
     if packaged and fields.get("start_cells") is not None and "start_cells" not in overrides:
         fields["starts_from_setting"] = path.stem
+    unknown = sorted(set(overrides) - set(allowed))
+    if unknown:
+        raise ValueError(f"unknown SurveyConfig field(s) {unknown}; allowed: {list(allowed)}")
     fields.update(overrides)
     try:
         config = SurveyConfig(**fields)

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from sb3_ocean.ocean.files import atomic_write
+from sb3_ocean.ocean.generator import VALIDATION_START
 from sb3_ocean.ocean.scenario import SEASONS, Scenario
 
 #: Generated evaluation scenarios kept per process (about 1.1 MB each on the paper's grid): one
@@ -18,11 +19,6 @@ from sb3_ocean.ocean.scenario import SEASONS, Scenario
 SCENARIO_CACHE_SIZE = 128
 
 
-#: First index of the validation scenarios in the ``"eval"`` seed stream. Indices below it are test
-#: scenarios (``evaluate``, ``reproduce``, the benchmarks take them from 0 on); scenarios from it on
-#: are for choosing among models (``AssimilationEvalCallback``, the demo), so a model picked on them
-#: is never scored on the scenarios it was picked on.
-VALIDATION_START = 10_000
 
 #: Most scenarios one evaluation generates (the paper uses 100 per season; each costs about 0.2-0.5 s
 #: and 1.1 MB in the cache), so that a mistyped count is refused at once rather than running for days.

@@ -72,7 +72,8 @@ from sb3_ocean.ocean.twins import (
 
 __all__ = [  # the generator's API, with the random fields and twins it is built from
     "DEFAULT_TWIN", "ERROR_MODELS", "GENERATOR_NAME", "MAX_DISPLACEMENT_CELLS", "MAX_GRID_CELLS",
-    "MAX_GRID_CELLS_ENV", "SEASON_PRESETS", "SPLITS", "TWINS", "TWIN_PRESETS", "WARP_MARGIN_CELLS",
+    "MAX_GRID_CELLS_ENV", "SEASON_PRESETS", "SPLITS", "TWINS", "TWIN_PRESETS", "VALIDATION_START",
+    "WARP_MARGIN_CELLS",
     "ErrorModel", "GeneratorConfig", "SeasonPreset", "Simulation", "ar1_frames", "displace",
     "displacement_fields", "gaussian_random_field", "generate_scenario", "max_grid_cells", "scenario_seed",
     "separable_random_field", "simulate", "velocity_from_streamfunction",
@@ -80,6 +81,11 @@ __all__ = [  # the generator's API, with the random fields and twins it is built
 
 GENERATOR_NAME = "sb3_ocean.ocean.generator/4"  #: in every provenance and cache key; bump when outputs change
 SPLITS: tuple[str, ...] = ("train", "eval")  #: the seed streams of :func:`scenario_seed`
+#: First index of the validation scenarios in the ``"eval"`` seed stream. Indices below it are test
+#: scenarios (``evaluate``, ``reproduce``, the benchmarks take them from 0 on); scenarios from it on
+#: are for choosing among models (``AssimilationEvalCallback``, the demo, the evaluation env of
+#: ``sb3-ocean train``), so a model picked on them is never scored on the scenarios it was picked on.
+VALIDATION_START = 10_000
 
 _SECONDS_PER_HOUR = 3600.0
 # Padding of the advection domain, in units of "rms speed x window". Water can only reach the box from

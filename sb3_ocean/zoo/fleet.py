@@ -32,6 +32,12 @@ def make_fleet_env(env_id: str, n_envs: int = 1, seed: int | None = None, **env_
     fleet = FLEET_SETTINGS[env_id]
     from sb3_ocean.common.vec_env import make_fleet_vec_env
 
+    if "n_vessels" in env_kwargs:
+        raise ValueError(
+            f"n_vessels is set by the fleet id ({env_id}: {fleet.n_vessels} vessels), not by env kwargs; "
+            f"allowed ids: {sorted(FLEET_SETTINGS)}"
+        )
+
     kwargs = {"setting": fleet.setting, **env_kwargs}
     return make_fleet_vec_env(fleet.n_vessels, n_envs=n_envs, seed=seed, **kwargs)
 

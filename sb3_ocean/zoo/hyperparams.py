@@ -100,6 +100,68 @@ def literal_config_values(hyperparams: dict[str, Any], source: str) -> None:
         raise ValueError(f"{source} replay_buffer_class: a class named by a string is not supported")
 
 
+#: Modules whose classes a YAML configuration or run file may name under :data:`NAMED_CLASS_KEYS`.
+TRUSTED_CLASS_MODULES = ("gymnasium.wrappers", "stable_baselines3", "sb3_contrib", "rl_zoo3", "sb3_ocean")
+
+#: Keys whose dotted names rl_zoo3 imports and calls (with keyword arguments from the file), and the
+#: base class each named class must derive from: ``policy`` only when dotted (an alias otherwise).
+NAMED_CLASS_KEYS = {
+    "env_wrapper": ("gymnasium", "Wrapper"),
+    "vec_env_wrapper": ("stable_baselines3.common.vec_env", "VecEnvWrapper"),
+    "callback": ("stable_baselines3.common.callbacks", "BaseCallback"),
+    "policy": ("stable_baselines3.common.policies", "BasePolicy"),
+}
+
+
+def check_named_classes(hyperparams: Any, source: str) -> None:
+    """Refuse class names a configuration entry gives rl_zoo3 to import and call, unless they name a
+    class of :data:`TRUSTED_CLASS_MODULES` derived from the key's base (:data:`NAMED_CLASS_KEYS`).
+
+    rl_zoo3 imports any dotted name under ``env_wrapper``, ``vec_env_wrapper``, ``callback`` and
+    ``policy`` and calls it with the file's keyword arguments: ``callback: [{subprocess.Popen: {args:
+    ..., shell: true}}]`` would run a command, and importing a module runs its code. Classes of other
+    modules (one's own wrappers) need the Python API or a ``-conf`` ``.py`` file, which is code the
+    user runs. Classes given as objects (a ``.py`` configuration) are checked against the base only.
+
+    :param hyperparams: one configuration entry (or a run folder's ``config.yml`` content)
+    :param source: where the entry came from, for the message
+    :raises ValueError: naming the source, key and name
+    """
+    if not isinstance(hyperparams, dict):
+        return
+    for key, (base_module, base_name) in NAMED_CLASS_KEYS.items():
+        value = hyperparams.get(key)
+        if value is None:
+            continue
+        for entry in value if isinstance(value, list) else [value]:
+            name = next(iter(entry)) if isinstance(entry, dict) and len(entry) == 1 else entry
+            if key == "policy" and isinstance(name, str) and "." not in name:
+                continue  # an alias of the algorithm ("MlpPolicy")
+            base = getattr(importlib.import_module(base_module), base_name)
+            if isinstance(name, type):
+                named = name
+            elif isinstance(name, str) and "." in name:
+                module, _, attribute = name.rpartition(".")
+                if not any(module == m or module.startswith(m + ".") for m in TRUSTED_CLASS_MODULES):
+                    raise ValueError(
+                        f"{source} {key}: {name!r} is not a class of a trusted module "
+                        f"({', '.join(TRUSTED_CLASS_MODULES)}); rl_zoo3 would import and call it, so "
+                        "a configuration file names only these (use the Python API for others)"
+                    )
+                try:
+                    named = getattr(importlib.import_module(module), attribute)
+                except (ImportError, AttributeError) as error:
+                    raise ValueError(f"{source} {key}: cannot import {name!r} ({error})") from None
+            else:
+                raise ValueError(
+                    f"{source} {key}: expected a dotted class name or a one-entry mapping "
+                    f"{{name: kwargs}}, got {entry!r}"
+                )
+            if not (isinstance(named, type) and issubclass(named, base)):
+                shown = name if isinstance(name, str) else getattr(named, "__name__", named)
+                raise ValueError(f"{source} {key}: {shown!r} is not a subclass of {base_module}.{base_name}")
+
+
 # Keys rl_zoo3 consumes itself before the rest reaches the algorithm constructor.
 ZOO_KEYS = frozenset(
     {
@@ -162,6 +224,10 @@ def check_hyperparameter_names(algo: str, hyperparams: dict[str, Any], source: s
             )
     if "n_timesteps" not in hyperparams:
         raise ValueError(f"{source}: 'n_timesteps' is required (environment steps, summed over env slots)")
+    for key, minimum in (("n_envs", 1), ("frame_stack", 1)):
+        value = hyperparams.get(key)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < minimum):
+            raise ValueError(f"{source}: {key} must be an integer >= {minimum}, got {value!r}")
 
 
 #: What rl_zoo3 writes into a run folder's ``config.yml`` / ``args.yml`` besides plain YAML.
@@ -239,6 +305,9 @@ def check_run_folder(stats_path: str | Path) -> None:
         path = Path(stats_path) / name
         if path.is_file():
             content = read_run_yaml(path)
+            if name == "config.yml":
+                # rl_zoo3's enjoy imports and calls the env_wrapper / vec_env_wrapper names it holds.
+                check_named_classes(content, str(path))
             # rl_zoo3's enjoy passes a `normalize` string of config.yml to eval: it must be a literal.
             normalize = content.get("normalize") if isinstance(content, dict) else None
             if name == "config.yml" and isinstance(normalize, str):

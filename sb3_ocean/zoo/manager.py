@@ -32,7 +32,12 @@ from sb3_ocean.common.callbacks import (
 )
 from sb3_ocean.common.utils import atomic_write
 from sb3_ocean.zoo.fleet import FLEET_SETTINGS, make_fleet_env
-from sb3_ocean.zoo.hyperparams import check_hyperparameter_names, literal_config_values, read_run_yaml
+from sb3_ocean.zoo.hyperparams import (
+    check_hyperparameter_names,
+    check_named_classes,
+    literal_config_values,
+    read_run_yaml,
+)
 
 #: File in a run's ``<env>`` folder listing every resumption (JSON lines), for the record and tests.
 RESUME_LOG = "resumed.jsonl"
@@ -127,6 +132,10 @@ class OceanExperimentManager(ExperimentManager):
         self.ocean = ocean
         self.fleet = FLEET_SETTINGS.get(env_id)
         self.checkpoint: Checkpoint | None = None
+        if env_id.startswith("sb3_ocean/") and "split" not in self.eval_env_kwargs:
+            # The evaluations choose among models (best_model.zip, Optuna's pruning): on validation
+            # scenarios, never on the training pool nor on the test scenarios of evaluate.
+            self.eval_env_kwargs = {**self.eval_env_kwargs, "split": "validation"}
         # rl_zoo3 overwrites the configured total when -n > 0; remember whether the user asked.
         self._n_timesteps_from_command_line = self.n_timesteps > 0
         if ocean.resume is not None:
@@ -166,6 +175,12 @@ class OceanExperimentManager(ExperimentManager):
             saved_hyperparams = OrderedDict((key, hyperparams[key]) for key in sorted(hyperparams))
         source = f"{self.config} [{self.env_name.gym_id}]"
         check_hyperparameter_names(self.algo, hyperparams, source)
+        check_named_classes(hyperparams, source)
+        if self.fleet is not None and hyperparams.get("env_wrapper") is not None:
+            raise ValueError(
+                f"{source} env_wrapper: a fleet's slots are one PettingZoo env, not gymnasium envs a "
+                "gymnasium wrapper could wrap; use vec_env_wrapper (it wraps the fleet's VecEnv)"
+            )
         literal_config_values(hyperparams, source)
         return hyperparams, saved_hyperparams
 
@@ -174,8 +189,15 @@ class OceanExperimentManager(ExperimentManager):
     def create_callbacks(self) -> None:
         """rl_zoo3's callbacks, with our crash-safe checkpoints in place of ``CheckpointCallback``."""
         save_freq, self.save_freq = self.save_freq, -1
+        episodes = self.n_eval_episodes
+        if self.fleet is not None and self.eval_freq > 0:
+            # rl_zoo3 divides eval_freq by n_envs (fleets here) and hands n_eval_episodes to SB3, which
+            # counts episodes over slots; --eval-freq counts env steps summed over the slots and
+            # --eval-episodes episodes per slot, as --save-freq and the help say.
+            self.eval_freq = max(self.eval_freq // self.fleet.n_vessels, 1)
+            self.n_eval_episodes = episodes * self.fleet.n_vessels
         super().create_callbacks()
-        self.save_freq = save_freq
+        self.save_freq, self.n_eval_episodes = save_freq, episodes
         if save_freq > 0 and not self.optimize_hyperparameters:
             self.callbacks.append(
                 ResumableCheckpointCallback(

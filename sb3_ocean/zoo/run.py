@@ -137,6 +137,34 @@ def run_enjoy(zoo_argv: Sequence[str]) -> None:
         ALGOS.update(originals)
 
 
+def _as_trained(env: VecEnv, stats_path: str | None, hyperparams: dict[str, Any] | None) -> VecEnv:
+    """A fleet's test env wrapped as it was trained, as rl_zoo3's ``create_test_env`` wraps a single
+    env: the run's ``vec_env_wrapper``, its ``VecNormalize`` statistics (frozen) and frame stack."""
+    import os
+
+    from rl_zoo3.utils import get_wrapper_class
+    from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
+
+    hyperparams = dict(hyperparams or {})
+    wrapper = get_wrapper_class(hyperparams, "vec_env_wrapper")
+    if wrapper is not None:
+        env = wrapper(env)  # type: ignore[assignment, arg-type]
+    if stats_path is None:
+        return env
+    if hyperparams.get("normalize"):
+        path = os.path.join(stats_path, "vecnormalize.pkl")
+        if not os.path.exists(path):
+            raise ValueError(f"the run was trained with normalize, but {path} is missing")
+        print("Loading running average")
+        env = VecNormalize.load(path, env)
+        env.training = False
+        env.norm_reward = False
+    n_stack = hyperparams.get("frame_stack", 0)
+    if n_stack:
+        env = VecFrameStack(env, n_stack)
+    return env
+
+
 @contextlib.contextmanager
 def fleet_test_env() -> Iterator[None]:
     import rl_zoo3.enjoy
@@ -154,6 +182,7 @@ def fleet_test_env() -> Iterator[None]:
         n_vessels = FLEET_SETTINGS[env_id].n_vessels
         fleet_kwargs = {key: value for key, value in (env_kwargs or {}).items() if key != "render_mode"}
         env = make_fleet_env(env_id, n_envs=max(n_envs // n_vessels, 1), seed=seed, **fleet_kwargs)
+        env = _as_trained(env, kwargs.get("stats_path"), kwargs.get("hyperparams"))
         return FleetEpisodeReport(env, n_vessels)
 
     with _patched(rl_zoo3.enjoy, "create_test_env", create):

@@ -339,6 +339,28 @@ def test_scenario_ensemble_is_cached():
     assert scenario_ensemble(s, config) is scenario_ensemble(s, config)
 
 
+def test_the_member_cache_tells_windows_with_the_same_background_apart():
+    # The members depend on the grid's position (km per cell, taper) and on both time axes, not
+    # only on the background's values and seed: a cached ensemble is never handed to another window.
+    s = generate_scenario("winter", 3, SMALL)
+    config = twin_assimilation_config(SMALL, "winter")
+    ens = scenario_ensemble(s, config)
+    # the same background values on 41 three-hourly truth frames
+    truth = interpolate_frames(s.truth, s.truth_times_h, np.arange(41) * 3.0)
+    finer = dataclasses.replace(s, truth=truth, truth_times_h=np.arange(41) * 3.0)
+    assert scenario_ensemble(finer, config).x.shape[0] == 41
+    # the same values on a grid of the same shape 40 degrees further north
+    north = dataclasses.replace(s.grid, lat=s.grid.lat + 40.0)
+    moved = dataclasses.replace(s, grid=north)
+    other = scenario_ensemble(moved, config)
+    assert other is not ens and not np.array_equal(other.rho, ens.rho)
+    # and an ensemble built on one grid is refused for the other
+    xb = interpolate_frames(s.background, s.background_times_h, s.truth_times_h)
+    samples = _samples(moved, [(2.3, 3.1, 0), (5.5, 6.2, 4)], np.random.default_rng(0))
+    with pytest.raises(ValueError, match="another grid"):
+        analysis(xb, north, s.truth_times_h, samples, config, sea=s.sea, ensemble=ens)
+
+
 def test_a_seedless_scenario_draws_its_members_from_its_background():
     # A scenario read from files has no seed: the members are seeded by its background's values.
     s = generate_scenario("winter", 3, SMALL)

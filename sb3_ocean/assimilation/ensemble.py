@@ -133,12 +133,24 @@ def member_seed(scenario: Any, digest: str | None = None) -> int:
     return int((_background_digest(scenario) if digest is None else digest)[:16], 16)
 
 
+def _window_digest(scenario: Any) -> str:
+    """Digest of what places the members besides the background's values: the grid's coordinates
+    (the displacements' km per cell, the taper) and both time axes (the displacements' time steps,
+    the frames the members are interpolated onto)."""
+    h = hashlib.blake2b(digest_size=16)
+    for a in (scenario.grid.lon, scenario.grid.lat, scenario.background_times_h, scenario.truth_times_h):
+        a = np.ascontiguousarray(a, dtype=np.float64)
+        h.update(np.int64(a.size).tobytes())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
 def _member_key(scenario: Any, config: AssimilationConfig) -> tuple[Any, ...]:
     """The cache key of a scenario's members; its third entry is their seed (:func:`member_seed`)."""
     digest = _background_digest(scenario)
     return (
         digest,
-        scenario.grid.shape,
+        _window_digest(scenario),
         member_seed(scenario, digest),
         config.n_members,
         config.member_displacement_km,
@@ -265,22 +277,27 @@ class EnsembleCovariance:
         n = members.shape[0]
         state = members.reshape(n, members.shape[1], -1)[:, :, space.cells]  # (N, T, P)
         anomalies = state - state.mean(axis=0, keepdims=True)
-        #: scaled anomalies X / sqrt(N - 1), K, shape (T, P, N): B_e = (X X^T) o rho
-        self.x = np.ascontiguousarray(np.moveaxis(anomalies, 0, -1)) / np.sqrt(n - 1.0)
-        self.x.setflags(write=False)
+        # Stored cell-major, (P, T, N): the columns of B_e H^T are one (T, N) @ (N, m) product per cell.
+        self._x_cells = np.ascontiguousarray(anomalies.transpose(2, 1, 0)) / np.sqrt(n - 1.0)
+        self._x_cells.setflags(write=False)
         self.rho = taper_matrix(space, config.ensemble_localization_km)
         self.n_members = n
         self.space = space
         self._lattices: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
 
     @property
+    def x(self) -> np.ndarray:
+        """Scaled anomalies X / sqrt(N - 1), K, shape (T, P, N), read-only: B_e = (X X^T) o rho."""
+        return self._x_cells.transpose(1, 0, 2)
+
+    @property
     def variance(self) -> np.ndarray:
         """Diagonal of B_e (rho is 1 on the diagonal), K**2, (T, P)."""
-        return np.einsum("tpn,tpn->tp", self.x, self.x)
+        return np.einsum("ptn,ptn->tp", self._x_cells, self._x_cells)
 
     def stencil_values(self, frame: np.ndarray, state_index: np.ndarray) -> np.ndarray:
         """Scaled anomalies at each sample's stencil, (m, 4, N)."""
-        return self.x[frame[:, None], state_index]
+        return self._x_cells[state_index, frame[:, None]]
 
     def hbh(
         self, va: np.ndarray, sa: np.ndarray, wa: np.ndarray, vb: np.ndarray, sb: np.ndarray, wb: np.ndarray
@@ -298,7 +315,7 @@ class EnsembleCovariance:
             frames = np.arange(0, t, stride)
             rows, cols = np.divmod(self.space.cells, self.space.grid.shape[1])
             cells = np.flatnonzero((rows % stride == 0) & (cols % stride == 0))
-            x_cells = np.ascontiguousarray(self.x[frames][:, cells].transpose(1, 0, 2))
+            x_cells = np.ascontiguousarray(self._x_cells[cells][:, frames])
             cached = (frames, cells, np.ascontiguousarray(self.rho[cells]), x_cells)
             for a in cached:
                 a.setflags(write=False)
@@ -315,8 +332,10 @@ class EnsembleCovariance:
 
     def columns(self, a: np.ndarray, x_cells: np.ndarray | None = None) -> np.ndarray:
         """Columns of ``B_e H^T`` from :meth:`coefficients`, (T', P', m); over every cell and frame, or
-        over the cell-major anomalies ``x_cells`` (P', T', N) of a :meth:`lattice`."""
-        x = np.moveaxis(self.x, 0, 1) if x_cells is None else x_cells
+        over the cell-major anomalies ``x_cells`` (P', T', N) of a :meth:`lattice`. The result is the
+        transposed view of a C-contiguous (P', T', m) array: ``.transpose(1, 0, 2).reshape(-1, m)``
+        gives the cell-major rows without a copy."""
+        x = self._x_cells if x_cells is None else x_cells
         return np.matmul(x, np.moveaxis(a, 1, 2)).transpose(1, 0, 2)
 
     def increment(self, v: np.ndarray, s: np.ndarray, w: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -324,7 +343,7 @@ class EnsembleCovariance:
         coeff = self.rho[:, s.reshape(-1)] @ (
             w.reshape(-1, 1) * np.repeat(z, 4)[:, None] * v.reshape(-1, v.shape[-1])
         )
-        return np.einsum("tpn,pn->tp", self.x, coeff)
+        return np.einsum("ptn,pn->tp", self._x_cells, coeff)
 
 
 class EnsembleSequentialAnalysis:

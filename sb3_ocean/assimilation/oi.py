@@ -296,7 +296,9 @@ def analysis(
 
         if isinstance(ensemble, EnsembleCovariance):
             same_cells = np.array_equal(ensemble.space.cells, space.cells)
-            if ensemble.x.shape[:2] != xb_state.shape or not same_cells:
+            eg = ensemble.space.grid
+            same_grid = np.array_equal(eg.lon, grid.lon) and np.array_equal(eg.lat, grid.lat)
+            if ensemble.x.shape[:2] != xb_state.shape or not same_cells or not same_grid:
                 raise ValueError("ensemble was built for another grid, sea mask or frame count than xb")
             ens = ensemble
         else:
@@ -346,17 +348,21 @@ def _hybrid_analysis(space: StateSpace, obs: Observations, xb_state: np.ndarray,
     if ws > 0:
         xa_state += diagnostics.increment(G, ct, z)
     S_inv = sla.cho_solve(factor, np.eye(obs.n_obs))
-    # Columns of B H^T over the whole state, (T, P, m): for tr(Pa) and the variance field.
-    cols = we * ens.columns(ens.coefficients(v, obs.state_index, obs.weights))
+    # Columns of B H^T over the whole state, (T, P, m), for tr(Pa) and the variance field: the weight
+    # goes on the (m, 4, N) stencil values, and the static part is added frame by frame in place,
+    # so that no pass or temporary of the state's size is spent on either.
+    cols = ens.columns(ens.coefficients(we * v, obs.state_index, obs.weights))
     prior_var = we * ens.variance
     if ws > 0:
-        cols += ct[:, None, :] * G[None, :, :]
+        for t in range(cols.shape[0]):
+            cols[t] += ct[t] * G
         prior_var += ws * config.sigma_b**2
-    flat = cols.reshape(-1, obs.n_obs)
+    # Cell-major rows (P * T, m): a view, as columns() returns the transpose of a contiguous array.
+    flat = cols.transpose(1, 0, 2).reshape(-1, obs.n_obs)
     prior_trace = float(prior_var.sum())
     variance = None
     if compute_variance:
-        explained = np.einsum("ij,ij->i", flat @ S_inv, flat).reshape(prior_var.shape)
+        explained = np.einsum("ij,ij->i", flat @ S_inv, flat).reshape(prior_var.shape[::-1]).T
         variance = _frozen(space.to_field(np.maximum(prior_var - explained, 0.0)))
         reduction = float(explained.sum())
     else:

@@ -1,8 +1,9 @@
 """How much is adapting the path to the forecast worth? Paired comparison of planners per twin.
 
 For each twin (the generator's error models), the same held-out scenarios, starts and sensor noise
-for every policy (one vessel, the paper's single barrier-free setting, the twin's own B in the
-assimilation: static for ``homogeneous``, hybrid ensemble + static for ``paper`` and ``fronts``).
+for every policy (one vessel, barrier-free, a random legal start per scenario: the env's
+``default_config``, not the paper setting's fixed start; the twin's own B in the assimilation: static
+for ``homogeneous``, hybrid ensemble + static for ``paper`` and ``fronts``).
 Prints, per twin and policy, the RMSE reduction and the paired difference of analysis RMSE against
 the lawnmower with its 95 % interval (mean +- 1.96 standard errors of the paired differences), and
 writes every per-scenario value as JSON::

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
@@ -140,6 +141,19 @@ def test_a_folder_of_another_configuration_is_not_mixed(tmp_path: Path) -> None:
         rp._check_folder(_smoke(tmp_path / "other"), force=False)
 
 
+def test_another_checkpoint_interval_does_not_silently_retrain_finished_runs(tmp_path: Path) -> None:
+    # checkpoint_every names each run's folder: another value would start every finished run again.
+    config = _smoke(tmp_path / "r", checkpoint_every=300)
+    rp._check_folder(config, force=False)
+    run_json = tmp_path / "r" / "models" / "group" / "D3RQN_0__abcd1234" / "run.json"
+    run_json.parent.mkdir(parents=True)
+    run_json.write_text(json.dumps({"run": {"checkpoint_every": 300}}))
+    rp._check_folder(config, force=False)  # the same value resumes
+    with pytest.raises(ValueError, match=r"checkpoint_every \(--checkpoint-every\) is 400 but the finished"):
+        rp._check_folder(_smoke(tmp_path / "r", checkpoint_every=400), force=False)
+    rp._check_folder(_smoke(tmp_path / "r", checkpoint_every=400), force=True)
+
+
 def test_the_cost_estimate_adds_the_measured_costs() -> None:
     config = rp.ReproduceConfig(out="unused", profile="paper")
     runs = rp.train_runs(config)
@@ -225,3 +239,18 @@ def test_the_command_line_prints_the_cost_and_refuses_bad_input(tmp_path: Path, 
     ]:
         assert cli.main(["reproduce", "--profile", "smoke", "--dry-run", *argv]) == 2
         assert message in capsys.readouterr().err
+
+
+def test_the_training_curve_drops_the_episodes_a_resume_rolled_back(tmp_path: Path) -> None:
+    from sb3_ocean.experiments.report import _monitor_returns
+
+    def monitor(name: str, returns: list[float]) -> None:
+        rows = "".join(f"{r},20,{i}.0\n" for i, r in enumerate(returns))
+        (tmp_path / f"{name}.monitor.csv").write_text('#{"t_start": 0}\nr,l,t\n' + rows)
+
+    monitor("attempt1", [1, 2, 3, 4, 5])  # killed at step 100; its newest checkpoint was at step 60
+    (tmp_path / "attempt1.start.json").write_text(json.dumps({"num_timesteps": 0}))
+    np.testing.assert_array_equal(_monitor_returns(tmp_path), [1, 2, 3, 4, 5])
+    monitor("attempt2", [40, 50])
+    (tmp_path / "attempt2.start.json").write_text(json.dumps({"num_timesteps": 60}))
+    np.testing.assert_array_equal(_monitor_returns(tmp_path), [1, 2, 3, 40, 50])

@@ -52,7 +52,12 @@ def add_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
         help=f"scenarios of the evaluations during training (evaluation stream from index "
         f"{demo_module.VALIDATION_START}, disjoint from the test scenarios)",
     )
-    parser.add_argument("--n-evaluations", type=int, default=5, help="validation evaluations during training")
+    parser.add_argument(
+        "--n-evaluations",
+        type=int,
+        default=5,
+        help="validation evaluations during training, evenly spaced (a divisor of --timesteps)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the model, training env and evaluation")
     parser.add_argument("--device", default="auto", help="PyTorch device of the training: cpu, cuda, auto")
     parser.add_argument("--num-threads", type=int, default=1, help="PyTorch CPU threads (1 is fastest here)")

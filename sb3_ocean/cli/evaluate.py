@@ -437,6 +437,7 @@ def _cells(
     and ``--episodes`` episodes on its scenario."""
     from sb3_ocean.common.validation import check_saved_algorithm
     from sb3_ocean.experiments.grid import GridCell
+    from sb3_ocean.experiments.tables import PAPER_ROWS
     from sb3_ocean.registry import algorithm_class
 
     cells = []
@@ -444,7 +445,9 @@ def _cells(
     count = args.n_scenarios if files is None else args.episodes
     for season in seasons:
         for row, setting in rows:
-            fields = {"row": row, "setting": setting if setting is not None else "", "season": season}
+            # A paper row's setting is its packaged file's name, as in experiments.grid.experiment_grid.
+            name_of = setting if setting is not None else PAPER_ROWS.get(row, row)
+            fields = {"row": row, "setting": name_of, "season": season}
             for name, algo, template in args.model:
                 path = model_path(name, template, fields)
                 if not Path(path).is_file():

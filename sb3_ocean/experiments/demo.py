@@ -119,7 +119,8 @@ class DemoConfig:
         :data:`VALIDATION_START`; the paper uses 100 "groups"
     :param n_validation_scenarios: scenarios of the evaluations during training (evaluation stream
         from :data:`VALIDATION_START`), >= 1
-    :param n_evaluations: evaluations during training (evenly spaced; the last at the end), >= 1
+    :param n_evaluations: evaluations during training, every ``timesteps / n_evaluations`` steps (the
+        last at the end): >= 1, a divisor of ``timesteps``
     :param seed: seed of the model, the training env and the evaluation noise, >= 0
     :param device: PyTorch device of the training (``"cpu"``, ``"cuda"``, ``"auto"``)
     :param num_threads: PyTorch CPU threads, >= 1 (1 is fastest for this small network)
@@ -159,10 +160,11 @@ class DemoConfig:
             )
         _integer("n_validation_scenarios", self.n_validation_scenarios, 1)
         _integer("n_evaluations", self.n_evaluations, 1)
-        if self.n_evaluations > self.timesteps:
+        if self.timesteps % self.n_evaluations:
+            # every timesteps / n_evaluations steps: exactly n_evaluations of them, the last at the end
             raise ValueError(
-                f"DemoConfig.n_evaluations must be at most timesteps ({self.timesteps}), "
-                f"got {self.n_evaluations}"
+                f"DemoConfig.n_evaluations must divide timesteps ({self.timesteps}) so that the "
+                f"evaluations are evenly spaced and the last is at the end, got {self.n_evaluations}"
             )
         _integer("seed", self.seed, 0)
         _integer("num_threads", self.num_threads, 1)
@@ -255,7 +257,7 @@ def train(config: DemoConfig) -> tuple[Any, Any, Path]:
     callback = AssimilationEvalCallback(
         config=survey,
         scenarios=validation,
-        eval_freq=max(config.timesteps // config.n_evaluations, 1),
+        eval_freq=config.timesteps // config.n_evaluations,
         log_path=str(out / "eval"),
         best_model_save_path=str(out),
         seed=config.seed,

@@ -15,6 +15,7 @@ from __future__ import annotations
 import csv
 import functools
 import io
+import json
 from collections import defaultdict
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, replace
@@ -324,12 +325,24 @@ def claims_markdown(combined: Mapping[tuple[str, str, str, str], ColumnValues]) 
 
 
 def _monitor_returns(folder: Path) -> np.ndarray:
-    """Episode returns of a run's monitor files, in order (one file per attempt)."""
+    """Episode returns of a run's monitor files, in order (one file per attempt).
+
+    A resumed attempt starts at its checkpoint's step count (``attempt<k>.start.json``): the episodes
+    an earlier, killed attempt ran past it were rolled back and are dropped.
+    """
     returns: list[float] = []
+    steps: list[float] = []  # episode lengths, summed over slots as SB3 counts num_timesteps
     for path in sorted(folder.glob("attempt*.monitor.csv"), key=lambda p: int(p.name[7:].split(".")[0])):
+        marker = path.with_name(path.name.replace(".monitor.csv", ".start.json"))
+        if marker.is_file() and returns:
+            start = json.loads(marker.read_text(encoding="utf-8"))["num_timesteps"]
+            keep = int(np.searchsorted(np.cumsum(steps), start, side="right"))
+            del returns[keep:], steps[keep:]
         with path.open(encoding="utf-8") as f:
             f.readline()  # the JSON header
-            returns += [float(row["r"]) for row in csv.DictReader(f)]
+            for row in csv.DictReader(f):
+                returns.append(float(row["r"]))
+                steps.append(float(row["l"]))
     return np.asarray(returns)
 
 

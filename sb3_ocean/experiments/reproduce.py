@@ -22,6 +22,7 @@ Profiles size the whole: ``smoke`` (the test suite's, minutes), ``quick`` (under
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import functools
 import hashlib
@@ -462,7 +463,20 @@ def train_run(run: TrainRun, out: str) -> dict[str, Any]:
     else:
         model = cls("MlpPolicy", env, seed=run.seed, device="cpu", verbose=0, **run.constructor_kwargs())
         remaining, reset = run.total_timesteps, True
-    model.set_logger(configure(str(Path(out) / "tb" / run.group / run.name), ["tensorboard", "csv"]))
+    log_dir = Path(out) / "tb" / run.group / run.name
+    if checkpoint is None:
+        model.set_logger(configure(str(log_dir), ["tensorboard", "csv"]))
+    else:
+        # SB3's CSV output truncates its file: a resumed attempt writes its own beside the first.
+        from stable_baselines3.common.logger import CSVOutputFormat, Logger, TensorBoardOutputFormat
+
+        log_dir.mkdir(parents=True, exist_ok=True)
+        csv_file = log_dir / f"progress_from_{checkpoint.num_timesteps}.csv"
+        outputs = [TensorBoardOutputFormat(str(log_dir)), CSVOutputFormat(str(csv_file))]
+        model.set_logger(Logger(str(log_dir), outputs))
+    # Where this attempt starts: the report drops the episodes an earlier attempt ran past it.
+    atomic_write_json(folder / f"attempt{attempt}.start.json",
+                      {"num_timesteps": 0 if checkpoint is None else checkpoint.num_timesteps})
     callback = ResumableCheckpointCallback(folder / "checkpoints", run.checkpoint_every, keep_last=1)
     if remaining > 0:
         model.learn(remaining, callback=callback, reset_num_timesteps=reset)
@@ -603,6 +617,18 @@ def _check_folder(config: ReproduceConfig, force: bool) -> None:
         raise ValueError(
             f"ReproduceConfig.out {config.out!r} is a non-empty folder that is not a reproduction: "
             "choose another folder or pass force=True (--force)"
+        )
+    # A run's folder is named by its whole specification, checkpoint_every included: another value
+    # would train every finished run again from scratch, silently.
+    used = set()
+    for record in (out / "models").glob("*/*/run.json") if not force else ():
+        with contextlib.suppress(ValueError, OSError, KeyError, TypeError):
+            used.add(json.loads(record.read_text(encoding="utf-8"))["run"]["checkpoint_every"])
+    if used and config.checkpoint_every not in used:
+        raise ValueError(
+            f"ReproduceConfig.checkpoint_every (--checkpoint-every) is {config.checkpoint_every} but the "
+            f"finished training runs in {config.out!r} were made with {sorted(used)}: with another value "
+            "they would all be trained again; pass the same value, or force=True (--force) to retrain"
         )
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(marker, config.fingerprint())

@@ -21,11 +21,8 @@ import cProfile  # noqa: E402
 import pstats  # noqa: E402
 import time  # noqa: E402
 
-from sb3_ocean.experiments.evaluation import (  # noqa: E402
-    AssimilationEvaluator,
-    _eval_scenario,
-    eval_scenarios,
-)
+from sb3_ocean.evaluation import clear_scenario_cache, eval_scenarios  # noqa: E402
+from sb3_ocean.experiments.evaluation import AssimilationEvaluator  # noqa: E402
 from sb3_ocean.ocean.scenario import SEASONS  # noqa: E402
 
 
@@ -38,7 +35,7 @@ def run(
     """
     totals = {"generation": 0.0, "preparation": 0.0, "episodes": 0.0, "assimilation": 0.0}
     generation_cpu = 0.0
-    _eval_scenario.cache_clear()  # time generation (or the disk cache) as a fresh process would
+    clear_scenario_cache()  # time generation (or the disk cache) as a fresh process would
     for season in SEASONS:
         t0, c0 = time.perf_counter(), time.process_time()
         scenarios = eval_scenarios(season, n_scenarios, cache_dir=cache_dir)

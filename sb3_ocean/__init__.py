@@ -1,7 +1,8 @@
 """sb3-ocean: Stable-Baselines3 algorithms and environments for planning ocean survey paths.
 
 Importing the package registers the environment ids ``sb3_ocean/USVSampling-v0`` and
-``sb3_ocean/USVSamplingBarrier-v0`` with gymnasium. The algorithms are imported on first access
+``sb3_ocean/USVSamplingBarrier-v0`` with gymnasium, and the four fleet ids (``sb3_ocean/USVFleet2-v0``,
+... ``sb3_ocean/USVFleet5Barrier-v0``), which ``make_fleet_env`` builds (``gym.make`` refuses them). The algorithms are imported on first access
 (``from sb3_ocean import D3RQN``), so that users of the ocean, assimilation and env layers alone do not
 pay for torch.
 """

@@ -1,6 +1,7 @@
 """USV sampling environments: the single-vessel gymnasium env, the PettingZoo fleet, their YAML settings.
 
-Importing this package registers ``sb3_ocean/USVSampling-v0`` and ``sb3_ocean/USVSamplingBarrier-v0``.
+Importing this package registers ``sb3_ocean/USVSampling-v0`` and ``sb3_ocean/USVSamplingBarrier-v0``,
+and the four fleet ids (``sb3_ocean/USVFleet2-v0`` ... ``sb3_ocean/USVFleet5Barrier-v0``).
 """
 
 from sb3_ocean.envs.config import SurveyConfig, default_config

@@ -5,7 +5,7 @@ alone. Nothing else is known at sea, so the planning scenario holds the forecast
 background and, in the truth slot the survey env requires, the forecast itself on the six-hourly
 sampling frames (:func:`planning_scenario`). The innovation a vessel "sees" while planning is therefore
 0, its expectation before sampling, and the sensor noise is switched off. Planners that read the truth
-(:data:`~sb3_ocean.planners.base.TRUTH_AWARE_PLANNERS`, the oracle) are refused.
+(:data:`~sb3_ocean.planners.TRUTH_AWARE_PLANNERS`, the oracle) are refused.
 
 Each planned sample carries its expected posterior standard deviation: the analysis error the survey
 would leave at that place and time once every planned sample (and, when re-planning, every sample

@@ -345,7 +345,7 @@ def as_time(value: str | np.datetime64 | None) -> np.datetime64 | None:
 class PlanOptions:
     """How a plan is made, validated on construction (the keywords of :func:`make_plan` and :func:`replan`).
 
-    :param planner: a planner name of :data:`~sb3_ocean.planners.base.PLANNERS` except the truth-aware
+    :param planner: a planner name of :data:`~sb3_ocean.planners.PLANNERS` except the truth-aware
         ones; None with no model: :data:`DEFAULT_PLANNER`
     :param model: a trained model with SB3's ``predict`` (trained for this vessel count), exclusive
         with ``planner``

@@ -7,10 +7,12 @@ train, the experiment manager and enjoy all read) and their samplers into
 
 What rl_zoo3 cannot do by configuration is done by :class:`OceanExperimentManager`, a subclass of
 its ``ExperimentManager`` that ``train()`` builds in place of the original while :func:`run_train`
-runs (rl_zoo3 names the class in ``rl_zoo3.train``'s namespace; nothing else is patched):
+runs (rl_zoo3 names the class in ``rl_zoo3.train``'s namespace; ``run_train`` also parses
+``-params`` values as literals in place of rl_zoo3's ``StoreDict`` and sets ``sys.argv``, and
+``run_enjoy`` builds fleets' test envs in place of ``create_test_env``, each only while it runs):
 
 - crash-safe checkpoints (``--save-freq``) with the replay buffer, and ``--resume`` continuing the
-  step count, schedules and buffer (:mod:`sb3_ocean.common.callbacks`);
+  step count, schedules and buffer (:mod:`sb3_ocean.common.checkpoints`);
 - the run's hyperparameters in TensorBoard (:class:`~sb3_ocean.common.callbacks.HParamCallback`);
 - unknown hyperparameter names rejected with the allowed ones, instead of a ``TypeError`` deep in
   the algorithm constructor;

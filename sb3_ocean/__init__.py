@@ -2,9 +2,9 @@
 
 Importing the package registers the environment ids ``sb3_ocean/USVSampling-v0`` and
 ``sb3_ocean/USVSamplingBarrier-v0`` with gymnasium, and the four fleet ids (``sb3_ocean/USVFleet2-v0``,
-... ``sb3_ocean/USVFleet5Barrier-v0``), which ``make_fleet_env`` builds (``gym.make`` refuses them). The algorithms are imported on first access
-(``from sb3_ocean import D3RQN``), so that users of the ocean, assimilation and env layers alone do not
-pay for torch.
+... ``sb3_ocean/USVFleet5Barrier-v0``), which ``make_fleet_env`` builds (``gym.make`` refuses them).
+The algorithms are imported on first access (``from sb3_ocean import D3RQN``), so that users of the
+ocean, assimilation and env layers alone do not pay for torch.
 """
 
 from __future__ import annotations

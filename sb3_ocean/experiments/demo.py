@@ -9,8 +9,8 @@ One run (:func:`run_demo`) is:
    taken from the evaluation seed stream at indices from :data:`VALIDATION_START` on, so they never
    meet the test scenarios below and picking the best checkpoint on them does not bias the test.
 2. **Evaluate** the kept model and the baselines (random paths, the lawnmower, greedy_variance) on
-   the first ``n_eval_scenarios`` held-out scenarios of the evaluation stream: survey, assimilate (optimal interpolation over the
-   5-day window), score the analysis against the truth.
+   the first ``n_eval_scenarios`` held-out scenarios of the evaluation stream: survey, assimilate
+   (optimal interpolation over the 5-day window), score the analysis against the truth.
 3. **Compare** D3RQN with each baseline scenario by scenario (the same scenarios and sensor noise for
    all policies, so the paired difference has a far smaller standard error than either mean), and
    state a verdict computed from those numbers (:func:`~sb3_ocean.experiments.statistics.compare`).

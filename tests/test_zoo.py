@@ -231,7 +231,9 @@ def test_fleet_setting_trains_and_plays_through_rl_zoo3(
     assert [line.split(":")[0] for line in lines] == ["Fleet 0 vessel 0", "Fleet 0 vessel 1"]
 
 
-def _cli(*args: str, cwd: Path, timeout: float = 60) -> subprocess.CompletedProcess[str]:
+def _cli(*args: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess[str]:
+    # The timeout only guards against a hang: a tiny run takes about 10 s on an idle 2-core machine,
+    # and 60 s was once exceeded on a loaded one.
     script = Path(sys.executable).parent / "sb3-ocean"
     command = [str(script)] if script.exists() else [sys.executable, "-m", "sb3_ocean.cli"]
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}

@@ -186,6 +186,12 @@ def test_malformed_config_entries_are_one_line_errors(
 
 
 def test_trusted_classes_in_a_config_file_are_taken() -> None:
+    # a package the user names on the command line (--gym-packages) is trusted too
+    own = {"env_wrapper": "stable_baselines3.common.monitor.Monitor", "callback": "tests.cb.Mine"}
+    with pytest.raises(ValueError, match=r"'tests\.cb\.Mine' is not a class of a trusted module"):
+        zoo.check_named_classes(own, "conf.yml")
+    with pytest.raises(ValueError, match=r"cannot import 'tests\.cb\.Mine'"):
+        zoo.check_named_classes(own, "conf.yml", trusted=("tests",))
     entry = {
         "policy": "MlpPolicy",
         "env_wrapper": [{"gymnasium.wrappers.TimeLimit": {"max_episode_steps": 5}}],

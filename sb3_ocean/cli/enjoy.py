@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     except (AssertionError, ValueError) as error:
         raise UsageError(f"no trained model to play: {error}") from error
     # rl_zoo3 reads these with yaml.UnsafeLoader: read them as data first, refusing code tags.
-    zoo.check_run_folder(os.path.join(log_path, env_name))
+    zoo.check_run_folder(os.path.join(log_path, env_name), trusted=args.gym_packages)
     argv = [
         *shared,
         *forward(

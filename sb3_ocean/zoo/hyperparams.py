@@ -5,6 +5,7 @@ from __future__ import annotations
 import difflib
 import importlib
 import inspect
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -113,7 +114,7 @@ NAMED_CLASS_KEYS = {
 }
 
 
-def check_named_classes(hyperparams: Any, source: str) -> None:
+def check_named_classes(hyperparams: Any, source: str, trusted: Sequence[str] = ()) -> None:
     """Refuse class names a configuration entry gives rl_zoo3 to import and call, unless they name a
     class of :data:`TRUSTED_CLASS_MODULES` derived from the key's base (:data:`NAMED_CLASS_KEYS`).
 
@@ -125,8 +126,11 @@ def check_named_classes(hyperparams: Any, source: str) -> None:
 
     :param hyperparams: one configuration entry (or a run folder's ``config.yml`` content)
     :param source: where the entry came from, for the message
+    :param trusted: more trusted modules, named by the user on the command line (``--gym-packages``,
+        which rl_zoo3 imports anyway), e.g. ``("minigrid",)`` for rl_zoo3's MiniGrid entries
     :raises ValueError: naming the source, key and name
     """
+    modules = (*TRUSTED_CLASS_MODULES, *trusted)
     if not isinstance(hyperparams, dict):
         return
     for key, (base_module, base_name) in NAMED_CLASS_KEYS.items():
@@ -142,11 +146,12 @@ def check_named_classes(hyperparams: Any, source: str) -> None:
                 named = name
             elif isinstance(name, str) and "." in name:
                 module, _, attribute = name.rpartition(".")
-                if not any(module == m or module.startswith(m + ".") for m in TRUSTED_CLASS_MODULES):
+                if not any(module == m or module.startswith(m + ".") for m in modules):
                     raise ValueError(
                         f"{source} {key}: {name!r} is not a class of a trusted module "
-                        f"({', '.join(TRUSTED_CLASS_MODULES)}); rl_zoo3 would import and call it, so "
-                        "a configuration file names only these (use the Python API for others)"
+                        f"({', '.join(modules)}); rl_zoo3 would import and call it, so a "
+                        "configuration file names only these (name its package with --gym-packages "
+                        "to trust it)"
                     )
                 try:
                     named = getattr(importlib.import_module(module), attribute)
@@ -292,14 +297,15 @@ def read_run_yaml(path: str | Path) -> Any:
         raise ValueError(f"{path} is not valid YAML: {' '.join(str(error).split())}") from None
 
 
-def check_run_folder(stats_path: str | Path) -> None:
+def check_run_folder(stats_path: str | Path, trusted: Sequence[str] = ()) -> None:
     """Read ``config.yml`` and ``args.yml`` of a run's ``<env>`` folder with :func:`read_run_yaml`.
 
     Called before rl_zoo3's enjoy reads them with its unsafe loader.
 
     :param stats_path: ``<run folder>/<env>`` (rl_zoo3's ``stats_path``)
-    :raises ValueError: for a file holding anything but data, or a ``normalize`` string that is not a
-        literal
+    :param trusted: more modules whose classes ``config.yml`` may name (:func:`check_named_classes`)
+    :raises ValueError: for a file holding anything but data, a ``normalize`` string that is not a
+        literal, or a class name of an untrusted module
     """
     for name in ("config.yml", "args.yml"):
         path = Path(stats_path) / name
@@ -307,7 +313,7 @@ def check_run_folder(stats_path: str | Path) -> None:
             content = read_run_yaml(path)
             if name == "config.yml":
                 # rl_zoo3's enjoy imports and calls the env_wrapper / vec_env_wrapper names it holds.
-                check_named_classes(content, str(path))
+                check_named_classes(content, str(path), trusted)
             # rl_zoo3's enjoy passes a `normalize` string of config.yml to eval: it must be a literal.
             normalize = content.get("normalize") if isinstance(content, dict) else None
             if name == "config.yml" and isinstance(normalize, str):

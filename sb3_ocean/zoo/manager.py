@@ -175,7 +175,7 @@ class OceanExperimentManager(ExperimentManager):
             saved_hyperparams = OrderedDict((key, hyperparams[key]) for key in sorted(hyperparams))
         source = f"{self.config} [{self.env_name.gym_id}]"
         check_hyperparameter_names(self.algo, hyperparams, source)
-        check_named_classes(hyperparams, source)
+        check_named_classes(hyperparams, source, trusted=getattr(self.args, "gym_packages", None) or ())
         if self.fleet is not None and hyperparams.get("env_wrapper") is not None:
             raise ValueError(
                 f"{source} env_wrapper: a fleet's slots are one PettingZoo env, not gymnasium envs a "

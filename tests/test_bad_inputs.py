@@ -142,46 +142,24 @@ def test_code_strings_in_a_config_file_are_refused_and_not_run(
         # a trusted module, but not the kind of class the key takes
         ("callback", "gymnasium.wrappers.TimeLimit", "'gymnasium.wrappers.TimeLimit' is not a subclass of"),
         ("env_wrapper", "[5]", "expected a dotted class name"),
+        # counts rl_zoo3 takes unchecked (an IndexError or a bare AssertionError later)
+        ("n_envs", "0", "n_envs must be an integer >= 1, got 0"),
+        ("frame_stack", "0", "frame_stack must be an integer >= 1, got 0"),
+        (None, "5", "[CartPole-v1] must be a mapping of hyperparameters, got 5"),
     ],
 )
-def test_class_names_in_a_config_file_are_trusted_classes_only(
-    key: str, value: str, expected: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+def test_bad_config_entries_are_refused_before_anything_runs(
+    key: str | None, value: str, expected: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
     monkeypatch.chdir(tmp_path)
     pwned = tmp_path / "pwned"
     conf = tmp_path / "conf.yml"
-    conf.write_text(
-        f"CartPole-v1:\n  n_timesteps: 100\n  policy: MlpPolicy\n  {key}: {value.format(pwned=pwned)}\n"
-    )
+    entry = f"  n_timesteps: 100\n  policy: MlpPolicy\n  {key}: {value.format(pwned=pwned)}\n"
+    conf.write_text(f"CartPole-v1:\n{entry}" if key is not None else f"CartPole-v1: {value}\n")
     line = _one_line_error([*TRAIN, "-conf", str(conf), "-f", "logs", "--verbose", "0"], capsys)
-    assert f"conf.yml [CartPole-v1] {key}: " in line and expected in line
+    assert "conf.yml [CartPole-v1]" in line and expected in line and (key is None or key in line)
     assert not pwned.exists()
-    assert not (tmp_path / "logs").exists()
-
-
-@pytest.mark.parametrize(
-    ("text", "expected"),
-    [
-        ("CartPole-v1: 5\n", "[CartPole-v1] must be a mapping of hyperparameters, got 5"),
-        ("CartPole-v1:\n  n_timesteps: 100\n  policy: MlpPolicy\n  n_envs: 0\n",
-         "n_envs must be an integer >= 1, got 0"),
-        ("CartPole-v1:\n  n_timesteps: 100\n  policy: MlpPolicy\n  frame_stack: 0\n",
-         "frame_stack must be an integer >= 1, got 0"),
-    ],
-)
-def test_malformed_config_entries_are_one_line_errors(
-    text: str,
-    expected: str,
-    tmp_path: Path,
-    monkeypatch: pytest.MonkeyPatch,
-    capsys: pytest.CaptureFixture[str],
-) -> None:
-    monkeypatch.chdir(tmp_path)
-    conf = tmp_path / "conf.yml"
-    conf.write_text(text)
-    line = _one_line_error([*TRAIN, "-conf", str(conf), "-f", "logs", "--verbose", "0"], capsys)
-    assert expected in line
     assert not (tmp_path / "logs").exists()
 
 

@@ -219,39 +219,6 @@ def test_predict_shapes_single_and_vectorized():
         policy.predict(np.zeros((2, 4), dtype=np.float32), state)
 
 
-class _ImageEnv(gym.Env):
-    """Channel-last uint8 images, 5-step episodes."""
-
-    observation_space = spaces.Box(0, 255, (36, 36, 3), np.uint8)
-    action_space = spaces.Discrete(3)
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        self.t = 0
-        return self.observation_space.sample(), {}
-
-    def step(self, action):
-        self.t += 1
-        return self.observation_space.sample(), 0.0, False, self.t >= 5, {}
-
-
-@pytest.mark.parametrize("algo", [DRQN, D3RQN])
-def test_channel_last_images_are_transposed_not_reshaped(algo):
-    # SB3 wraps an image env in VecTransposeImage, so the policy sees (3, 36, 36); predict on the raw
-    # env's (36, 36, 3) observations must transpose them, as SB3's obs_to_tensor does.
-    model = algo("CnnPolicy", _ImageEnv(), buffer_size=100, window_length=3, seed=0,
-                 policy_kwargs=dict(features_extractor_kwargs=dict(features_dim=16)), device="cpu")
-    assert model.observation_space.shape == (3, 36, 36)
-    hwc = _ImageEnv().observation_space.sample()
-    chw = np.transpose(hwc, (2, 0, 1))
-    _, from_hwc = model.predict(hwc)
-    _, from_chw = model.predict(chw)
-    np.testing.assert_array_equal(from_hwc.observations[0, -1], chw)
-    np.testing.assert_array_equal(from_hwc.observations, from_chw.observations)
-    _, batch = model.predict(np.stack([hwc, hwc]))
-    np.testing.assert_array_equal(batch.observations[:, -1], np.stack([chw, chw]))
-
-
 def test_training_leaves_the_target_network_in_evaluation_mode():
     # As SB3's DQNPolicy: train() switches the online network only, so dropout or batch norm in a
     # features extractor never makes the TD targets noisy.

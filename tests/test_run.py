@@ -32,10 +32,13 @@ def tiny_kwargs(algo: type) -> dict:
 
 
 class TinyImageEnv(gym.Env):
-    """36 x 36 greyscale frames (NatureCNN's minimum), Discrete(2), 10-step episodes."""
+    """36 x 36 frames (NatureCNN's minimum), greyscale channel-first unless ``shape`` says otherwise,
+    Discrete(2), 10-step episodes."""
 
-    observation_space = spaces.Box(0, 255, shape=(1, 36, 36), dtype=np.uint8)
     action_space = spaces.Discrete(2)
+
+    def __init__(self, shape: tuple[int, ...] = (1, 36, 36)) -> None:
+        self.observation_space = spaces.Box(0, 255, shape=shape, dtype=np.uint8)
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
@@ -90,8 +93,25 @@ def test_dict_observations(algo):
 def test_cnn_policy(algo):
     model = algo("CnnPolicy", TinyImageEnv(), **{**tiny_kwargs(algo), "policy_kwargs": None})
     model.learn(40)
-    action, _ = model.predict(TinyImageEnv.observation_space.sample())
+    action, _ = model.predict(TinyImageEnv().observation_space.sample())
     assert np.asarray(action).shape == ()
+
+
+@pytest.mark.parametrize("algo", RECURRENT)
+def test_channel_last_images_are_transposed_not_reshaped(algo):
+    # SB3 wraps an image env in VecTransposeImage, so the policy sees (3, 36, 36); predict on the raw
+    # env's (36, 36, 3) observations must transpose them, as SB3's obs_to_tensor does.
+    model = algo("CnnPolicy", TinyImageEnv((36, 36, 3)), buffer_size=100, window_length=3, seed=0,
+                 policy_kwargs=dict(features_extractor_kwargs=dict(features_dim=16)), device="cpu")
+    assert model.observation_space.shape == (3, 36, 36)
+    hwc = TinyImageEnv((36, 36, 3)).observation_space.sample()
+    chw = np.transpose(hwc, (2, 0, 1))
+    _, from_hwc = model.predict(hwc)
+    _, from_chw = model.predict(chw)
+    np.testing.assert_array_equal(from_hwc.observations[0, -1], chw)
+    np.testing.assert_array_equal(from_hwc.observations, from_chw.observations)
+    _, batch = model.predict(np.stack([hwc, hwc]))
+    np.testing.assert_array_equal(batch.observations[:, -1], np.stack([chw, chw]))
 
 
 @pytest.mark.parametrize("algo", MODEL_LIST)

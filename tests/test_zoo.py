@@ -370,8 +370,16 @@ def test_train_evaluates_on_validation_scenarios(env_id: str) -> None:
             **kwargs,
         )
 
-    assert manager().eval_env_kwargs == {"split": "validation"}
-    assert manager(eval_env_kwargs={"split": "eval"}).eval_env_kwargs == {"split": "eval"}  # the user's
+    def split_of(m: OceanExperimentManager, eval_env: bool) -> str:
+        m.env_wrapper = m.vec_env_wrapper = None  # set by rl_zoo3's set-up, which is not run here
+        env = m.create_envs(1, eval_env=eval_env, no_log=True)
+        split = env.get_attr("config")[0].split
+        env.close()
+        return split
+
+    assert split_of(manager(), eval_env=True) == "validation"
+    assert split_of(manager(), eval_env=False) == "train"
+    assert split_of(manager(eval_env_kwargs={"split": "eval"}), eval_env=True) == "eval"  # the user's
 
 
 def test_the_validation_split_draws_the_validation_scenarios() -> None:

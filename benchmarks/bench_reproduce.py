@@ -64,9 +64,9 @@ def eval_cost(policy: str, row: str, n: int, twin: str, model_path: str | None =
     """CPU seconds per scenario and vessel of one evaluation cell of ``n`` scenarios.
 
     The scenarios are generated beforehand (a worker generates a season's once, in-process, and the
-    paper's 100 per cell stay in that cache), the ensemble members are not: the per-process member cache
-    (``MEMBER_CACHE_SIZE``, 32 scenarios) holds fewer than a paper cell's 100 scenarios, so every cell
-    draws its members, and this measures that.
+    paper's 100 per cell stay in that cache); the member cache is cleared first, so the figure includes
+    drawing every scenario's ensemble members (an upper bound: a worker's member cache,
+    ``MEMBER_CACHE_BYTES``, keeps them for its later cells while they fit).
     """
     cell = GridCell(row, "winter", policy, n_scenarios=n, twin=twin, model_path=model_path)
     evaluator = cell_evaluator(cell)  # generates (or reads) the scenarios

@@ -339,6 +339,49 @@ def test_scenario_ensemble_is_cached():
     assert scenario_ensemble(s, config) is scenario_ensemble(s, config)
 
 
+def test_the_member_cache_is_bounded_by_bytes_and_drops_the_least_recently_used(monkeypatch):
+    from sb3_ocean.assimilation import ensemble as ensemble_module
+
+    config = twin_assimilation_config(SMALL, "winter")
+    monkeypatch.setattr(ensemble_module, "_member_cache", type(ensemble_module._member_cache)())
+    scenarios = [generate_scenario("winter", seed, SMALL) for seed in range(4)]
+    first = scenario_ensemble(scenarios[0], config)
+    size = first.nbytes
+    assert size >= first.x.nbytes > 0
+    # room for three: the fourth drops the least recently used, which is the second once the first is read
+    monkeypatch.setattr(ensemble_module, "MEMBER_CACHE_BYTES", 3 * size)
+    held = [first] + [scenario_ensemble(s, config) for s in scenarios[1:3]]
+    assert scenario_ensemble(scenarios[0], config) is held[0]  # a hit moves it to the end
+    scenario_ensemble(scenarios[3], config)
+    assert len(ensemble_module._member_cache) == 3
+    assert scenario_ensemble(scenarios[0], config) is held[0]
+    assert scenario_ensemble(scenarios[2], config) is held[2]
+    assert scenario_ensemble(scenarios[1], config) is not held[1]  # drawn again: equal, not the same
+    np.testing.assert_array_equal(scenario_ensemble(scenarios[1], config).x, held[1].x)
+    # a budget below one ensemble still keeps the newest
+    monkeypatch.setattr(ensemble_module, "MEMBER_CACHE_BYTES", 1)
+    newest = scenario_ensemble(scenarios[3], config)
+    assert list(ensemble_module._member_cache.values()) == [newest]
+
+
+def test_the_default_member_cache_holds_a_training_pool_and_its_validation_scenarios():
+    # The recipe trains on 64 scenarios and validates on 10; the paper's 50 x 50 x 21 window with 40
+    # members holds 16.8 MB of anomalies and 0.65 MB at the lattice (the lattice taper is shared).
+    from sb3_ocean.assimilation.ensemble import MEMBER_CACHE_BYTES
+
+    per_ensemble = 2500 * 21 * 40 * 8 + 289 * 7 * 40 * 8
+    assert MEMBER_CACHE_BYTES // per_ensemble >= 64 + 10
+
+
+def test_ensembles_on_one_grid_share_the_lattice_taper():
+    config = twin_assimilation_config(SMALL, "winter")
+    a = scenario_ensemble(generate_scenario("winter", 11, SMALL), config)
+    b = scenario_ensemble(generate_scenario("winter", 12, SMALL), config)
+    assert a is not b
+    assert a.lattice(2)[2] is b.lattice(2)[2]
+    np.testing.assert_array_equal(a.lattice(2)[2], a.rho[a.lattice(2)[1]])
+
+
 def test_the_member_cache_tells_windows_with_the_same_background_apart():
     # The members depend on the grid's position (km per cell, taper) and on both time axes, not
     # only on the background's values and seed: a cached ensemble is never handed to another window.

@@ -38,13 +38,17 @@ from sb3_ocean.assimilation.localization import gaspari_cohn
 from sb3_ocean.assimilation.threads import single_blas_thread
 from sb3_ocean.ocean.grid import Grid
 
-#: Ensembles kept per process by :func:`scenario_ensemble` (17 MB each for 40 members on the paper's
-#: 50 x 50 x 21 window).
-MEMBER_CACHE_SIZE = 32
+#: Bytes of ensembles kept per process by :func:`scenario_ensemble`, least recently used dropped first
+#: (about 17.5 MB an ensemble for 40 members on the paper's 50 x 50 x 21 window, so 2 GiB hold about 120:
+#: a training pool of 64 scenarios with its validation scenarios, or an evaluation cell of 100). The most
+#: recent ensemble is always kept. Lower it on a machine short of memory; each process has its own cache.
+MEMBER_CACHE_BYTES = 2 * 1024**3
 _member_cache: OrderedDict[tuple[Any, ...], Any] = OrderedDict()
 #: Ensembles given for a scenario (:func:`pinned_members`), looked up before drawing members.
 _pinned: dict[tuple[Any, ...], Any] = {}
 _taper_cache: OrderedDict[tuple[Any, ...], np.ndarray] = OrderedDict()
+#: The taper's rows at a verification lattice's cells, shared by every ensemble on one grid.
+_lattice_taper_cache: OrderedDict[tuple[Any, ...], np.ndarray] = OrderedDict()
 
 
 def _fill_land(field: np.ndarray, sea: np.ndarray) -> np.ndarray:
@@ -214,11 +218,19 @@ def scenario_ensemble(scenario: Any, config: AssimilationConfig) -> EnsembleCova
         )
         ens = EnsembleCovariance(StateSpace(scenario.grid, scenario.sea), members, config)
         _member_cache[key] = ens
-        while len(_member_cache) > MEMBER_CACHE_SIZE:
-            _member_cache.popitem(last=False)
+        _trim_member_cache()
     else:
         _member_cache.move_to_end(key)
     return ens
+
+
+def _trim_member_cache() -> None:
+    """Drop the least recently used ensembles until the cache holds at most MEMBER_CACHE_BYTES (the
+    newest is kept whatever its size)."""
+    held = sum(ens.nbytes for ens in _member_cache.values())
+    while len(_member_cache) > 1 and held > MEMBER_CACHE_BYTES:
+        _, dropped = _member_cache.popitem(last=False)
+        held -= dropped.nbytes
 
 
 def check_members(
@@ -243,9 +255,8 @@ def check_members(
     return members
 
 
-def taper_matrix(space: StateSpace, cutoff_km: float) -> np.ndarray:
-    """Gaspari-Cohn taper between every pair of sea cells, (P, P), cached per grid, mask and cut-off."""
-    key = (
+def _taper_key(space: StateSpace, cutoff_km: float) -> tuple[Any, ...]:
+    return (
         space.grid.shape,
         float(space.grid.lon[0]),
         float(space.grid.lat[0]),
@@ -254,6 +265,11 @@ def taper_matrix(space: StateSpace, cutoff_km: float) -> np.ndarray:
         hashlib.blake2b(space.sea.tobytes(), digest_size=8).hexdigest(),
         cutoff_km,
     )
+
+
+def taper_matrix(space: StateSpace, cutoff_km: float) -> np.ndarray:
+    """Gaspari-Cohn taper between every pair of sea cells, (P, P), cached per grid, mask and cut-off."""
+    key = _taper_key(space, cutoff_km)
     rho = _taper_cache.get(key)
     if rho is None:
         xyz = space.xyz_km[space.cells]
@@ -281,6 +297,7 @@ class EnsembleCovariance:
         self._x_cells = np.ascontiguousarray(anomalies.transpose(2, 1, 0)) / np.sqrt(n - 1.0)
         self._x_cells.setflags(write=False)
         self.rho = taper_matrix(space, config.ensemble_localization_km)
+        self._taper_key = _taper_key(space, config.ensemble_localization_km)
         self.n_members = n
         self.space = space
         self._lattices: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -316,11 +333,27 @@ class EnsembleCovariance:
             rows, cols = np.divmod(self.space.cells, self.space.grid.shape[1])
             cells = np.flatnonzero((rows % stride == 0) & (cols % stride == 0))
             x_cells = np.ascontiguousarray(self._x_cells[cells][:, frames])
-            cached = (frames, cells, np.ascontiguousarray(self.rho[cells]), x_cells)
+            rho_key = (*self._taper_key, stride)
+            rho = _lattice_taper_cache.get(rho_key)
+            if rho is None:
+                rho = np.ascontiguousarray(self.rho[cells])
+                _lattice_taper_cache[rho_key] = rho
+                while len(_lattice_taper_cache) > 4:
+                    _lattice_taper_cache.popitem(last=False)
+            cached = (frames, cells, rho, x_cells)
             for a in cached:
                 a.setflags(write=False)
             self._lattices[stride] = cached
         return cached
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes this ensemble holds of its own (the anomalies and their lattice copies; the taper is
+        shared per grid)."""
+        own = self._x_cells.nbytes
+        for frames, cells, _, x_cells in self._lattices.values():
+            own += frames.nbytes + cells.nbytes + x_cells.nbytes
+        return int(own)
 
     def coefficients(
         self, v: np.ndarray, s: np.ndarray, w: np.ndarray, rho: np.ndarray | None = None

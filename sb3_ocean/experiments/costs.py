@@ -35,8 +35,8 @@ class TwinCosts:
     :param assimilation_reward_step_s: extra CPU seconds per slot step of the assimilation reward (the
         incremental analysis under the twin's B)
     :param eval_scenario_s: policy kind (``learned`` or a planner) -> CPU seconds to evaluate one
-        scenario per vessel in a cell: the twin's ensemble members (drawn in every cell: the per-process
-        member cache holds fewer scenarios than a cell of the paper's profile), the survey, the
+        scenario per vessel in a cell: the twin's ensemble members (counted in every cell, an upper bound:
+        a worker's member cache keeps them for later cells while they fit), the survey, the
         analysis and its scores, measured on one vessel and counted per vessel (the members are drawn
         once per scenario, so a fleet's figure is an upper bound). Generating the scenarios is left
         out: the grid's on-disk scenario cache generates each (season, scenario) once for the whole

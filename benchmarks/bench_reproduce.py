@@ -8,7 +8,8 @@ Run (one torch thread, one BLAS thread, CPU time of this process; prints figures
 (a) Training: CPU seconds per environment step (summed over vessel slots) of each algorithm with its
     zoo config (the paper's Table 1), on the single-vessel and the two-vessel setting, measured after
     the replay warm-up so that every 4th step carries an update, as in most of a run; then the extra
-    cost per step of the assimilation reward (D3QN, single vessel, against the paper reward).
+    cost per step of the assimilation reward and of the learning recipe's env (the assimilation reward
+    and the information observation; D3QN with Table 1, single vessel, against the paper reward).
 (b) Evaluation: CPU seconds per scenario and vessel (the twin's ensemble members, survey,
     assimilation, scoring; the scenarios generated beforehand) of a learned policy and of each
     planner, through the reproduction's own evaluation cells.
@@ -48,9 +49,11 @@ def cpu_name() -> str:
     return platform.processor() or platform.machine()
 
 
-def train_cost(algo: str, row: str, steps: int, twin: str, reward: str = "paper") -> float:
+def train_cost(
+    algo: str, row: str, steps: int, twin: str, reward: str = "paper", recipe: str = "paper"
+) -> float:
     setting = setting_of_row(row)
-    run = rp.TrainRun(row, "winter", algo, 0, episodes=1, twin=twin, reward=reward)
+    run = rp.TrainRun(row, "winter", algo, 0, episodes=1, twin=twin, reward=reward, recipe=recipe)
     env = rp._train_env(run, monitor_file=None)
     kwargs = zoo_hyperparameters(algo, setting.env_id)
     model = algorithm_class(algo)("MlpPolicy", env, seed=0, device="cpu", **kwargs)
@@ -82,6 +85,8 @@ def main() -> None:
     parser.add_argument("--scenarios", type=int, default=5, help="timed evaluation scenarios")
     parser.add_argument("--twin", default=DEFAULT_TWIN, choices=TWINS, help="the generator's error model")
     parser.add_argument("--skip-training", action="store_true", help="time the evaluation only")
+    parser.add_argument("--rewards-only", action="store_true",
+                        help="time only the assimilation reward's and the recipe's extra cost per step")
     args = parser.parse_args()
     torch.set_num_threads(1)
     costs = cost_model.twin_costs(args.twin)
@@ -90,7 +95,7 @@ def main() -> None:
     with threadpool_limits(1, user_api="blas"):
         if not args.skip_training:
             print("(a) training, s per env step (paper reward)")
-            for algo in PAPER_ALGORITHMS:
+            for algo in () if args.rewards_only else PAPER_ALGORITHMS:
                 single = train_cost(algo, "single", args.steps, args.twin)
                 dual = train_cost(algo, "dual", args.steps, args.twin)
                 est_single, est_dual = cost_model.TRAIN_STEP_COST_S[algo]
@@ -101,6 +106,12 @@ def main() -> None:
             print(f"  assimilation reward: +{(assim - paper) * 1000:.2f} ms per step "
                   f"(D3QN single {assim * 1000:.2f} vs {paper * 1000:.2f} ms; estimate uses "
                   f"{costs.assimilation_reward_step_s * 1000:.2f} ms)")
+            survey = train_cost("d3qn", "single", args.steps, args.twin, recipe="survey")
+            print(f"  the recipe's env: +{(survey - paper) * 1000:.2f} ms per step "
+                  f"(D3QN single {survey * 1000:.2f} vs {paper * 1000:.2f} ms; estimate uses "
+                  f"{costs.survey_step_s * 1000:.2f} ms)")
+            if args.rewards_only:
+                return
         print(f"(b) evaluation, s per scenario and vessel ({args.scenarios} scenarios; genetic 2)")
         # The first scenario of a grid builds the localisation taper (once per worker): not timed.
         cell_evaluator(GridCell("single", "winter", "lawnmower", n_scenarios=1, twin=args.twin)).evaluate(

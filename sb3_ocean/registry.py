@@ -24,6 +24,7 @@ __all__ = [
     "fleet_settings",
     "setting_of_env",
     "setting_of_row",
+    "survey_setting_of_row",
 ]
 
 
@@ -91,6 +92,14 @@ def setting_of_row(row: str) -> PaperSetting:
         if setting.row == row:
             return setting
     raise ValueError(f"row must be one of {[s.row for s in PAPER_SETTINGS]}, got {row!r}")
+
+
+def survey_setting_of_row(row: str) -> PaperSetting:
+    """The learning recipe's version of a table row; ValueError naming the rows for an unknown one."""
+    for setting in SURVEY_SETTINGS:
+        if setting.row == row:
+            return setting
+    raise ValueError(f"row must be one of {[s.row for s in SURVEY_SETTINGS]}, got {row!r}")
 
 
 def setting_of_env(env_id: str) -> PaperSetting | None:

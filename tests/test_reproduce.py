@@ -190,6 +190,7 @@ def test_every_twin_has_a_measured_cost_for_every_work_item() -> None:
     for costs in cost_model.TWIN_COSTS.values():
         assert {"learned", *PLANNERS} - {"oracle"} <= set(costs.eval_scenario_s)
         assert all(v > 0 for v in costs.eval_scenario_s.values()) and costs.assimilation_reward_step_s > 0
+        assert costs.survey_step_s > 0
 
 
 def test_the_cost_estimate_follows_the_twin() -> None:
@@ -274,3 +275,48 @@ def test_small_costs_print_in_cpu_minutes_or_seconds(capsys) -> None:
     assert "CPU-h" not in cost and "0.0" not in cost and "CPU-s" in cost, cost
     wall = next(line for line in printed.splitlines() if "of wall time" in line)
     assert "0.0 h" not in wall and " s of wall time" in wall, wall
+
+
+def test_the_learning_recipe_is_a_grid_axis_with_its_own_settings_entries_and_tables(tmp_path: Path) -> None:
+    from sb3_ocean.experiments.report import RECIPE_VARIANT, cell_variant
+    from sb3_ocean.registry import survey_setting_of_row
+
+    def entries(algo: str, env_id: str) -> dict:
+        # the paper's entry decays epsilon over Table 1's episodes; the recipe's over a tenth of the run
+        return {"exploration_fraction": 0.018 if "Survey" not in env_id else 0.1, "learning_starts": 50}
+
+    config = _smoke(tmp_path / "r", rows=("single",), algos=("d3qn",), recipes=("paper", "survey"))
+    runs = rp.train_runs(config, entries)
+    assert [(r.recipe, r.reward) for r in runs] == [("paper", "paper"), ("survey", "assimilation")]
+    paper, survey = runs
+    assert paper.setting == setting_of_row("single") and survey.setting == survey_setting_of_row("single")
+    assert dict(paper.hyperparameters)["exploration_fraction"] == pytest.approx(1.0)  # 0.018 * 10,000 / 6
+    assert dict(survey.hyperparameters)["exploration_fraction"] == 0.1  # not rescaled
+    assert survey.group == "single_winter_survey" and paper.group == "single_winter"
+    # A paper run's folder does not depend on the new field, so finished runs of older grids resume.
+    assert "recipe" not in paper.record() and survey.record()["recipe"] == "survey"
+    assert survey.env_overrides() == {"season": "winter", "split": "train"}  # the setting's own reward
+    cells = rp.eval_cells(config, runs)
+    # each recipe's model and planners on its own settings: the recipe's random starts for the recipe
+    assert sorted((c.column, str(cell_variant(c))) for c in cells) == sorted(
+        [("d3qn", "paper"), ("random", "None"), ("lawnmower", "None"),
+         ("d3qn", RECIPE_VARIANT), ("random", RECIPE_VARIANT), ("lawnmower", RECIPE_VARIANT)]
+    )
+    assert {c.setting for c in cells if cell_variant(c) == RECIPE_VARIANT} == {"survey_single"}
+    assert "recipes" in config.fingerprint() and "recipes" not in _smoke(tmp_path / "p").fingerprint()
+    with pytest.raises(ValueError, match="recipes: unknown entry 'table1'"):
+        _smoke(tmp_path / "x", recipes=("table1",))
+
+    rp.reproduce(config, hyperparameters=entries, n_workers=1, say=lambda line: None)
+    out = tmp_path / "r"
+    for variant in ("paper", "survey"):
+        table = (out / "tables" / variant / "winter.md").read_text()
+        assert "| D3QN | Random | Lawnmower |" in table
+    claims = (out / "claims.md").read_text()
+    assert "## The paper's settings and Table 1, reward `paper`" in claims
+    assert "## The learning recipe (`sb3_ocean/USVSurvey*` settings and their zoo entries)" in claims
+    collapse = (out / "collapse.md").read_text()
+    assert collapse.count("| Lawnmower |") + collapse.count("| lawnmower |") == 2  # one per recipe
+    assert (out / "figures" / "training_survey_winter.png").stat().st_size > 1000
+    record = json.loads((survey.folder(config.out) / "run.json").read_text())
+    assert record["num_timesteps"] == 6 * 20

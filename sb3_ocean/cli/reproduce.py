@@ -19,7 +19,7 @@ def add_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     :return: the subcommand's parser
     """
     from sb3_ocean.experiments.grid import BACKENDS
-    from sb3_ocean.experiments.reproduce import PROFILES, REWARDS
+    from sb3_ocean.experiments.reproduce import PROFILES, RECIPES, REWARDS
 
     parser: argparse.ArgumentParser = subparsers.add_parser("reproduce", help=HELP, description=run.__doc__)
 
@@ -41,7 +41,15 @@ def add_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
         nargs="+",
         default=["paper"],
         choices=list(REWARDS),
-        help="training rewards (each gives its own tables)",
+        help="training rewards of the paper's settings (each gives its own tables)",
+    )
+    parser.add_argument(
+        "--recipe",
+        nargs="+",
+        choices=list(RECIPES),
+        help="training recipes: paper (the paper's settings and Table 1, with --reward), survey (the "
+        "learning recipe's USVSurvey settings and zoo entries); each gives its own tables and claims "
+        "(default: the profile's)",
     )
     parser.add_argument("--twin", help="the generator's error model (default: the settings')")
     parser.add_argument("--eval-seed", type=int, default=0, help="evaluation seed, >= 0")
@@ -109,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
         episodes=args.episodes,
         n_scenarios=args.n_scenarios,
         rewards=tuple(args.reward),
+        recipes=None if args.recipe is None else tuple(args.recipe),
         twin=args.twin,
         eval_seed=args.eval_seed,
         checkpoint_every=args.checkpoint_every,

@@ -34,6 +34,9 @@ class TwinCosts:
 
     :param assimilation_reward_step_s: extra CPU seconds per slot step of the assimilation reward (the
         incremental analysis under the twin's B)
+    :param survey_step_s: extra CPU seconds per slot step of the learning recipe's env (the assimilation
+        reward and the information observation) over the paper's, measured over 100 episodes, in which
+        the 64-scenario pool draws most of its members once (an upper bound for longer runs)
     :param eval_scenario_s: policy kind (``learned`` or a planner) -> CPU seconds to evaluate one
         scenario per vessel in a cell: the twin's ensemble members (counted in every cell, an upper bound:
         a worker's member cache keeps them for later cells while they fit), the survey, the
@@ -45,6 +48,7 @@ class TwinCosts:
 
     assimilation_reward_step_s: float
     eval_scenario_s: Mapping[str, float]
+    survey_step_s: float
 
 
 #: Measured costs per twin (:data:`~sb3_ocean.ocean.twins.TWINS`): the static B of ``homogeneous``
@@ -56,16 +60,19 @@ TWIN_COSTS: dict[str, TwinCosts] = {
         0.00122,
         {"learned": 0.064, "random": 0.020, "lawnmower": 0.079, "greedy_eta": 0.039, "greedy_variance": 0.115,
          "genetic": 4.26},
+        0.00357,
     ),
     "paper": TwinCosts(
         0.00291,
         {"learned": 0.234, "random": 0.218, "lawnmower": 0.221, "greedy_eta": 0.232, "greedy_variance": 0.418,
          "genetic": 7.9},
+        0.00656,
     ),
     "fronts": TwinCosts(
         0.00140,
         {"learned": 0.352, "random": 0.236, "lawnmower": 0.374, "greedy_eta": 0.215, "greedy_variance": 0.467,
          "genetic": 4.95},
+        0.00972,
     ),
 }
 

@@ -29,7 +29,27 @@ from sb3_ocean.evaluation import METRICS, MetricSummary
 from sb3_ocean.experiments.grid import CellResult
 from sb3_ocean.experiments.statistics import SeedScenarioInterval, seed_scenario_interval
 from sb3_ocean.experiments.tables import COLUMN_LABELS, TableEntry, build_tables
-from sb3_ocean.registry import setting_of_row
+from sb3_ocean.registry import SURVEY_SETTINGS, setting_of_row
+
+#: The report's name of the learning recipe's cells (beside the paper recipe's rewards).
+RECIPE_VARIANT = "survey"
+_RECIPE_SETTINGS = frozenset(s.setting for s in SURVEY_SETTINGS)
+
+
+def cell_variant(cell: Any) -> str | None:
+    """What a cell's tables and claims are grouped by: :data:`RECIPE_VARIANT` for a cell on the
+    learning recipe's setting, else its training reward (None for a planner on the paper's setting,
+    which belongs to every reward of the paper recipe)."""
+    if cell.setting is not None and cell.setting in _RECIPE_SETTINGS:
+        return RECIPE_VARIANT
+    return cell.reward
+
+
+def variant_title(variant: str) -> str:
+    """A heading for a variant: the recipe, or the paper recipe with a reward."""
+    if variant == RECIPE_VARIANT:
+        return "The learning recipe (`sb3_ocean/USVSurvey*` settings and their zoo entries)"
+    return f"The paper's settings and Table 1, reward `{variant}`"
 
 #: Two-sided level of the intervals.
 LEVEL = 0.95
@@ -60,7 +80,7 @@ def _save_figure(fig: Any, path: Path) -> Path:
 
 @dataclass(frozen=True)
 class ColumnValues:
-    """One (reward, row, season, column): a metric per (training seed, scenario).
+    """One (variant, row, season, column): a metric per (training seed, scenario).
 
     :param per_seed: metric name -> values, shape (n_seeds, n_scenarios), seeds in grid order,
         scenarios in scenario order (one line for a planner)
@@ -86,14 +106,17 @@ class ColumnValues:
 
 
 def combine_seeds(results: Sequence[CellResult]) -> dict[tuple[str, str, str, str], ColumnValues]:
-    """(reward, row, season, column) -> the cells' values per (seed, scenario).
+    """(variant, row, season, column) -> the cells' values per (seed, scenario); the variant is
+    :func:`cell_variant`'s (a reward of the paper recipe, or :data:`RECIPE_VARIANT`).
 
-    A planner cell (no reward) belongs to every reward present.
+    A planner cell on the paper's setting (no reward) belongs to every reward of the paper recipe.
     """
     groups: dict[tuple[str | None, str, str, str], list[CellResult]] = defaultdict(list)
     for r in results:
-        groups[(r.cell.reward, r.cell.row, r.cell.season, r.cell.column)].append(r)
-    rewards = sorted({key[0] for key in groups if key[0] is not None}) or ["paper"]
+        groups[(cell_variant(r.cell), r.cell.row, r.cell.season, r.cell.column)].append(r)
+    rewards = sorted({key[0] for key in groups if key[0] not in (None, RECIPE_VARIANT)})
+    if not rewards and any(key[0] is None for key in groups):
+        rewards = ["paper"]
     combined: dict[tuple[str, str, str, str], ColumnValues] = {}
     for (reward, row, season, column), cells in groups.items():
         scenarios = tuple(int(s["scenario_index"]) for s in cells[0].rows)
@@ -283,7 +306,7 @@ def claims_markdown(combined: Mapping[tuple[str, str, str, str], ColumnValues]) 
     ]
     for reward in rewards:
         lines += [
-            f"## Reward `{reward}`",
+            f"## {variant_title(reward)}",
             "",
             "(a) D3RQN < DRQN < D3QN (< DQN), and DQN < random < background:",
             "",
@@ -344,7 +367,7 @@ def _model_label(result: CellResult) -> str:
 def collapse_markdown(results: Sequence[CellResult]) -> str:
     """``collapse.md``: per learned model and planner, the marks of a policy that ignores its input.
 
-    Per (reward, row, season): refused moves per episode, the number of distinct move sequences over
+    Per (variant, row, season): refused moves per episode, the number of distinct move sequences over
     the scenarios, the share of episodes with one action throughout, and the mean return on the
     env's reward; then every group of learned models whose per-scenario analysis RMSE values are all
     identical (they took the same paths, so comparing them measures nothing).
@@ -352,12 +375,13 @@ def collapse_markdown(results: Sequence[CellResult]) -> str:
     :param results: the reproduction's evaluation results
     """
     groups: dict[tuple[str, str, str], list[CellResult]] = defaultdict(list)
-    planners: dict[tuple[str, str], list[CellResult]] = defaultdict(list)
+    # Planners by the settings they ran on: the recipe's, or the paper's (shared by its rewards).
+    planners: dict[tuple[bool, str, str], list[CellResult]] = defaultdict(list)
     for r in results:
         if r.cell.model_path is None:
-            planners[(r.cell.row, r.cell.season)].append(r)
+            planners[(cell_variant(r.cell) == RECIPE_VARIANT, r.cell.row, r.cell.season)].append(r)
         else:
-            groups[(r.cell.reward or "paper", r.cell.row, r.cell.season)].append(r)
+            groups[(cell_variant(r.cell) or "paper", r.cell.row, r.cell.season)].append(r)
     lines = [
         "# Collapse checks",
         "",
@@ -373,12 +397,12 @@ def collapse_markdown(results: Sequence[CellResult]) -> str:
     flagged_any = False
     for (reward, row, season), cells in sorted(groups.items()):
         lines += [
-            f"## `{reward}` reward, {row}, {season}",
+            f"## {variant_title(reward)}: {row}, {season}",
             "",
             "| policy | refused moves / episode | distinct paths | one action throughout | return |",
             "|---|---:|---:|---:|---:|",
         ]
-        for r in [*cells, *planners.get((row, season), [])]:
+        for r in [*cells, *planners.get((reward == RECIPE_VARIANT, row, season), [])]:
             n = len(r.rows)
             refused = np.mean([float(s["illegal_moves"]) for s in r.rows])
             moves = [str(s.get("actions", "")) for s in r.rows]
@@ -442,7 +466,7 @@ def plot_training(config: Any, runs: Sequence[Any], out: Path) -> list[Path]:
     written = []
     by_figure: dict[tuple[str, str], list[Any]] = defaultdict(list)
     for run in runs:
-        by_figure[(run.reward, run.season)].append(run)
+        by_figure[(run.variant, run.season)].append(run)
     for (reward, season), group in by_figure.items():
         rows = list(dict.fromkeys(r.row for r in group))
         fig, axes = plt.subplots(1, len(rows), figsize=(4 * len(rows), 3.2), squeeze=False)
@@ -460,7 +484,8 @@ def plot_training(config: Any, runs: Sequence[Any], out: Path) -> list[Path]:
                 ax.plot(np.arange(smooth.size) + k, smooth, label=COLUMN_LABELS.get(algo, algo))
             ax.set_title(f"{row} ({setting_of_row(row).n_vessels} USV)")
             ax.set_xlabel("episode")
-        axes[0][0].set_ylabel(f"episode return ({reward} reward)")
+        reward_name = "the recipe's assimilation" if reward == RECIPE_VARIANT else reward
+        axes[0][0].set_ylabel(f"episode return ({reward_name} reward)")
         axes[0][-1].legend(fontsize=7)
         fig.suptitle(f"Training, {season}")
         fig.tight_layout()
@@ -514,7 +539,7 @@ def _path_panels(config: Any, runs: Sequence[Any], results: Sequence[CellResult]
     """(panel name, cell result) of a paths figure: each reward's algorithms (the first training seed's
     model), then the planners."""
     by_model = {r.cell.model_path: r for r in results if r.cell.model_path is not None}
-    several = len(config.rewards) > 1
+    several = len({run.variant for run in runs}) > 1
     panels = []
     for run in runs:
         if run.row != row or run.season != season or run.seed != config.resolved.seeds[0]:
@@ -522,10 +547,11 @@ def _path_panels(config: Any, runs: Sequence[Any], results: Sequence[CellResult]
         result = by_model.get(str(run.model_path(config.out)))
         if result is not None:
             name = f"{COLUMN_LABELS.get(run.algo, run.algo)}, seed {run.seed}"
-            panels.append((name + (f", {run.reward} reward" if several else ""), result))
+            panels.append((name + (f", {run.variant}" if several else ""), result))
     for r in results:
         if r.cell.model_path is None and r.cell.row == row and r.cell.season == season:
-            panels.append((COLUMN_LABELS.get(r.cell.column, r.cell.column), r))
+            name = COLUMN_LABELS.get(r.cell.column, r.cell.column)
+            panels.append((name + (f", {cell_variant(r.cell) or 'paper'}" if several else ""), r))
     return panels
 
 

@@ -48,13 +48,17 @@ from sb3_ocean.experiments.grid import (
 from sb3_ocean.experiments.tables import PAPER_ROWS, TABLE_SEASONS
 from sb3_ocean.ocean.twins import DEFAULT_TWIN, TWINS
 from sb3_ocean.planners import PLANNERS
-from sb3_ocean.registry import ALGORITHMS, PAPER_ALGORITHMS, setting_of_row
+from sb3_ocean.registry import ALGORITHMS, PAPER_ALGORITHMS, PaperSetting, setting_of_row, survey_setting_of_row
 
 #: Steps of one survey episode (21 samples, the first at reset).
 EPISODE_STEPS = 20
 #: Training episodes of each of the paper's runs (Table 1).
 PAPER_EPISODES = 10_000
 REWARDS: tuple[str, ...] = ("paper", "assimilation")
+#: Training recipes: ``"paper"``, the paper's settings with Table 1's zoo entries (and the ``rewards``
+#: axis); ``"survey"``, the learning recipe's settings (``envs/survey_*.yaml``: the assimilation reward,
+#: the information observation, random starts, 64 training scenarios) with their zoo entries.
+RECIPES: tuple[str, ...] = ("paper", "survey")
 #: Algorithm variants beside the registry's algorithms: name -> (algorithm, constructor overrides).
 #: ``d3rqn_uni`` is D3RQN with a one-directional LSTM, i.e. DRQN with the dueling head and the
 #: double-Q target, the ablation that isolates the bidirectional layer (claim b).
@@ -75,6 +79,7 @@ class Profile:
     :param seeds: training seeds
     :param episodes: training episodes per run (20 steps each; a fleet step counts once per vessel)
     :param n_scenarios: held-out scenarios per (row, season) cell
+    :param recipes: training recipes (:data:`RECIPES`)
     """
 
     rows: tuple[str, ...]
@@ -84,6 +89,7 @@ class Profile:
     seeds: tuple[int, ...]
     episodes: int
     n_scenarios: int
+    recipes: tuple[str, ...] = ("paper",)
 
 
 PROFILES: dict[str, Profile] = {
@@ -98,8 +104,8 @@ PROFILES: dict[str, Profile] = {
         PAPER_EPISODES,
         100,
     ),
-    # Under an hour on 2 cores (31 min on one worker, docs/results/quick): the single-vessel rows of
-    # one season, 3 seeds, 500 episodes.
+    # About an hour on 2 cores (docs/results/quick): the single-vessel rows of one season, 3 seeds, 500
+    # episodes, the paper's settings and the learning recipe.
     "quick": Profile(
         ("single", "single_obs"),
         ("winter",),
@@ -108,6 +114,7 @@ PROFILES: dict[str, Profile] = {
         (0, 1, 2),
         500,
         30,
+        RECIPES,
     ),
     # The test suite's: every stage on the smallest grid that still has each kind of cell.
     "smoke": Profile(("single", "dual"), ("winter",), ("d3qn", "d3rqn"), ("random", "lawnmower"), (0,), 6, 3),
@@ -140,7 +147,10 @@ class ReproduceConfig:
     :param seeds: training seeds (>= 0)
     :param episodes: training episodes per run (>= 1)
     :param n_scenarios: held-out scenarios per cell (>= 1)
-    :param rewards: training rewards, ``"paper"`` (eq. 10-12) and/or ``"assimilation"``
+    :param rewards: training rewards of the ``"paper"`` recipe, ``"paper"`` (eq. 10-12) and/or
+        ``"assimilation"``
+    :param recipes: training recipes (:data:`RECIPES`), each with its own tables and claims
+        (None: the profile's)
     :param twin: the generator's error model, None for the settings' (the default twin, ``paper``)
     :param eval_seed: evaluation seed (>= 0), the same for every cell so that they are paired
     :param checkpoint_every: steps between training checkpoints (>= 1)
@@ -160,6 +170,7 @@ class ReproduceConfig:
     episodes: int | None = None
     n_scenarios: int | None = None
     rewards: tuple[str, ...] = ("paper",)
+    recipes: tuple[str, ...] | None = None
     twin: str | None = None
     eval_seed: int = 0
     checkpoint_every: int = 10_000
@@ -191,6 +202,7 @@ class ReproduceConfig:
             seeds=seeds,
             episodes=base.episodes if self.episodes is None else self.episodes,
             n_scenarios=base.n_scenarios if self.n_scenarios is None else self.n_scenarios,
+            recipes=_tuple_of("recipes", base.recipes if self.recipes is None else self.recipes, RECIPES),
         )
         for name in ("episodes", "n_scenarios", "checkpoint_every"):
             value = getattr(resolved, name) if name != "checkpoint_every" else self.checkpoint_every
@@ -242,6 +254,8 @@ class ReproduceConfig:
             "planners": list(p.planners),
             "seeds": list(p.seeds),
             "rewards": list(self.rewards),
+            # Recorded when the grid has other recipes than the paper's, so older folders still resume.
+            **({"recipes": list(p.recipes)} if p.recipes != ("paper",) else {}),
             "episodes": p.episodes,
             "n_scenarios": p.n_scenarios,
             # The twin by name, the default resolved: a folder made under another default is not resumed.
@@ -264,6 +278,8 @@ class TrainRun:
     :param hyperparameters: constructor arguments as sorted (name, value) pairs (from the algorithm's
         zoo config; values may be classes, e.g. an optimizer); the variant's overrides are applied on top
     :param checkpoint_every: steps between checkpoints
+    :param recipe: the training recipe (:data:`RECIPES`); ``"survey"`` trains on the recipe's setting
+        of the row, with its own reward
     """
 
     row: str
@@ -275,6 +291,17 @@ class TrainRun:
     twin: str | None = None
     hyperparameters: tuple[tuple[str, Any], ...] = ()
     checkpoint_every: int = 10_000
+    recipe: str = "paper"
+
+    @property
+    def setting(self) -> PaperSetting:
+        """The setting the run trains on: the row's, or the recipe's version of it."""
+        return survey_setting_of_row(self.row) if self.recipe == "survey" else setting_of_row(self.row)
+
+    @property
+    def variant(self) -> str:
+        """What the report groups the run's tables by: its reward, or ``"survey"`` for the recipe."""
+        return "survey" if self.recipe == "survey" else self.reward
 
     @property
     def base_algo(self) -> str:
@@ -284,13 +311,15 @@ class TrainRun:
     @property
     def total_timesteps(self) -> int:
         """Environment steps summed over vessel slots, as SB3 counts them."""
-        return self.episodes * EPISODE_STEPS * setting_of_row(self.row).n_vessels
+        return self.episodes * EPISODE_STEPS * self.setting.n_vessels
 
     @property
     def group(self) -> str:
         """``<row>_<season>``, with the reward and twin when they are not the paper's."""
         parts = [self.row, self.season]
-        if self.reward != "paper":
+        if self.recipe != "paper":
+            parts.append(self.recipe)
+        elif self.reward != "paper":
             parts.append(self.reward)
         if self.twin is not None:
             parts.append(self.twin)
@@ -313,8 +342,12 @@ class TrainRun:
         return self.folder(out) / "final_model.zip"
 
     def record(self) -> dict[str, Any]:
-        """The run as JSON-ready data (classes by their import path), as ``run.json`` stores it."""
-        return json.loads(json.dumps(asdict(self), default=_import_path))
+        """The run as JSON-ready data (classes by their import path), as ``run.json`` stores it; the
+        paper's recipe is left out, so that runs written before recipes existed keep their folders."""
+        record = json.loads(json.dumps(asdict(self), default=_import_path))
+        if record["recipe"] == "paper":
+            del record["recipe"]
+        return record
 
     def constructor_kwargs(self) -> dict[str, Any]:
         """The algorithm's constructor arguments: the zoo config's, then the variant's overrides."""
@@ -332,7 +365,8 @@ class TrainRun:
             "season": self.season,
             "split": "train",
             **GridCell(
-                self.row, self.season, "random", twin=self.twin, reward=self.reward
+                self.row, self.season, "random", twin=self.twin,
+                reward=None if self.recipe == "survey" else self.reward,
             ).survey_overrides(),
         }
 
@@ -349,7 +383,7 @@ def _train_env(run: TrainRun, monitor_file: Path | None) -> Any:
     from sb3_ocean.common.vec_env import make_fleet_vec_env
     from sb3_ocean.envs.usv_env import USVSamplingEnv
 
-    setting = setting_of_row(run.row)
+    setting = run.setting
     overrides = run.env_overrides()
     if setting.is_fleet:
         venv = make_fleet_vec_env(setting.n_vessels, setting=setting.setting, seed=run.seed, **overrides)
@@ -454,7 +488,7 @@ def train_run(run: TrainRun, out: str, trust_pickles: bool = False) -> dict[str,
 def train_runs(
     config: ReproduceConfig, hyperparameters: Callable[[str, str], Mapping[str, Any]] | None = None
 ) -> list[TrainRun]:
-    """The training runs of ``config``, in (reward, season, row, algo, seed) order.
+    """The training runs of ``config``, in (recipe, reward, season, row, algo, seed) order.
 
     :param config: the reproduction
     :param hyperparameters: ``(algo, env_id) -> constructor kwargs`` (the CLI passes the zoo configs'),
@@ -462,16 +496,20 @@ def train_runs(
     """
     p = config.resolved
     runs = []
-    for reward in config.rewards:
+    variants = [
+        (recipe, reward)
+        for recipe in p.recipes
+        for reward in (config.rewards if recipe == "paper" else ("assimilation",))
+    ]
+    for recipe, reward in variants:
         for season in p.seasons:
             for row in p.rows:
+                setting = survey_setting_of_row(row) if recipe == "survey" else setting_of_row(row)
                 for algo in p.algos:
                     base = VARIANTS[algo][0] if algo in VARIANTS else algo
-                    kwargs = (
-                        {}
-                        if hyperparameters is None
-                        else _at_scale(dict(hyperparameters(base, setting_of_row(row).env_id)), p.episodes)
-                    )
+                    kwargs = {} if hyperparameters is None else dict(hyperparameters(base, setting.env_id))
+                    if recipe == "paper":
+                        kwargs = _at_scale(kwargs, p.episodes)
                     for seed in p.seeds:
                         runs.append(
                             TrainRun(
@@ -484,6 +522,7 @@ def train_runs(
                                 config.twin,
                                 tuple(sorted(kwargs.items())),
                                 config.checkpoint_every,
+                                recipe,
                             )
                         )
     return runs
@@ -492,6 +531,7 @@ def train_runs(
 def _at_scale(kwargs: dict[str, Any], episodes: int) -> dict[str, Any]:
     # Table 1's epsilon decay is a fixed number of episodes (0.005 per episode: 180 episodes), written in
     # the zoo configs as a fraction of the paper's 10,000; keep the episodes when the run is shorter.
+    # (The recipe's decay is a tenth of the run, whatever its length.)
     if "exploration_fraction" in kwargs:
         kwargs["exploration_fraction"] = min(1.0, kwargs["exploration_fraction"] * PAPER_EPISODES / episodes)
     return kwargs
@@ -502,6 +542,7 @@ def eval_cells(config: ReproduceConfig, runs: Sequence[TrainRun]) -> list[GridCe
     p = config.resolved
     cells = []
     for run in runs:
+        survey = run.recipe == "survey"
         cells.append(
             GridCell(
                 run.row,
@@ -510,24 +551,28 @@ def eval_cells(config: ReproduceConfig, runs: Sequence[TrainRun]) -> list[GridCe
                 model_path=str(run.model_path(config.out)),
                 n_scenarios=p.n_scenarios,
                 seed=config.eval_seed,
+                setting=run.setting.setting if survey else None,
                 label=run.algo,
                 twin=config.twin,
-                reward=run.reward,
+                reward=None if survey else run.reward,
             )
         )
-    for season in p.seasons:
-        for row in p.rows:
-            for planner in p.planners:
-                cells.append(
-                    GridCell(
-                        row,
-                        season,
-                        planner,
-                        n_scenarios=p.n_scenarios,
-                        seed=config.eval_seed,
-                        twin=config.twin,
+    for recipe in p.recipes:
+        for season in p.seasons:
+            for row in p.rows:
+                setting = survey_setting_of_row(row).setting if recipe == "survey" else None
+                for planner in p.planners:
+                    cells.append(
+                        GridCell(
+                            row,
+                            season,
+                            planner,
+                            n_scenarios=p.n_scenarios,
+                            seed=config.eval_seed,
+                            setting=setting,
+                            twin=config.twin,
+                        )
                     )
-                )
     return list(dict.fromkeys(cells))
 
 
@@ -541,8 +586,12 @@ def estimate_cost(config: ReproduceConfig) -> dict[str, float]:
     train = sum(
         run.total_timesteps
         * (
-            train_step_cost(run.base_algo, setting_of_row(run.row).n_vessels)
-            + (costs.assimilation_reward_step_s if run.reward == "assimilation" else 0.0)
+            train_step_cost(run.base_algo, run.setting.n_vessels)
+            + (
+                costs.survey_step_s if run.recipe == "survey"
+                else costs.assimilation_reward_step_s if run.reward == "assimilation"
+                else 0.0
+            )
         )
         for run in runs
     )
@@ -684,7 +733,8 @@ def profile_summary(config: ReproduceConfig) -> str:
     lines = [
         f"profile {config.profile}: rows {','.join(p.rows)}; seasons {','.join(p.seasons)}",
         f"algos {','.join(p.algos)}; planners {','.join(p.planners) or '-'}; "
-        f"seeds {','.join(map(str, p.seeds))}; rewards {','.join(config.rewards)}",
+        f"seeds {','.join(map(str, p.seeds))}; recipes {','.join(p.recipes)}; "
+        f"rewards {','.join(config.rewards)}",
         f"{p.episodes} episodes per run; {p.n_scenarios} scenarios per cell; {len(runs)} training runs "
         f"({steps:,} env steps); {len(eval_cells(config, runs))} evaluation cells",
         f"estimated cost: {cpu_time(cost['train_cpu_h'])} training + {cpu_time(cost['eval_cpu_h'])} "

@@ -108,6 +108,9 @@ def test_bad_configurations_are_refused_with_the_field_named(tmp_path: Path) -> 
         ({"paths_rows": ("five",)}, r"paths_rows: unknown entry 'five'"),
         ({"paths_season": "summer"}, "paths_season must be one of the grid's seasons"),
         ({"paths_scenario": 3}, r"paths_scenario must be an integer in \[0, 3\)"),
+        ({"test_start": -1}, r"test_start \(--test-start\) must be an integer in \[0, 10,000\)"),
+        ({"test_start": 10_000}, r"test_start \(--test-start\) must be an integer in \[0, 10,000\)"),
+        ({"test_start": 9_999, "n_scenarios": 2}, r"n_scenarios \(--n-scenarios\) must be in \[1, 1\]"),
     ]
     for kwargs, message in cases:
         with pytest.raises(ValueError, match=message):
@@ -312,6 +315,8 @@ def test_the_learning_recipe_is_a_grid_axis_with_its_own_settings_entries_and_ta
     for variant in ("paper", "survey"):
         table = (out / "tables" / variant / "winter.md").read_text()
         assert "| D3QN | Random | Lawnmower |" in table
+        assert "held-out scenarios 5,000-5,002 of the evaluation stream" in table
+    assert "Test scenarios: the evaluation stream's, from index 5,000 on" in (out / "claims.md").read_text()
     claims = (out / "claims.md").read_text()
     assert "## The paper's settings and Table 1, reward `paper`" in claims
     assert "## The learning recipe (`sb3_ocean/USVSurvey*` settings and their zoo entries)" in claims
@@ -320,3 +325,37 @@ def test_the_learning_recipe_is_a_grid_axis_with_its_own_settings_entries_and_ta
     assert (out / "figures" / "training_survey_winter.png").stat().st_size > 1000
     record = json.loads((survey.folder(config.out) / "run.json").read_text())
     assert record["num_timesteps"] == 6 * 20
+
+
+def test_the_tables_and_claims_use_fresh_test_scenarios_and_say_which(tmp_path: Path) -> None:
+    from sb3_ocean.evaluation import eval_scenarios
+    from sb3_ocean.experiments.grid import cell_evaluator
+
+    config = _smoke(tmp_path / "r")
+    assert config.test_start == rp.TEST_START == 5_000
+    assert config.fingerprint()["test_start"] == 5_000
+    cells = rp.eval_cells(config, rp.train_runs(config))
+    assert {c.scenario_start for c in cells} == {5_000}
+    # the cell's scenarios are the stream's from its start, not its first ones
+    evaluator = cell_evaluator(cells[0])
+    fresh = eval_scenarios("winter", 3, evaluator.config.generator, start=5_000)
+    np.testing.assert_array_equal(evaluator.scenarios[0].truth, fresh[0].truth)
+    assert not np.array_equal(evaluator.scenarios[0].truth, eval_scenarios("winter", 1)[0].truth)
+    # an older cell (no start) keeps its key, so a grid written before keeps its files
+    older = cells[0].__class__(**{**cells[0].__dict__, "scenario_start": None})
+    assert older.key != cells[0].key and "scenario_start" not in older.key
+    assert "evaluation stream 5,000-5,002" in rp.profile_summary(config)
+
+
+def test_a_claim_not_resolved_states_the_difference_it_could_have_resolved() -> None:
+    from scipy import stats
+
+    from sb3_ocean.experiments.report import POWER
+
+    c = Comparison("d3rqn", "random", -0.5e-3, -2.5e-3, 1.5e-3, 3, 100, se=1.0e-3, df=40.0)
+    expected = (stats.t.ppf(0.975, 40) + stats.t.ppf(POWER, 40)) * 1.0e-3
+    assert c.detectable == pytest.approx(expected) and 2.8e-3 < expected < 2.9e-3
+    assert "the smallest difference it resolves 80 % of the time: 2.9 mK" in c.line()
+    resolved = Comparison("d3rqn", "random", -5e-3, -7e-3, -3e-3, 3, 100, se=1.0e-3, df=40.0)
+    assert "smallest difference" not in resolved.line()
+    assert np.isnan(Comparison("a", "b", 0.0, -1.0, 1.0, 1, 10).detectable)  # no standard error known

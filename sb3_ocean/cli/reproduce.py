@@ -19,7 +19,7 @@ def add_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     :return: the subcommand's parser
     """
     from sb3_ocean.experiments.grid import BACKENDS
-    from sb3_ocean.experiments.reproduce import PROFILES, RECIPES, REWARDS
+    from sb3_ocean.experiments.reproduce import PROFILES, RECIPES, REWARDS, TEST_START
 
     parser: argparse.ArgumentParser = subparsers.add_parser("reproduce", help=HELP, description=run.__doc__)
 
@@ -53,6 +53,13 @@ def add_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     )
     parser.add_argument("--twin", help="the generator's error model (default: the settings')")
     parser.add_argument("--eval-seed", type=int, default=0, help="evaluation seed, >= 0")
+    parser.add_argument(
+        "--test-start",
+        type=int,
+        default=TEST_START,
+        help="index of the first test scenario in the evaluation stream (the default is past every index "
+        "a preset, recipe or checkpoint was chosen on)",
+    )
     parser.add_argument(
         "--checkpoint-every", type=int, default=10_000, help="environment steps between training checkpoints"
     )
@@ -120,6 +127,7 @@ def run(args: argparse.Namespace) -> int:
         recipes=None if args.recipe is None else tuple(args.recipe),
         twin=args.twin,
         eval_seed=args.eval_seed,
+        test_start=args.test_start,
         checkpoint_every=args.checkpoint_every,
         paths_rows=None if args.paths_rows is None else tuple(args.paths_rows),
         paths_season=args.paths_season,

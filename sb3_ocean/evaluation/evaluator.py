@@ -122,6 +122,8 @@ class AssimilationEvaluator:
     :param setting: a setting name from ``envs/`` (e.g. ``"dual_barrier"``) or a YAML path
     :param season: season of the generated scenarios; default the config's
     :param n_scenarios: generated scenarios, > 0 (ignored with explicit ``scenarios``)
+    :param scenario_start: index of the first generated scenario in the ``"eval"`` stream, >= 0 (see
+        :func:`eval_scenarios`; ignored with explicit ``scenarios``)
     :param assimilation: the analysis error model, default the twin's
         (:func:`~sb3_ocean.envs.assimilation_reward.assimilation_config_for`)
     :param seed: evaluation seed; episode i is reset with :func:`episode_seed` ``(seed, i)``
@@ -142,6 +144,7 @@ class AssimilationEvaluator:
         seed: int = 0,
         cache_dir: str | Path | None = None,
         progress: bool = False,
+        scenario_start: int = 0,
     ) -> None:
         from sb3_ocean.envs.fleet import USVFleetEnv
         from sb3_ocean.envs.usv_env import USVSamplingEnv
@@ -159,7 +162,8 @@ class AssimilationEvaluator:
         if scenarios is None:
             n = check_count("n_scenarios", n_scenarios)
             scenarios = eval_scenarios(
-                config.season, n, config.generator, cache_dir=cache_dir, progress=progress
+                config.season, n, config.generator, start=scenario_start, cache_dir=cache_dir,
+                progress=progress,
             )
         else:
             if isinstance(scenarios, Scenario):

@@ -47,7 +47,9 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 
-_LATER_FIELDS = frozenset({"label", "twin", "reward", "information", "scenario_files", "weights_only"})
+_LATER_FIELDS = frozenset(
+    {"label", "twin", "reward", "information", "scenario_files", "weights_only", "scenario_start"}
+)
 
 
 @dataclass(frozen=True)
@@ -151,6 +153,8 @@ class GridCell:
     :param weights_only: how ``model_path`` is loaded (:func:`load_model`): ``None`` (the default) or
         ``True``, without unpickling anything; ``False``, with SB3's ``load``, which unpickles the zip
         (for a file you trust)
+    :param scenario_start: the eval-stream index of the cell's first held-out scenario (None: 0, the
+        start of the stream); the cell's scenarios are ``scenario_start .. + n_scenarios - 1``
     """
 
     row: str
@@ -167,6 +171,7 @@ class GridCell:
     information: bool | None = None
     scenario_files: ScenarioFiles | None = None
     weights_only: bool | None = None
+    scenario_start: int | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.scenario_files, Mapping):  # read back from a cell file
@@ -198,6 +203,9 @@ class GridCell:
             low = 1 if name == "n_scenarios" else 0
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise ValueError(f"GridCell.{name} must be an integer >= {low}, got {value!r}")
+        start = self.scenario_start
+        if start is not None and (isinstance(start, bool) or not isinstance(start, int) or start < 0):
+            raise ValueError(f"GridCell.scenario_start must be an integer >= 0 or None, got {start!r}")
 
     @property
     def column(self) -> str:
@@ -328,6 +336,7 @@ def cell_evaluator(cell: GridCell, scenario_cache: str | Path | None = None) -> 
         n_scenarios=cell.n_scenarios,
         seed=cell.seed,
         cache_dir=scenario_cache,
+        scenario_start=0 if cell.scenario_start is None else cell.scenario_start,
     )
 
 

@@ -16,6 +16,7 @@ import csv
 import functools
 import io
 import json
+import math
 from collections import defaultdict
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, replace
@@ -51,8 +52,11 @@ def variant_title(variant: str) -> str:
         return "The learning recipe (`sb3_ocean/USVSurvey*` settings and their zoo entries)"
     return f"The paper's settings and Table 1, reward `{variant}`"
 
+
 #: Two-sided level of the intervals.
 LEVEL = 0.95
+#: The power at which a comparison that is not resolved states the difference it could have resolved.
+POWER = 0.8
 
 
 def _write_text(path: Path, text: str) -> Path:
@@ -189,6 +193,8 @@ class Comparison:
     :param high: upper end, K
     :param n_seeds: training seeds of the difference (1 between planners)
     :param n_scenarios: paired scenarios (summed over the seasons pooled)
+    :param se: standard error of ``mean``, K (nan when unknown)
+    :param df: degrees of freedom of the interval's Student-t quantile (inf: the normal one)
     """
 
     a: str
@@ -198,6 +204,20 @@ class Comparison:
     high: float
     n_seeds: int
     n_scenarios: int
+    se: float = float("nan")
+    df: float = float("inf")
+
+    @property
+    def detectable(self) -> float:
+        """The smallest true difference, K, that this comparison resolves with probability
+        :data:`POWER` at its level: ``(t_{1 - alpha/2} + t_{power}) se`` on the interval's degrees of
+        freedom (nan when the standard error is unknown)."""
+        if not math.isfinite(self.se) or self.se <= 0:
+            return float("nan")
+        from scipy import stats
+
+        df = self.df if math.isfinite(self.df) and self.df > 0 else np.inf
+        return float((stats.t.ppf(0.5 + LEVEL / 2, df) + stats.t.ppf(POWER, df)) * self.se)
 
     @property
     def verdict(self) -> str:
@@ -216,6 +236,12 @@ class Comparison:
             f"- {la} < {lb}: difference {self.mean * 1000:+.2f} mK, 95 % interval "
             f"[{self.low * 1000:+.2f}, {self.high * 1000:+.2f}] mK over {seeds}{self.n_scenarios} "
             f"paired scenarios: **{self.verdict}**"
+            + (
+                f" (the smallest difference it resolves {100 * POWER:.0f} % of the time: "
+                f"{self.detectable * 1000:.1f} mK)"
+                if self.verdict == "not resolved" and math.isfinite(self.detectable)
+                else ""
+            )
         )
 
 
@@ -246,7 +272,7 @@ def _pooled(a: str, b: str, by_season: Mapping[str, list[np.ndarray]]) -> Compar
         raise ValueError(f"{a} vs {b}: the seasons have different numbers of seeds")
     table = np.concatenate(tables, axis=1)
     i = seed_scenario_interval(table, LEVEL)
-    return Comparison(a, b, i.mean, i.low, i.high, i.n_seeds, i.n_scenarios)
+    return Comparison(a, b, i.mean, i.low, i.high, i.n_seeds, i.n_scenarios, i.se, i.df)
 
 
 def paired(
@@ -287,9 +313,16 @@ def platforms_comparison(
     return _pooled(f"{column} (5 USVs)", f"{column} (2 USVs)", by_season)
 
 
-def claims_markdown(combined: Mapping[tuple[str, str, str, str], ColumnValues]) -> str:
-    """``claims.md``: each of the paper's claims, judged from the numbers, per reward; a comparison the
-    reproduction has no numbers for is a ``not run`` line saying what it needs."""
+def claims_markdown(
+    combined: Mapping[tuple[str, str, str, str], ColumnValues], test_start: int | None = None
+) -> str:
+    """``claims.md``: each of the paper's claims, judged from the numbers, per variant; a comparison the
+    reproduction has no numbers for is a ``not run`` line saying what it needs.
+
+    :param combined: :func:`combine_seeds` of the results
+    :param test_start: the eval-stream index of the first test scenario, named in the header (None:
+        not named)
+    """
     rewards = sorted({key[0] for key in combined})
     columns = {key[3] for key in combined}
     lines = [
@@ -301,7 +334,13 @@ def claims_markdown(combined: Mapping[tuple[str, str, str, str], ColumnValues]) 
         "scenarios, the seed and scenario mean squares with the Behrens-Fisher quantile (the seed term",
         "keeps its S - 1 degrees of freedom); scenarios only where neither column has several seeds.",
         "**holds**: the interval lies below zero; **reversed**: above; **not resolved**: it contains",
-        "zero (more scenarios or seeds needed).",
+        "zero (more scenarios or seeds needed); a line that is not resolved gives the smallest true",
+        "difference the run resolves 80 % of the time, (t_0.975 + t_0.8) x its standard error.",
+        *(
+            [f"Test scenarios: the evaluation stream's, from index {test_start:,} on (docs/reproduce.md "
+             "says which indices any choice has seen)."]
+            if test_start is not None else []
+        ),
         "",
     ]
     for reward in rewards:
@@ -614,11 +653,12 @@ def write_report(config: Any, runs: Sequence[Any], results: Sequence[CellResult]
     written: list[Path] = []
     for reward, tables in tables_by_reward(combined).items():
         for table in tables.values():
+            table = replace(table, scenario_start=getattr(config, "test_start", None))
             folder = out / "tables" / reward
             written.append(_write_text(folder / f"{table.season}.md", table.to_markdown()))
             written.append(_write_text(folder / f"{table.season}.csv", table.to_csv()))
     written.append(write_tidy(results, out))
-    written.append(_write_text(out / "claims.md", claims_markdown(combined)))
+    written.append(_write_text(out / "claims.md", claims_markdown(combined, getattr(config, "test_start", None))))
     written.append(_write_text(out / "collapse.md", collapse_markdown(results)))
     written += plot_training(config, runs, out / "figures")
     written += plot_rmse(combined, out / "figures")

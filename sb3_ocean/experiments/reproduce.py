@@ -46,6 +46,7 @@ from sb3_ocean.experiments.grid import (
     run_parallel,
 )
 from sb3_ocean.experiments.tables import PAPER_ROWS, TABLE_SEASONS
+from sb3_ocean.ocean.generator import VALIDATION_START
 from sb3_ocean.ocean.twins import DEFAULT_TWIN, TWINS
 from sb3_ocean.planners import PLANNERS
 from sb3_ocean.registry import ALGORITHMS, PAPER_ALGORITHMS, PaperSetting, setting_of_row, survey_setting_of_row
@@ -67,6 +68,9 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
 }
 RUN_FORMAT = "sb3_ocean.experiments.reproduce/1"  #: recorded in every finished run's ``run.json``
 CONFIG_FILE = "reproduce.json"
+#: The eval-stream index of the reproduction's first test scenario. The indices below 150 were used to
+#: calibrate the twins' presets and to choose between variants; from 5,000 on no choice has seen them.
+TEST_START = 5_000
 
 @dataclass(frozen=True)
 class Profile:
@@ -153,6 +157,8 @@ class ReproduceConfig:
         (None: the profile's)
     :param twin: the generator's error model, None for the settings' (the default twin, ``paper``)
     :param eval_seed: evaluation seed (>= 0), the same for every cell so that they are paired
+    :param test_start: the eval-stream index of the first test scenario (>= 0; the test scenarios end
+        before the validation ones, :data:`~sb3_ocean.ocean.generator.VALIDATION_START`)
     :param checkpoint_every: steps between training checkpoints (>= 1)
     :param paths_rows: rows that get a paths figure (Figure 8: every policy's vessels on one scenario),
         None for every row of the grid
@@ -173,6 +179,7 @@ class ReproduceConfig:
     recipes: tuple[str, ...] | None = None
     twin: str | None = None
     eval_seed: int = 0
+    test_start: int = TEST_START
     checkpoint_every: int = 10_000
     paths_rows: tuple[str, ...] | None = None
     paths_season: str | None = None
@@ -208,10 +215,17 @@ class ReproduceConfig:
             value = getattr(resolved, name) if name != "checkpoint_every" else self.checkpoint_every
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"ReproduceConfig.{name} must be an integer >= 1, got {value!r}")
-        if resolved.n_scenarios > MAX_EVAL_SCENARIOS:
+        start = self.test_start
+        if isinstance(start, bool) or not isinstance(start, int) or not 0 <= start < VALIDATION_START:
             raise ValueError(
-                f"ReproduceConfig.n_scenarios (--n-scenarios) must be in [1, {MAX_EVAL_SCENARIOS:,}] (the "
-                f"held-out stream's length before the validation scenarios), got {resolved.n_scenarios:,}"
+                f"ReproduceConfig.test_start (--test-start) must be an integer in [0, {VALIDATION_START:,}) "
+                f"(the test scenarios' part of the evaluation stream), got {start!r}"
+            )
+        if resolved.n_scenarios > MAX_EVAL_SCENARIOS - start:
+            raise ValueError(
+                f"ReproduceConfig.n_scenarios (--n-scenarios) must be in [1, {MAX_EVAL_SCENARIOS - start:,}] "
+                f"(the held-out stream's length from test_start {start:,} to the validation scenarios), "
+                f"got {resolved.n_scenarios:,}"
             )
         _tuple_of("rewards", self.rewards, REWARDS)
         if self.twin is not None and self.twin not in TWINS:
@@ -261,6 +275,7 @@ class ReproduceConfig:
             # The twin by name, the default resolved: a folder made under another default is not resumed.
             "twin": DEFAULT_TWIN if self.twin is None else self.twin,
             "eval_seed": self.eval_seed,
+            "test_start": self.test_start,
         }
 
 
@@ -551,6 +566,7 @@ def eval_cells(config: ReproduceConfig, runs: Sequence[TrainRun]) -> list[GridCe
                 model_path=str(run.model_path(config.out)),
                 n_scenarios=p.n_scenarios,
                 seed=config.eval_seed,
+                scenario_start=config.test_start,
                 setting=run.setting.setting if survey else None,
                 label=run.algo,
                 twin=config.twin,
@@ -569,6 +585,7 @@ def eval_cells(config: ReproduceConfig, runs: Sequence[TrainRun]) -> list[GridCe
                             planner,
                             n_scenarios=p.n_scenarios,
                             seed=config.eval_seed,
+                            scenario_start=config.test_start,
                             setting=setting,
                             twin=config.twin,
                         )
@@ -735,7 +752,8 @@ def profile_summary(config: ReproduceConfig) -> str:
         f"algos {','.join(p.algos)}; planners {','.join(p.planners) or '-'}; "
         f"seeds {','.join(map(str, p.seeds))}; recipes {','.join(p.recipes)}; "
         f"rewards {','.join(config.rewards)}",
-        f"{p.episodes} episodes per run; {p.n_scenarios} scenarios per cell; {len(runs)} training runs "
+        f"{p.episodes} episodes per run; {p.n_scenarios} test scenarios per cell (evaluation stream "
+        f"{config.test_start:,}-{config.test_start + p.n_scenarios - 1:,}); {len(runs)} training runs "
         f"({steps:,} env steps); {len(eval_cells(config, runs))} evaluation cells",
         f"estimated cost: {cpu_time(cost['train_cpu_h'])} training + {cpu_time(cost['eval_cpu_h'])} "
         f"evaluation = {cpu_time(cost['total_cpu_h'])}"

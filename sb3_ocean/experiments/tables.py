@@ -102,6 +102,8 @@ class PaperTable:
     :param source: the scenario file the cells were evaluated on (``n_scenarios`` episodes on its one
         scenario), or None for the generated scenarios: the title then names the file instead of the
         paper's table and the caption counts episodes
+    :param scenario_start: the eval-stream index of the first generated scenario, named in the caption;
+        None says nothing of it
     """
 
     season: str
@@ -113,6 +115,7 @@ class PaperTable:
     metric: str = "analysis_rmse"
     intervals: Mapping[tuple[str, str], SeedScenarioInterval] | None = None
     source: str | None = None
+    scenario_start: int | None = None
 
     def __post_init__(self) -> None:
         if self.source is not None and (not isinstance(self.source, str) or not self.source):
@@ -150,6 +153,9 @@ class PaperTable:
         background RMSE (RMSE_raw)."""
         what = "analysis RMSE (K)" if self.metric == "analysis_rmse" else self.metric
         raw = f"RMSE_raw = {self.background_rmse:.5f} K (background)."
+        if self.scenario_start is not None and self.source is None:
+            first, last = self.scenario_start, self.scenario_start + self.n_scenarios - 1
+            raw = f"held-out scenarios {first:,}-{last:,} of the evaluation stream; {raw}"
         unit = "scenario" if self.source is None else "episode"
         count = f"{self.n_scenarios} {unit}{'' if self.n_scenarios == 1 else 's'} per cell"
         if self.intervals is None:

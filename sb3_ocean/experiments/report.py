@@ -19,7 +19,7 @@ import json
 import math
 from collections import defaultdict
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import IO, Any
 
@@ -195,6 +195,7 @@ class Comparison:
     :param n_scenarios: paired scenarios (summed over the seasons pooled)
     :param se: standard error of ``mean``, K (nan when unknown)
     :param df: degrees of freedom of the interval's Student-t quantile (inf: the normal one)
+    :param table: the pooled differences, K, shape (seeds, scenarios), or None
     """
 
     a: str
@@ -206,6 +207,7 @@ class Comparison:
     n_scenarios: int
     se: float = float("nan")
     df: float = float("inf")
+    table: np.ndarray | None = field(default=None, compare=False, repr=False)
 
     @property
     def detectable(self) -> float:
@@ -272,7 +274,7 @@ def _pooled(a: str, b: str, by_season: Mapping[str, list[np.ndarray]]) -> Compar
         raise ValueError(f"{a} vs {b}: the seasons have different numbers of seeds")
     table = np.concatenate(tables, axis=1)
     i = seed_scenario_interval(table, LEVEL)
-    return Comparison(a, b, i.mean, i.low, i.high, i.n_seeds, i.n_scenarios, i.se, i.df)
+    return Comparison(a, b, i.mean, i.low, i.high, i.n_seeds, i.n_scenarios, i.se, i.df, table)
 
 
 def paired(

@@ -532,3 +532,24 @@ def test_progress_bars_show_generation_and_episodes_past_the_delay(winter3, caps
     assert capsys.readouterr().err == ""  # off by default
     with pytest.raises(ValueError, match="progress must be True or False"):
         evaluate_assimilation("random", winter3[:1], setting="single_barrier_free", progress="yes")
+
+
+def test_a_progress_bar_is_drawn_during_one_long_step_and_erased(capsys, monkeypatch):
+    import threading
+    import time
+
+    from sb3_ocean.evaluation import scenarios as scenario_module
+
+    monkeypatch.setattr(scenario_module, "PROGRESS_DELAY_S", 0.05)
+    monkeypatch.setattr(scenario_module, "PROGRESS_REDRAW_S", 0.02)
+    with scenario_module.progress_bar(2, "long", "step", True) as bar:
+        time.sleep(0.5)  # one step without update(): tqdm alone draws nothing during it
+        drawn = capsys.readouterr().err
+        bar.update(2)
+    assert "long:" in drawn and "0/2" in drawn, drawn
+    assert capsys.readouterr().err.endswith("\r")  # the line is blanked when the bar closes
+    assert "sb3-ocean progress" not in [t.name for t in threading.enumerate()]
+    with scenario_module.progress_bar(2, "off", "step", False) as bar:
+        time.sleep(0.2)
+        bar.update(2)
+    assert capsys.readouterr().err == ""

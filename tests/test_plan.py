@@ -651,3 +651,44 @@ def test_prior_std_is_the_root_mean_square_of_b() -> None:
     state_size = scenario.truth.shape[0] * np.count_nonzero(scenario.sea)
     assert hybrid.prior_std == pytest.approx(math.sqrt(full.prior_trace / state_size), rel=1e-12)
     assert hybrid.prior_std > config.sigma_b  # the static part alone would understate it
+
+
+# -- progress ------------------------------------------------------------------------------------------
+
+
+def test_progress_on_stderr_past_the_delay_and_the_same_plan(
+    forecast_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from sb3_ocean.evaluation import scenarios as scenario_module
+
+    def plan(name: str, *extra: str) -> tuple[str, str, str]:
+        out = tmp_path / name
+        argv = plan_args(forecast_file, "--start", "125.0,17.0", "--planner", "greedy_eta", "--out", str(out))
+        status, stdout, err = run_cli([*argv, *extra], capsys)
+        assert status == 0, err
+        return out.read_text(encoding="utf-8"), stdout.replace(str(out), "OUT"), err
+
+    monkeypatch.setattr(scenario_module, "PROGRESS_DELAY_S", 1e9)
+    quiet, quiet_stdout, err = plan("quiet.csv")
+    assert err == ""  # shorter than the delay: nothing
+    monkeypatch.setattr(scenario_module, "PROGRESS_DELAY_S", 0.0)
+    shown, shown_stdout, err = plan("shown.csv")
+    assert "plan: reading" in err and "/1" in err, err  # the forecast file
+    assert "plan:" in err and "/21" in err and "step" in err, err  # tqdm may skip drawing 21/21
+    assert shown == quiet and shown_stdout == quiet_stdout  # the same plan and summary line
+    off, _, err = plan("off.csv", "--no-progress")
+    assert err == "" and off == quiet
+
+    # The library: make_plan and replan take progress=, and plan the same with it.
+    scenario, _ = load_forecast(forecast_file, box=(124, 129, 16, 21), resolution=0.1)
+    starts = [VesselStart(125.0, 17.0)]
+    day1 = observation_samples(scenario, [0.0, 6.0], [125.0, 125.0], [17.0, 17.5], [22.5, 22.4])
+    expected = replan(scenario, day1, [VesselStart(125.0, 18.0)], frame=4, planner="greedy_eta")
+    assert capsys.readouterr().err == ""  # off by default
+    again = replan(scenario, day1, [VesselStart(125.0, 18.0)], frame=4, planner="greedy_eta", progress=True)
+    err = capsys.readouterr().err
+    assert "plan" in err and "/22" in err, err  # the analysis, 20 survey steps, the posterior std
+    np.testing.assert_array_equal(again.samples, expected.samples)
+    np.testing.assert_array_equal(again.posterior_std, expected.posterior_std)
+    with pytest.raises(ValueError, match="progress must be True or False"):
+        make_plan(scenario, starts, planner="greedy_eta", progress="yes")

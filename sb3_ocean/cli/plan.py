@@ -146,6 +146,11 @@ def add_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     )
     output.add_argument("--plot", default=None, metavar="PNG", help="figure of the plan over the forecast")
     output.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress bars on stderr (shown only for a stage that runs past 2 s)",
+    )
+    output.add_argument(
         "--force",
         action="store_true",
         help="replace an existing --out or --plot file that sb3-ocean plan did not write (an input "
@@ -210,6 +215,7 @@ def run(args: argparse.Namespace) -> int:
     :param args: the parsed ``plan`` options
     :return: exit status 0 (errors are raised as ValueError)
     """
+    from sb3_ocean.evaluation.scenarios import progress_bar
     from sb3_ocean.planning import (
         VesselStart,
         ensemble_assimilation,
@@ -229,22 +235,31 @@ def run(args: argparse.Namespace) -> int:
     starts = [VesselStart.parse(text) for text in args.start]
     speed = None if args.speed is None else parse_speed(args.speed)
     every = None if args.replan_every is None else parse_duration(args.replan_every)
-    forecast, start_time = load_forecast(
-        args.forecast,
-        variable=args.variable,
-        box=None if args.box is None else tuple(args.box),
-        resolution=args.resolution,
-        window_start=args.window_start,
-    )
-    model = None
-    if args.model is not None:
-        from sb3_ocean.experiments.grid import load_model
+    progress = not args.no_progress
+    n_files = 1 + sum(name is not None for name in (args.model, args.ensemble, args.observations))
+    model = ensemble = observations = None
+    # Reading the inputs has a bar of its own (loading a model imports torch), then planning has one.
+    with progress_bar(n_files, "plan: reading", "file", progress) as bar:
+        forecast, start_time = load_forecast(
+            args.forecast,
+            variable=args.variable,
+            box=None if args.box is None else tuple(args.box),
+            resolution=args.resolution,
+            window_start=args.window_start,
+        )
+        bar.update(1)
+        if args.model is not None:
+            from sb3_ocean.experiments.grid import load_model
 
-        algo, _, path = args.model.partition(":")
-        model = load_model(algo.lower(), path, weights_only=not args.trust_pickles)
-    ensemble = None
-    if args.ensemble is not None:
-        ensemble = load_members(args.ensemble, forecast, start_time, args.variable)
+            algo, _, path = args.model.partition(":")
+            model = load_model(algo.lower(), path, weights_only=not args.trust_pickles)
+            bar.update(1)
+        if args.ensemble is not None:
+            ensemble = load_members(args.ensemble, forecast, start_time, args.variable)
+            bar.update(1)
+        if args.observations is not None:
+            observations = read_observations(args.observations, forecast, start_time, n_vessels=len(starts))
+            bar.update(1)
     options = {
         "ensemble": ensemble,
         "assimilation": None if ensemble is None else ensemble_assimilation(forecast),
@@ -254,12 +269,11 @@ def run(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "start_time": start_time,
     }
-    if args.observations is not None and every is not None:
-        observations = read_observations(args.observations, forecast, start_time, n_vessels=len(starts))
+    if observations is not None and every is not None:
         frame = replan_frame(observations, every, forecast.n_frames)
-        plan = replan(forecast, observations, starts, frame=frame, **options)
+        plan = replan(forecast, observations, starts, frame=frame, progress=progress, **options)
     else:
-        plan = make_plan(forecast, starts, **options)
+        plan = make_plan(forecast, starts, progress=progress, **options)
     if args.out is not None:
         write_plan(plan, args.out)
     if args.plot is not None:

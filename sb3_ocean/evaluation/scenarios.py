@@ -150,10 +150,17 @@ def eval_scenarios(
 #: Seconds before a progress bar appears: shorter steps print nothing.
 PROGRESS_DELAY_S = 2.0
 
+#: Seconds between redraws of a shown progress bar while one step runs (its elapsed time moves on).
+PROGRESS_REDRAW_S = 1.0
+
 
 def progress_bar(total: int, description: str, unit: str, enabled: bool) -> Any:
     """A tqdm bar on stderr that appears after :data:`PROGRESS_DELAY_S` (a no-op bar when not
     ``enabled``); use it as a context manager and call ``update(k)``.
+
+    tqdm draws only when ``update`` is called; this bar is also redrawn every
+    :data:`PROGRESS_REDRAW_S` from the delay on, so a single long step (the first of a plan on a large
+    grid, a model loading) shows the bar and its elapsed time too. It is erased when closed.
 
     :param total: steps in all
     :param description: what is counted, e.g. ``"winter scenarios"``
@@ -162,11 +169,9 @@ def progress_bar(total: int, description: str, unit: str, enabled: bool) -> Any:
     """
     import sys
 
-    from tqdm import tqdm
-
     if not isinstance(enabled, bool):
         raise ValueError(f"progress must be True or False, got {enabled!r}")
-    return tqdm(
+    return _redrawn_bar_class()(
         total=total,
         desc=description,
         unit=unit,
@@ -175,6 +180,49 @@ def progress_bar(total: int, description: str, unit: str, enabled: bool) -> Any:
         disable=not enabled,
         leave=False,
     )
+
+
+@lru_cache(maxsize=1)
+def _redrawn_bar_class() -> type:
+    """The tqdm subclass of :func:`progress_bar` (built on first use: tqdm is imported then)."""
+    import threading
+    import time
+
+    from tqdm import tqdm
+
+    class RedrawnBar(tqdm):  # type: ignore[misc]
+        """A tqdm bar that a daemon thread redraws from ``delay`` on, until it is closed."""
+
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            super().__init__(*args, **kwargs)
+            self.stopped = threading.Event()
+            self.redrawing: threading.Thread | None = None
+            if not self.disable:
+                self.redrawing = threading.Thread(target=self.redraw, daemon=True, name="sb3-ocean progress")
+                self.redrawing.start()
+
+        def redraw(self) -> None:
+            wait = self.delay
+            while not self.stopped.wait(wait):
+                # Under the bar's lock, so that a bar being closed (disabled, then erased) is not drawn again.
+                with self.get_lock():
+                    if self.disable:
+                        return
+                    self.refresh(nolock=True)
+                    # tqdm erases on close only a bar it has drawn since the delay: say this one was.
+                    self.last_print_t = time.time()
+                wait = PROGRESS_REDRAW_S
+
+        def close(self) -> None:
+            stopped = getattr(self, "stopped", None)
+            if stopped is not None:
+                stopped.set()
+                redrawing = self.redrawing
+                if redrawing is not None and redrawing is not threading.current_thread():
+                    redrawing.join(timeout=5.0)
+            super().close()
+
+    return RedrawnBar
 
 
 def validation_scenarios(

@@ -36,6 +36,7 @@ code is in four modules:
 
 from sb3_ocean.planning.plan import (
     DEFAULT_PLANNER,
+    SURVEY_STEPS,
     Plan,
     PlanOptions,
     as_time,
@@ -45,6 +46,7 @@ from sb3_ocean.planning.plan import (
     load_forecast,
     load_members,
     make_plan,
+    plan_progress,
     planning_scenario,
     posterior_std,
     run_survey,
@@ -87,6 +89,7 @@ __all__ = [
     "PAPER_SPEED_CELLS",
     "SPEED_UNITS",
     "STEP_H",
+    "SURVEY_STEPS",
     "Plan",
     "PlanOptions",
     "VesselStart",
@@ -103,6 +106,7 @@ __all__ = [
     "output_format",
     "paper_speed_kmh",
     "parse_speed",
+    "plan_progress",
     "plan_text",
     "planning_scenario",
     "plot_plan",

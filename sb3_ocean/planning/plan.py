@@ -22,11 +22,14 @@ from sb3_ocean.envs.assimilation_reward import assimilation_config_for
 from sb3_ocean.envs.config import SurveyConfig, default_config
 from sb3_ocean.ocean.grid import Grid, bilinear_weights
 from sb3_ocean.ocean.preprocessing import interpolate_frames
-from sb3_ocean.ocean.scenario import Scenario
+from sb3_ocean.ocean.scenario import TRUTH_FRAMES, Scenario
 from sb3_ocean.planning.vessels import VesselStart, paper_speed_kmh, speed_cells, start_cells
 
 #: The planner used when neither a planner nor a model is named.
 DEFAULT_PLANNER = "greedy_variance"
+
+#: Steps of a plan's survey: one move of every vessel per 6-hour frame after the start sample.
+SURVEY_STEPS = TRUTH_FRAMES - 1
 
 
 # -- the planning scenario -----------------------------------------------------------------------------
@@ -275,23 +278,43 @@ def run_survey(
     opts: PlanOptions,
     planning: AssimilationConfig,
     members: Any = None,
+    bar: Any = None,
 ) -> tuple[np.ndarray, float]:
     """Run the policy over ``scenario`` from ``starts``; returns the tracks and the speed in cells.
 
     :param members: the ensemble part of ``planning``'s B for ``scenario`` (an
         :class:`~sb3_ocean.assimilation.ensemble.EnsembleCovariance` of the user's members), or None for
         members drawn from the forecast
+    :param bar: a progress bar (:func:`~sb3_ocean.evaluation.scenarios.progress_bar`) advanced by one
+        at each of the survey's :data:`SURVEY_STEPS` steps, or None
     """
     from sb3_ocean.assimilation.ensemble import pinned_members
 
     if members is None:
-        return _run_survey(scenario, starts, opts, planning)
+        return _run_survey(scenario, starts, opts, planning, bar)
     with pinned_members(scenario, planning, members):
-        return _run_survey(scenario, starts, opts, planning)
+        return _run_survey(scenario, starts, opts, planning, bar)
+
+
+class _StepCounter:
+    """A policy that advances a progress bar after each ``predict`` (one survey step) of the one it wraps."""
+
+    def __init__(self, policy: Any, bar: Any) -> None:
+        self.policy = policy
+        self.bar = bar
+
+    def predict(self, *args: Any, **kwargs: Any) -> Any:
+        result = self.policy.predict(*args, **kwargs)
+        self.bar.update(1)
+        return result
 
 
 def _run_survey(
-    scenario: Scenario, starts: Sequence[VesselStart], opts: PlanOptions, planning: AssimilationConfig
+    scenario: Scenario,
+    starts: Sequence[VesselStart],
+    opts: PlanOptions,
+    planning: AssimilationConfig,
+    bar: Any = None,
 ) -> tuple[np.ndarray, float]:
     from sb3_ocean.evaluation import AssimilationEvaluator
 
@@ -301,8 +324,23 @@ def _run_survey(
     evaluator = AssimilationEvaluator([scenario], config=config, seed=opts.seed)
     _check_mobile(evaluator, cells, opts.seed)
     policy = _policy_for(opts.policy, opts.model, evaluator.env, opts.seed, planning)
+    if bar is not None:
+        policy = _StepCounter(policy, bar)
     tracks = evaluator.run_episode(policy, 0, deterministic=True).tracks
     return tracks, cells
+
+
+def plan_progress(extra: int, enabled: bool) -> Any:
+    """The progress bar of :func:`make_plan` and :func:`~sb3_ocean.planning.replan.replan`: the survey's
+    :data:`SURVEY_STEPS` steps and ``extra`` steps around it, on stderr once they take over
+    :data:`~sb3_ocean.evaluation.scenarios.PROGRESS_DELAY_S` (nothing when not ``enabled``).
+
+    :param extra: steps besides the survey's (the posterior std, a re-plan's analysis), >= 0
+    :param enabled: show it
+    """
+    from sb3_ocean.evaluation.scenarios import progress_bar
+
+    return progress_bar(SURVEY_STEPS + extra, "plan", "step", enabled)
 
 
 def default_assimilation(scenario: Scenario) -> AssimilationConfig:
@@ -411,11 +449,16 @@ class PlanOptions:
         )
 
 
-def make_plan(forecast: Scenario, starts: Sequence[VesselStart], **options: Any) -> Plan:
+def make_plan(
+    forecast: Scenario, starts: Sequence[VesselStart], *, progress: bool = False, **options: Any
+) -> Plan:
     """Plan a survey over the forecast alone (open loop: the whole window from the starts).
 
     :param forecast: a scenario whose background is the forecast, e.g. from :func:`load_forecast`
     :param starts: one :class:`VesselStart` per vessel
+    :param progress: show a progress bar on stderr (the survey's steps, then the posterior std) once
+        planning takes over 2 s, as SB3's ``learn(progress_bar=True)`` does for training; the plan is
+        the same either way
     :param options: the fields of :class:`PlanOptions` (planner or model, speed_kmh, seed, start_time,
         assimilation, ensemble)
     :return: the :class:`Plan`
@@ -425,11 +468,14 @@ def make_plan(forecast: Scenario, starts: Sequence[VesselStart], **options: Any)
     opts = PlanOptions(**options)
     scenario = planning_scenario(forecast, opts.seed)
     config, planning = opts.error_models(scenario)
-    members = None
-    if opts.ensemble is not None and planning.uses_ensemble:
-        from sb3_ocean.assimilation.metrics import analysis_members
+    with plan_progress(1, progress) as bar:
+        members = None
+        if opts.ensemble is not None and planning.uses_ensemble:
+            from sb3_ocean.assimilation.metrics import analysis_members
 
-        # The variance planners plan under the user's members, as the posterior std does.
-        members = analysis_members(scenario, planning, opts.ensemble)
-    tracks, cells = run_survey(scenario, starts, opts, planning, members)
-    return opts.plan(scenario, tracks, posterior_std(scenario, tracks, config, opts.ensemble), cells)
+            # The variance planners plan under the user's members, as the posterior std does.
+            members = analysis_members(scenario, planning, opts.ensemble)
+        tracks, cells = run_survey(scenario, starts, opts, planning, members, bar)
+        std = posterior_std(scenario, tracks, config, opts.ensemble)
+        bar.update(1)
+    return opts.plan(scenario, tracks, std, cells)

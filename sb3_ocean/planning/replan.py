@@ -23,6 +23,7 @@ from sb3_ocean.ocean.scenario import TRUTH_FRAMES, Scenario
 from sb3_ocean.planning.plan import (
     Plan,
     PlanOptions,
+    plan_progress,
     planning_scenario,
     posterior_std,
     run_survey,
@@ -246,6 +247,7 @@ def replan(
     positions: Sequence[VesselStart],
     *,
     frame: int,
+    progress: bool = False,
     **options: Any,
 ) -> Plan:
     """Plan the rest of the window from the vessels' reported positions, over the forecast corrected by
@@ -265,6 +267,8 @@ def replan(
         :func:`read_observations`), all before ``frame``
     :param positions: each vessel's position at the re-plan time (and heading)
     :param frame: the truth frame the re-plan starts at, 1..19 (:func:`replan_frame`)
+    :param progress: show a progress bar on stderr (the analysis, the survey's steps, the posterior
+        std) once re-planning takes over 2 s; the plan is the same either way
     :param options: the fields of :class:`PlanOptions`, as for :func:`make_plan`
     :return: the plan of frames ``frame .. 20`` (times and frames those of the whole window)
     """
@@ -286,23 +290,27 @@ def replan(
     base = planning_scenario(forecast, opts.seed)
     # The planners plan the shifted window under the default B (the user's members cover the whole one).
     config, planning = opts.error_models(base, user_members=False)
-    members = analysis_members(base, config, opts.ensemble)
-    xa = analysis(
-        base.truth,
-        base.grid,
-        base.truth_times_h,
-        observations,
-        config,
-        sea=base.sea,
-        compute_variance=False,
-        ensemble=members,
-    ).mean
-    tracks, cells = run_survey(remaining_scenario(base, xa, frame, opts.seed), positions, opts, planning)
-    tracks = tracks[tracks["frame"] <= n - 1 - frame].copy()
-    tracks["frame"] += frame
-    tracks["time_h"] = base.truth_times_h[tracks["frame"]]
-    # The remaining window was planned on the analysis; the waypoints' forecast SST is the forecast's.
-    tracks["background"] = _forecast_at(base, tracks)
-    with_obs = np.concatenate([observations, tracks]).astype(SAMPLE_DTYPE)
-    std, prior = posterior_std(base, with_obs, config, opts.ensemble)
+    with plan_progress(2, progress) as bar:
+        members = analysis_members(base, config, opts.ensemble)
+        xa = analysis(
+            base.truth,
+            base.grid,
+            base.truth_times_h,
+            observations,
+            config,
+            sea=base.sea,
+            compute_variance=False,
+            ensemble=members,
+        ).mean
+        bar.update(1)
+        rest = remaining_scenario(base, xa, frame, opts.seed)
+        tracks, cells = run_survey(rest, positions, opts, planning, bar=bar)
+        tracks = tracks[tracks["frame"] <= n - 1 - frame].copy()
+        tracks["frame"] += frame
+        tracks["time_h"] = base.truth_times_h[tracks["frame"]]
+        # The remaining window was planned on the analysis; the waypoints' forecast SST is the forecast's.
+        tracks["background"] = _forecast_at(base, tracks)
+        with_obs = np.concatenate([observations, tracks]).astype(SAMPLE_DTYPE)
+        std, prior = posterior_std(base, with_obs, config, opts.ensemble)
+        bar.update(1)
     return opts.plan(base, tracks, (std[observations.size :], prior), cells)

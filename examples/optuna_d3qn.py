@@ -121,6 +121,7 @@ def main() -> None:
                 "-1",
                 "--verbose",
                 "0",
+                "-P",  # SB3's progress bar (tqdm and rich)
             ]
         )
         if status != 0:

@@ -94,7 +94,7 @@ def main() -> None:
         seed=args.seed,
         verbose=0,
     )
-    model.learn(total_timesteps=args.timesteps, callback=callback)
+    model.learn(total_timesteps=args.timesteps, callback=callback, progress_bar=True)
     model.save(args.out / "d3qn_final.zip")
 
     evaluations = np.load(args.out / "eval" / "evaluations.npz")

@@ -74,7 +74,7 @@ def main() -> None:
         seed=args.seed,
         verbose=0,
     )
-    model.learn(total_timesteps=args.timesteps)
+    model.learn(total_timesteps=args.timesteps, progress_bar=True)
     path = args.out / "drqn_usv.zip"
     model.save(path)
     print(f"saved model: {path}")

@@ -100,7 +100,7 @@ def main() -> None:
         seed=args.seed,
         verbose=0,
     )
-    model.learn(total_timesteps=args.timesteps)
+    model.learn(total_timesteps=args.timesteps, progress_bar=True)
     model.save(args.out / "d3qn_fleet.zip")
     print(f"saved model: {args.out / 'd3qn_fleet.zip'}")
 

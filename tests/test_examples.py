@@ -114,6 +114,25 @@ def test_every_example_is_run() -> None:
     assert {p.name for p in example_files()} == RUN_TESTED
 
 
+def test_the_training_examples_show_sb3s_progress_bar() -> None:
+    # SB3's progress bar needs tqdm and rich, both dependencies of the package.
+    pyproject = (EXAMPLES.parent / "pyproject.toml").read_text(encoding="utf-8")
+    dependencies = re.search(r"^dependencies = \[(.*?)^\]", pyproject, flags=re.MULTILINE | re.DOTALL)
+    assert dependencies is not None
+    assert '"tqdm",' in dependencies.group(1) and '"rich",' in dependencies.group(1)
+    calls = []
+    for path in example_files():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Call) and getattr(node.func, "attr", None) == "learn":
+                keywords = {k.arg: k.value for k in node.keywords}
+                flag = keywords.get("progress_bar")
+                assert isinstance(flag, ast.Constant) and flag.value is True, f"{path.name}:{node.lineno}"
+                calls.append(path.name)
+    assert sorted(calls) == ["train_d3qn.py", "train_d3rqn.py", "train_drqn.py", "train_fleet.py"]
+    # The Optuna example trains its best trial through sb3-ocean train, whose -P is that bar.
+    assert '"-P",' in (EXAMPLES / "optuna_d3qn.py").read_text(encoding="utf-8")
+
+
 def test_train_d3rqn(tmp_path: Path) -> None:
     out = run_example(
         "train_d3rqn.py",
@@ -122,6 +141,7 @@ def test_train_d3rqn(tmp_path: Path) -> None:
         cwd=tmp_path,
     )
     assert (tmp_path / "run" / "d3rqn_usv.zip").is_file()
+    assert "300/300" in out  # SB3's progress bar (rich), written once at its end on a non-terminal stdout
     assert "reloaded model acts like the trained one" in out
     assert re.search(rf"evaluate_policy: return {NUMBER} \+/- {NUMBER} over 2 episodes", out)
     scores = policy_scores(out, ("d3rqn", "random"))

@@ -436,6 +436,20 @@ def test_training_more_steps_than_asked_prints_a_note(
     assert note + "n_steps x n_envs = 32 x 8 = 256 steps" in err
 
 
+def test_a_fleet_trained_past_a_small_n_prints_a_note(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    argv = ["train", "--algo", "d3qn", "--env", "sb3_ocean/USVFleet5-v0", "-n", "10", "--eval-freq", "-1"]
+    argv += ["--verbose", "0"]
+    assert cli.main(argv) == 0
+    err = capsys.readouterr().err
+    # zoo_configs/d3qn.yml: train_freq 4 on each of the fleet's 5 vessel slots, 20 steps at a time
+    note = "Note: trained 20 environment steps, not the 10 asked for: D3QN collects whole train_freq units "
+    assert note + "(4 step(s) on each of its 5 env slot(s))" in err
+    assert sum(line.startswith("Note: trained") for line in err.splitlines()) == 1
+
+
 def test_a_buffer_larger_than_the_memory_is_refused_at_once() -> None:
     from sb3_ocean import D3QN, D3RQN, DRQN
     from sb3_ocean.common.validation import physical_memory_bytes

@@ -490,3 +490,22 @@ def test_dict_observation_posterior_std_channel(twin):
         assert np.abs(got - want).max() <= 0.5 + 1e-6  # rounding to uint8 only
         assert (got == 0).any() and got.max() > 50  # off-box cells, and informative
     check_env(env, skip_render_check=True)
+
+
+def test_the_taper_is_built_in_blocks_equal_to_the_whole_and_refused_past_its_memory_bound(monkeypatch):
+    from sb3_ocean.assimilation import ensemble as ensemble_module
+    from sb3_ocean.assimilation.covariance import StateSpace, chord_distance_km
+    from sb3_ocean.assimilation.localization import gaspari_cohn
+
+    s = generate_scenario("winter", 5, SMALL)
+    space = StateSpace(s.grid, s.sea)
+    monkeypatch.setattr(ensemble_module, "_taper_cache", type(ensemble_module._taper_cache)())
+    monkeypatch.setattr(ensemble_module, "_TAPER_BLOCK", 7)  # several blocks and a short last one
+    xyz = space.xyz_km[space.cells]
+    np.testing.assert_array_equal(
+        ensemble_module.taper_matrix(space, 300.0), gaspari_cohn(chord_distance_km(xyz, xyz), 300.0)
+    )
+    n = space.cells.size
+    monkeypatch.setattr(ensemble_module, "MAX_TAPER_BYTES", n * n * 8 - 1)
+    with pytest.raises(ValueError, match=f"taper over {n:,} sea cells needs .* coarser resolution"):
+        ensemble_module.taper_matrix(space, 250.0)

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import math
 from collections import OrderedDict
 from collections.abc import Iterator
 from typing import Any
@@ -47,6 +48,10 @@ _member_cache: OrderedDict[tuple[Any, ...], Any] = OrderedDict()
 #: Ensembles given for a scenario (:func:`pinned_members`), looked up before drawing members.
 _pinned: dict[tuple[Any, ...], Any] = {}
 _taper_cache: OrderedDict[tuple[Any, ...], np.ndarray] = OrderedDict()
+#: The largest localization taper (sea cells squared, 8 bytes each) an ensemble or hybrid B builds: 8
+#: GiB, about 32,000 sea cells (a 180 x 180 grid).
+MAX_TAPER_BYTES = 8 * 1024**3
+_TAPER_BLOCK = 1024
 #: The taper's rows at a verification lattice's cells, shared by every ensemble on one grid.
 _lattice_taper_cache: OrderedDict[tuple[Any, ...], np.ndarray] = OrderedDict()
 
@@ -272,8 +277,18 @@ def taper_matrix(space: StateSpace, cutoff_km: float) -> np.ndarray:
     key = _taper_key(space, cutoff_km)
     rho = _taper_cache.get(key)
     if rho is None:
+        n = int(space.cells.size)
+        if n * n * 8 > MAX_TAPER_BYTES:
+            raise ValueError(
+                f"the ensemble B's localization taper over {n:,} sea cells needs {n * n * 8 / 1e9:.1f} GB, "
+                f"more than MAX_TAPER_BYTES ({MAX_TAPER_BYTES / 1e9:.1f} GB): use a coarser resolution or "
+                f"a smaller box (at most {math.isqrt(MAX_TAPER_BYTES // 8):,} sea cells)"
+            )
         xyz = space.xyz_km[space.cells]
-        rho = gaspari_cohn(chord_distance_km(xyz, xyz), cutoff_km)
+        rho = np.empty((n, n))
+        for start in range(0, n, _TAPER_BLOCK):  # in row blocks: no (n, n) temporaries beside the result
+            rows = slice(start, start + _TAPER_BLOCK)
+            rho[rows] = gaspari_cohn(chord_distance_km(xyz[rows], xyz), cutoff_km)
         rho.setflags(write=False)
         _taper_cache[key] = rho
         while len(_taper_cache) > 4:

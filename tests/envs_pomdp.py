@@ -71,3 +71,63 @@ class CueMemoryEnv(gym.Env[np.ndarray, np.int64]):
             return self._obs(), 1.0 if correct else -1.0, True, False, {"is_success": correct}
         self._step += 1
         return self._obs(), 0.0, False, False, {}
+
+
+class DelayedChoiceEnv(gym.Env[np.ndarray, np.int64]):
+    """Recall one of several cues shown once at a random early step; a task no default was chosen on.
+
+    ## Description
+    At one step drawn uniformly from the first half of the episode the observation shows a one-hot cue
+    among ``n_choices``; every other step shows none. At the last step (``episode_length - 1``) the
+    observation says "junction" and the agent must take the cued action. A policy of the current
+    observation alone answers ``1 / n_choices`` right; the cue's step varies, so a fixed lag does not
+    help either.
+
+    ## Action Space
+    ``Discrete(n_choices)``: the answer (only read at the junction).
+
+    ## Observation Space
+    ``Box(0, 1, (n_choices + 2,), float32)``: the one-hot cue (zeros without one), the progress
+    ``step / (episode_length - 1)``, and 1 at the junction.
+
+    ## Rewards
+    0 before the junction; there +1 for the cued action, -1 otherwise.
+
+    ## Arguments
+    :param n_choices: cues and actions, >= 2
+    :param episode_length: steps per episode, >= 3
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}
+
+    def __init__(self, n_choices: int = 3, episode_length: int = 12) -> None:
+        if not isinstance(n_choices, int) or n_choices < 2:
+            raise ValueError(f"n_choices must be an integer >= 2, got {n_choices!r}")
+        if not isinstance(episode_length, int) or episode_length < 3:
+            raise ValueError(f"episode_length must be an integer >= 3, got {episode_length!r}")
+        self.n_choices, self.episode_length = n_choices, episode_length
+        self.observation_space = spaces.Box(0.0, 1.0, shape=(n_choices + 2,), dtype=np.float32)
+        self.action_space = spaces.Discrete(n_choices)
+        self._step = self._cue = self._cue_step = 0
+
+    def _obs(self) -> np.ndarray:
+        obs = np.zeros(self.n_choices + 2, dtype=np.float32)
+        if self._step == self._cue_step:
+            obs[self._cue] = 1.0
+        obs[-2] = self._step / (self.episode_length - 1)
+        obs[-1] = float(self._step == self.episode_length - 1)
+        return obs
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        self._step = 0
+        self._cue = int(self.np_random.integers(self.n_choices))
+        self._cue_step = int(self.np_random.integers(max(self.episode_length // 2, 1)))
+        return self._obs(), {}
+
+    def step(self, action: Any):
+        if self._step == self.episode_length - 1:
+            correct = int(action) == self._cue
+            return self._obs(), 1.0 if correct else -1.0, True, False, {"is_success": correct}
+        self._step += 1
+        return self._obs(), 0.0, False, False, {}

@@ -5,7 +5,9 @@
    construction and stays <= 60%.
 2. The constructor defaults, no hyperparameter arguments: a cue recalled 5 steps later (a 6-step
    CueMemoryEnv) >= 95% correct after 5k steps, for DRQN and D3RQN.
-3. CartPole with the velocities masked (rl_zoo3's CartPoleNoVel-v1): the recurrent agents' best
+3. A memory task no default was chosen on (DelayedChoiceEnv: one of 3 cues at a random early step,
+   answered at step 11): the constructor defaults >= 90 % right after 10k steps (chance 33 %).
+4. CartPole with the velocities masked (rl_zoo3's CartPoleNoVel-v1): the recurrent agents' best
    evaluation reaches >= 150 (SB3's memoryless DQN peaks near 47 there, docs/drqn.md).
 """
 
@@ -14,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch as th
-from envs_pomdp import CueMemoryEnv  # tests/ is on sys.path under pytest's default import mode
+from envs_pomdp import CueMemoryEnv, DelayedChoiceEnv  # tests/ is on sys.path (pytest's import mode)
 from stable_baselines3 import DQN
 from stable_baselines3.common.callbacks import EvalCallback, StopTrainingOnRewardThreshold
 from stable_baselines3.common.env_util import make_vec_env
@@ -96,6 +98,18 @@ def test_constructor_defaults_remember_a_cue(algo):
     model = algo("MlpPolicy", env, seed=0)
     model.learn(CUE6_STEPS)
     assert fraction_correct(model, seed=0, episode_length=6) >= 0.95
+
+
+@pytest.mark.timeout(600)
+@pytest.mark.parametrize("algo", [DRQN, D3RQN])
+def test_constructor_defaults_learn_a_memory_task_they_were_not_chosen_on(algo):
+    """The threshold and budget were fixed before the first run (which gave 100 % for both, seed 0)."""
+    env = make_vec_env(DelayedChoiceEnv, n_envs=1, seed=0)
+    model = algo("MlpPolicy", env, seed=0)
+    model.learn(10_000)
+    held_out = make_vec_env(DelayedChoiceEnv, n_envs=1, seed=10_000)
+    mean, _ = evaluate_policy(model, held_out, n_eval_episodes=300, deterministic=True)
+    assert (mean + 1.0) / 2.0 >= 0.90
 
 
 @pytest.mark.timeout(300)

@@ -159,9 +159,10 @@ def report(by_variant: Mapping[str, list[Comparison]], target: float) -> str:
     for variant, found in by_variant.items():
         learned = [components(c.table) for c in found if c.n_seeds > 1 and c.table is not None]
         pooled = float(np.mean([c.seed for c in learned])) if learned else 0.0
+        title = "the learning recipe" if variant == RECIPE_VARIANT else f"paper settings, reward {variant}"
         lines += [
             "",
-            f"## {'the learning recipe' if variant == RECIPE_VARIANT else 'paper settings, reward ' + variant}"
+            f"## {title}"
             f" (seed sd pooled over {len(learned)} comparisons: {math.sqrt(pooled) * 1000:.2f} mK)",
             "",
             "| comparison | difference, mK | seeds x scenarios | sd seed / scenario / residual | "
@@ -176,7 +177,7 @@ def report(by_variant: Mapping[str, list[Comparison]], target: float) -> str:
             design = next(
                 (
                     (s, i)
-                    for s, i in sorted(((s, i) for s in seeds for i in SCENARIOS), key=lambda d: d[0] * 1e4 + d[1])
+                    for s, i in sorted((s, i) for s in seeds for i in SCENARIOS)
                     if detectable(c, s, i, pooled if c.n_seeds > 1 else None) <= target
                 ),
                 None,
@@ -200,8 +201,9 @@ def check(reps: int = 2000, seed: int = 0) -> str:
     rng = np.random.default_rng(seed)
     lines = ["| seeds x scenarios | sd seed / scenario / residual, mK | detectable, mK | resolved |",
              "|---|---|---:|---:|"]
-    for s, i, sa, sb, se in ((3, 100, 2.6, 5, 5), (5, 100, 2.6, 5, 5), (10, 50, 2.6, 5, 5), (15, 100, 2.6, 5, 5),
-                             (3, 30, 1, 10, 10), (1, 100, 0, 7, 0)):
+    cases = ((3, 100, 2.6, 5, 5), (5, 100, 2.6, 5, 5), (10, 50, 2.6, 5, 5), (15, 100, 2.6, 5, 5),
+             (3, 30, 1, 10, 10), (1, 100, 0, 7, 0))
+    for s, i, sa, sb, se in cases:
         c = Components((sa / 1e3) ** 2, (sb / 1e3) ** 2, (se / 1e3) ** 2, s, i)
         d = detectable(c, s, i)
         hits = 0

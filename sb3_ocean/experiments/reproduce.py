@@ -49,7 +49,13 @@ from sb3_ocean.experiments.tables import PAPER_ROWS, TABLE_SEASONS
 from sb3_ocean.ocean.generator import VALIDATION_START
 from sb3_ocean.ocean.twins import DEFAULT_TWIN, TWINS
 from sb3_ocean.planners import PLANNERS
-from sb3_ocean.registry import ALGORITHMS, PAPER_ALGORITHMS, PaperSetting, setting_of_row, survey_setting_of_row
+from sb3_ocean.registry import (
+    ALGORITHMS,
+    PAPER_ALGORITHMS,
+    PaperSetting,
+    setting_of_row,
+    survey_setting_of_row,
+)
 
 #: Steps of one survey episode (21 samples, the first at reset).
 EPISODE_STEPS = 20

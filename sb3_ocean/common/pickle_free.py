@@ -99,7 +99,8 @@ def _write_archive(file: IO[bytes], header: dict[str, Any], arrays: Mapping[str,
     if HEADER in arrays:
         raise ValueError(f"an array may not be named {HEADER!r}")
     text = json.dumps(header, sort_keys=True, allow_nan=False).encode("utf-8")
-    np.savez(file, **{HEADER: np.frombuffer(text, dtype=np.uint8)}, **arrays)
+    named: dict[str, Any] = {HEADER: np.frombuffer(text, dtype=np.uint8), **arrays}
+    np.savez(file, **named)
 
 
 def _read_archive(path: str | Path, expected_format: str) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
@@ -305,7 +306,7 @@ def load_vecnormalize(path: str | Path, venv: VecEnv) -> VecNormalize:
     """
     header, arrays = _read_archive(path, VECNORMALIZE_FORMAT)
     try:
-        settings = {
+        settings: dict[str, Any] = {
             "training": bool(header["training"]),
             "norm_obs": bool(header["norm_obs"]),
             "norm_reward": bool(header["norm_reward"]),

@@ -329,7 +329,7 @@ class Survey:
         index = np.repeat(self._index, probes, axis=0)
         weight = np.repeat(self._weight, probes, axis=0)
         moves, _ = self._tabulate(pos, heading, index, weight, self.frame)
-        return ~moves.legal.reshape(self.n, -1).any(axis=1)
+        return np.asarray(~moves.legal.reshape(self.n, -1).any(axis=1))
 
     def _warn_boxed_in(self) -> None:
         """Warn when a fixed start cell has no legal move on any heading: every step would be refused."""

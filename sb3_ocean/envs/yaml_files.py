@@ -89,7 +89,9 @@ class BoundedSafeLoader(yaml.SafeLoader):
             if self.depth > MAX_YAML_DEPTH:
                 line = self.peek_event().start_mark.line + 1
                 raise YamlSizeError(f"it is nested deeper than {MAX_YAML_DEPTH} levels (line {line})")
-            return super().compose_node(parent, index)
+            node = super().compose_node(parent, index)
+            assert node is not None  # composing an event's node never gives None
+            return node
         finally:
             self.depth -= 1
 

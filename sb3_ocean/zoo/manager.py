@@ -24,6 +24,7 @@ from rl_zoo3.utils import ALGOS
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.type_aliases import TrainFreq
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from sb3_ocean.common import pickle_free
@@ -163,6 +164,7 @@ def note_overshoot(model: BaseAlgorithm, n_timesteps: int) -> str | None:
         return None
     if isinstance(model, OffPolicyAlgorithm):
         freq = model.train_freq
+        assert isinstance(freq, TrainFreq)  # SB3 converts it in _setup_model
         unit = (
             f"whole train_freq units ({freq.frequency} {freq.unit.value}(s) on each of its "
             f"{model.n_envs} env slot(s))"

@@ -4,6 +4,7 @@ Run (one torch thread, one BLAS thread, CPU time of this process; prints figures
 
     python benchmarks/bench_reproduce.py                       # the default twin, about 5 CPU minutes
     python benchmarks/bench_reproduce.py --twin homogeneous --steps 2000 --scenarios 10
+    python benchmarks/bench_reproduce.py --skip-training --policies genetic  # one planner's evaluation
 
 (a) Training: CPU seconds per environment step (summed over vessel slots) of each algorithm with its
     zoo config (the paper's Table 1), on the single-vessel and the two-vessel setting, measured after
@@ -35,6 +36,9 @@ from sb3_ocean.experiments.grid import GridCell, cell_evaluator, cell_policy
 from sb3_ocean.ocean.twins import DEFAULT_TWIN, TWINS
 from sb3_ocean.registry import PAPER_ALGORITHMS, algorithm_class, setting_of_row
 from sb3_ocean.zoo import zoo_hyperparameters
+
+#: The policies whose evaluation cost is timed: the planners, then a learned (untrained) D3RQN.
+EVAL_POLICIES = ("random", "lawnmower", "greedy_eta", "greedy_variance", "genetic", "learned")
 
 
 def cpu_name() -> str:
@@ -85,6 +89,8 @@ def main() -> None:
     parser.add_argument("--scenarios", type=int, default=5, help="timed evaluation scenarios")
     parser.add_argument("--twin", default=DEFAULT_TWIN, choices=TWINS, help="the generator's error model")
     parser.add_argument("--skip-training", action="store_true", help="time the evaluation only")
+    parser.add_argument("--policies", nargs="+", choices=EVAL_POLICIES, default=list(EVAL_POLICIES),
+                        help="the policies whose evaluation is timed (learned: an untrained D3RQN)")
     parser.add_argument("--rewards-only", action="store_true",
                         help="time only the assimilation reward's and the recipe's extra cost per step")
     args = parser.parse_args()
@@ -116,9 +122,11 @@ def main() -> None:
         # The first scenario of a grid builds the localisation taper (once per worker): not timed.
         cell_evaluator(GridCell("single", "winter", "lawnmower", n_scenarios=1, twin=args.twin)).evaluate(
             "lawnmower")
-        for planner in ("random", "lawnmower", "greedy_eta", "greedy_variance", "genetic"):
+        for planner in (p for p in EVAL_POLICIES if p != "learned" and p in args.policies):
             cost = eval_cost(planner, "single", args.scenarios if planner != "genetic" else 2, args.twin)
             print(f"  {planner:16s} {cost:6.3f} s  (estimate uses {costs.eval_scenario_s[planner]:.2f} s)")
+        if "learned" not in args.policies:
+            return
         env = rp._train_env(rp.TrainRun("single", "winter", "d3rqn", 0, episodes=1, twin=args.twin),
                             monitor_file=None)
         with tempfile.TemporaryDirectory() as tmp:

@@ -483,6 +483,35 @@ def test_candidate_drops_equal_adding_each_candidate_alone(localization_km):
     assert drops[-1] < 0.5 * first  # a repeat is worth less than half of what it was worth first
 
 
+@pytest.mark.parametrize("localization_km", [None, 50.0])
+@pytest.mark.parametrize("first", [0, 2])
+def test_candidate_set_drops_equal_adding_each_set_alone(localization_km, first, monkeypatch):
+    """One call scores many sets: each equals add() of that set on a copy, whatever the sets share."""
+    import copy
+
+    from sb3_ocean.assimilation import sequential
+
+    grid, times, xb, sea, s = small_problem(m=10)
+    seq = SequentialAnalysis(grid, times, xb, AssimilationConfig(localization_km=localization_km), sea=sea)
+    if first:
+        seq.add(s[:first])
+    # Shared samples, a repeated set, a sample twice in one set and one already assimilated.
+    sets = np.stack([s[[2, 3, 4]], s[[5, 3, 6]], s[[2, 3, 4]], s[[7, 7, 8]], s[[0, 9, 5]]])
+    before = seq.posterior_trace
+    drops = seq.candidate_set_variance_drops(sets)
+    assert drops.shape == (5,) and seq.n_obs == first and seq.posterior_trace == before
+    for b, row in enumerate(sets):
+        assert drops[b] == pytest.approx(copy.deepcopy(seq).add(row)["variance_drop"], rel=1e-10)
+    assert drops[0] == drops[2]
+    np.testing.assert_allclose(
+        seq.candidate_set_variance_drops(sets[:, :1]), seq.candidate_variance_drops(sets[:, 0]), rtol=1e-10
+    )
+    monkeypatch.setattr(sequential, "SET_BATCH_SAMPLES", 7)  # batches of two sets
+    np.testing.assert_allclose(seq.candidate_set_variance_drops(sets), drops, rtol=1e-12)
+    with pytest.raises(ValueError, match=r"samples must be sample sets of shape \(B, k\)"):
+        seq.candidate_set_variance_drops(sets[0])
+
+
 def test_per_sample_variance_drops_equal_adding_one_at_a_time():
     import copy
 

@@ -144,6 +144,41 @@ def test_sequential_exact_on_full_lattice(small_case):
     np.testing.assert_allclose(both["variance_drops"], drops, rtol=1e-9)
 
 
+@pytest.mark.parametrize(
+    "covariance, localization_km, stride", [("hybrid", None, 2), ("hybrid", 200.0, 1), ("ensemble", None, 3)]
+)
+def test_candidate_set_drops_equal_adding_each_set_alone(small_case, covariance, localization_km, stride,
+                                                         monkeypatch):
+    """The population form of the incremental analysis: each set's drop equals add() on a copy."""
+    import copy
+
+    from sb3_ocean.assimilation import ensemble, sequential
+
+    scenario, config, members, samples = small_case
+    config = dataclasses.replace(config, covariance=covariance, localization_km=localization_km,
+                                 lattice_stride=stride)
+    ens = EnsembleCovariance(StateSpace(scenario.grid, scenario.sea), members, config)
+    more = _samples(scenario, [(4.2, 2.2, 3), (7.5, 8.1, 11), (1.4, 6.6, 17)], np.random.default_rng(1))
+    pool = np.concatenate([samples, more])  # 8 samples
+    sets = np.stack([pool[[1, 2, 5]], pool[[6, 2, 7]], pool[[1, 2, 5]], pool[[3, 3, 4]], pool[[0, 7, 6]]])
+    for taken in (0, 2):
+        seq = EnsembleSequentialAnalysis(scenario, config, ensemble=ens)
+        if taken:
+            seq.add(samples[[0, 4]])
+        before = seq.posterior_trace
+        monkeypatch.setattr(ensemble, "LATTICE_CELL_BLOCK", 32)
+        drops = seq.candidate_set_variance_drops(sets)
+        assert seq.n_obs == taken and seq.posterior_trace == before
+        for b, row in enumerate(sets):
+            assert drops[b] == pytest.approx(copy.deepcopy(seq).add(row)["variance_drop"], rel=1e-9)
+        assert drops[0] == drops[2]
+        # Blocks of lattice cells and batches of sets change nothing but the rounding.
+        monkeypatch.setattr(ensemble, "LATTICE_CELL_BLOCK", 5)
+        monkeypatch.setattr(sequential, "SET_BATCH_SAMPLES", 6)
+        np.testing.assert_allclose(seq.candidate_set_variance_drops(sets), drops, rtol=1e-12)
+        monkeypatch.undo()
+
+
 @pytest.mark.parametrize("localization_km", [None, 200.0])
 def test_posterior_variance_at_cells_equals_the_batch_field(small_case, localization_km):
     """Exact at any cells (off the verification lattice too), in any order, duplicates included."""

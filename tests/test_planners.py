@@ -237,6 +237,77 @@ def test_genetic_fly_is_the_env_path() -> None:
     assert refused[0] == env_refused
 
 
+def _fitness_path_by_path(planner: GeneticPlanner, genomes: np.ndarray) -> np.ndarray:
+    """The GA's fitness with one analysis per genome: the batch analysis under a static B, a copy of
+    the incremental ensemble analysis of the samples taken, extended by the path, otherwise."""
+    import copy
+
+    from sb3_ocean.assimilation import analysis
+    from sb3_ocean.assimilation.ensemble import sequential_analysis
+
+    survey = planner.survey
+    scenario = survey.data.scenario
+    _, pos, refused, collided = planner.fly(genomes)
+    n_sol, steps, n, _ = pos.shape
+    frames = np.repeat(survey.frame + 1 + np.arange(steps), n)
+    vessels = np.tile(np.arange(n), steps)
+    out = np.empty(n_sol)
+    for b in range(n_sol):
+        path = survey.hypothetical_samples(pos[b].reshape(-1, 2), frames, vessels)
+        if planner.assimilation.uses_ensemble:
+            trial = sequential_analysis(scenario, planner.assimilation)
+            trial.add(survey.tracks)
+            trial = copy.deepcopy(trial)
+            trial.add(path)
+            posterior, prior = trial.posterior_trace, trial.prior_trace
+        else:
+            result = analysis(survey.data.pre.forecast, scenario.grid, scenario.truth_times_h,
+                              np.concatenate([survey.tracks, path]), planner.assimilation, sea=scenario.sea,
+                              compute_variance=False)
+            posterior, prior = result.posterior_trace, result.prior_trace
+        out[b] = -(posterior + prior * (refused[b] + collided[b]))
+    return out
+
+
+@pytest.mark.parametrize("twin, setting", [("homogeneous", "five_barrier"), ("paper", "single_barrier")])
+def test_genetic_fitness_scores_a_population_as_each_path_alone(twin: str, setting: str) -> None:
+    """Static and hybrid B: one call for the population gives each genome's own analysis."""
+    env = USVFleetEnv(setting=setting, scenario_pool_size=1, generator=GeneratorConfig(twin=twin))
+    env.reset(seed=2)
+    planner = GeneticPlanner(env, **SMALL_GA)
+    assert planner.assimilation.uses_ensemble == (twin == "paper")
+    genomes = np.random.default_rng(4).integers(N_ACTIONS, size=(9, 20, env.survey.n))
+    genomes[3] = genomes[7]  # a repeated genome
+    genomes[5] = 3  # the straight path
+    got = planner.fitness(genomes)
+    np.testing.assert_allclose(got, _fitness_path_by_path(planner, genomes), rtol=1e-12)
+    assert got[3] == got[7]
+
+
+@pytest.mark.parametrize("twin", ["homogeneous", "paper"])
+def test_genetic_plan_is_the_plan_of_path_by_path_scoring(twin: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Same seed, same plan, whether the population is scored at once or one path at a time."""
+    env = USVFleetEnv(setting="single_barrier", scenario_pool_size=1, generator=GeneratorConfig(twin=twin))
+    env.reset(seed=1)
+    ga = {**SMALL_GA, "generations": 5}
+    plan = GeneticPlanner(env, **ga).plan()
+    monkeypatch.setattr(GeneticPlanner, "fitness", _fitness_path_by_path)
+    np.testing.assert_array_equal(GeneticPlanner(env, **ga).plan(), plan)
+
+
+def test_onward_after_is_onward_of_the_move_taken() -> None:
+    env = USVFleetEnv(setting="five_barrier", scenario_pool_size=1)
+    env.reset(seed=3)
+    probe = MoveProbe(env.survey)
+    state = env.survey.fleet_state()
+    moves = env.survey.moves
+    for depth in (0, 1, 2, 3):
+        every = probe.onward(state, moves, depth)
+        for action in range(N_ACTIONS):
+            actions = np.full(state.size, action)
+            np.testing.assert_array_equal(probe.onward_after(state, moves, actions, depth), every[:, action])
+
+
 def test_genetic_replays_its_plan_and_fitness_is_trace() -> None:
     env = USVFleetEnv(n_vessels=1, scenario_pool_size=1, generator=STATIC)
     planner = GeneticPlanner(env, **SMALL_GA)

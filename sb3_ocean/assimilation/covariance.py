@@ -18,12 +18,18 @@ better than 1e-4 relative.
 
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
+from typing import Any
+
 import numpy as np
 import scipy.sparse as sp
 
 from sb3_ocean.assimilation.config import AssimilationConfig
 from sb3_ocean.assimilation.localization import gaspari_cohn, window
 from sb3_ocean.ocean.grid import EARTH_RADIUS_KM, Grid
+
+_cell_correlation_cache: OrderedDict[tuple[Any, ...], np.ndarray] = OrderedDict()
 
 
 def cell_xyz_km(grid: Grid) -> np.ndarray:
@@ -70,6 +76,57 @@ def _correlation_of_squared(sq_km2: np.ndarray, config: AssimilationConfig) -> n
         return np.exp(sq_km2 * (-0.5 / config.length_scale_km**2))
     r = np.sqrt(sq_km2) / config.length_scale_km
     return (1.0 + r) * np.exp(-r)
+
+
+def _correlation_of_dot(work: np.ndarray, config: AssimilationConfig) -> np.ndarray:
+    """``rho(d)`` from the dot products ``a.b`` of positions on the sphere, km**2, computed in place."""
+    if config.correlation == "gaussian":
+        # -|a - b|^2 / (2 L^2) = (a.b - R^2) / L^2 on the sphere
+        work -= EARTH_RADIUS_KM**2
+        work *= 1.0 / config.length_scale_km**2
+        np.minimum(work, 0.0, out=work)
+        np.exp(work, out=work)
+        return work
+    work *= -2.0
+    work += 2.0 * EARTH_RADIUS_KM**2
+    np.maximum(work, 0.0, out=work)
+    return _correlation_of_squared(work, config)
+
+
+def cell_correlation(space: StateSpace, config: AssimilationConfig) -> np.ndarray:
+    """The static spatial correlation between every pair of sea cells, (P, P), read-only, cached per
+    grid, sea mask, correlation family and length scale (the values :func:`covariance_columns` gives a
+    stencil's corners, so that ``G = C_s H^T`` can be gathered from it).
+
+    :param space: the sea cells
+    :param config: correlation family and length scale; ``localization_km`` must be None
+    :raises ValueError: for a localised config (its columns are sparse: use :func:`covariance_columns`)
+    """
+    if config.localization_km is not None:
+        raise ValueError(
+            f"cell_correlation needs config.localization_km None, got {config.localization_km!r}"
+        )
+    key = (
+        space.grid.shape,
+        float(space.grid.lon[0]),
+        float(space.grid.lat[0]),
+        float(space.grid.dlon),
+        float(space.grid.dlat),
+        hashlib.blake2b(space.sea.tobytes(), digest_size=8).hexdigest(),
+        config.correlation,
+        config.length_scale_km,
+    )
+    rho = _cell_correlation_cache.get(key)
+    if rho is None:
+        xyz = space.xyz_km[space.cells]
+        rho = _correlation_of_dot(xyz @ xyz.T, config)
+        rho.setflags(write=False)
+        _cell_correlation_cache[key] = rho
+        while len(_cell_correlation_cache) > 4:
+            _cell_correlation_cache.popitem(last=False)
+    else:
+        _cell_correlation_cache.move_to_end(key)
+    return rho
 
 
 def time_correlation(times_h: np.ndarray, config: AssimilationConfig) -> np.ndarray:
@@ -157,18 +214,7 @@ def covariance_columns(
     if config.localization_km is None:
         # The hot loop of a dense analysis (P x 4m kernel values): in place, one temporary.
         work = space.xyz_km[space.cells] @ space.xyz_km[cells.reshape(-1)].T  # (P, 4m) a.b, km^2
-        if config.correlation == "gaussian":
-            # -|a - b|^2 / (2 L^2) = (a.b - R^2) / L^2 on the sphere
-            work -= EARTH_RADIUS_KM**2
-            work *= 1.0 / config.length_scale_km**2
-            np.minimum(work, 0.0, out=work)
-            np.exp(work, out=work)
-            rho = work
-        else:
-            work *= -2.0
-            work += 2.0 * EARTH_RADIUS_KM**2
-            np.maximum(work, 0.0, out=work)
-            rho = _correlation_of_squared(work, config)
+        rho = _correlation_of_dot(work, config)
         return np.einsum("pmk,mk->pm", rho.reshape(space.n_cells, m, 4), weights)
     cutoff = config.localization_km
     nx = space.grid.shape[1]

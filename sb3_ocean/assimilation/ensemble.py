@@ -47,6 +47,9 @@ MEMBER_CACHE_BYTES = 2 * 1024**3
 _member_cache: OrderedDict[tuple[Any, ...], Any] = OrderedDict()
 #: Ensembles given for a scenario (:func:`pinned_members`), looked up before drawing members.
 _pinned: dict[tuple[Any, ...], Any] = {}
+#: Lattice cells whose columns :meth:`EnsembleSequentialAnalysis.candidate_set_variance_drops` builds at
+#: once (with their ensemble coefficients, 8 N bytes per cell and sample).
+LATTICE_CELL_BLOCK = 32
 _taper_cache: OrderedDict[tuple[Any, ...], np.ndarray] = OrderedDict()
 #: The largest localization taper (sea cells squared, 8 bytes each) an ensemble or hybrid B builds: 8
 #: GiB, about 32,000 sea cells (a 180 x 180 grid).
@@ -434,6 +437,7 @@ class EnsembleSequentialAnalysis:
         t, p = self.ens.x.shape[:2]
         self._frames, self._cells, self._rho_lat, self._x_lat = self.ens.lattice(config.lattice_stride)
         self._scale = (t * p) / (self._frames.size * self._cells.size)
+        self._static_lattice: np.ndarray | None = None  # the lattice's static correlation, when first needed
         prior = self._we * self.ens.variance[np.ix_(self._frames, self._cells)] + self._ws * config.sigma_b**2
         self.prior_trace = float(prior.sum() * self._scale)
         self._reduced = 0.0
@@ -536,6 +540,128 @@ class EnsembleSequentialAnalysis:
         return self._scale * np.sum(pa_h * pa_h, axis=0) / e
 
     @single_blas_thread
+    def candidate_set_variance_drops(self, samples: np.ndarray) -> np.ndarray:
+        """The variance drop each set of candidate samples would bring on its own if added next, K**2,
+        (B,): entry ``b`` equals ``add(samples[b])["variance_drop"]`` from the current state (on the
+        verification lattice), as :meth:`SequentialAnalysis.candidate_set_variance_drops
+        <sb3_ocean.assimilation.sequential.SequentialAnalysis.candidate_set_variance_drops>`; nothing
+        is added.
+
+        :param samples: structured array of :data:`sb3_ocean.ocean.samples.SAMPLE_DTYPE`, shape (B, k),
+            B >= 1, k >= 1: row b is one set
+        """
+        from sb3_ocean.assimilation.sequential import candidate_set_batches
+
+        out = np.empty(np.shape(samples)[0] if np.ndim(samples) == 2 else 0)
+        for rows, unique, index in candidate_set_batches(samples):
+            out[rows] = self._set_drops(unique, index)
+        return out
+
+    def _set_drops(self, unique: np.ndarray, index: np.ndarray) -> np.ndarray:
+        """Variance drops of sets given as positions ``index`` (B, k) among distinct samples (u,)."""
+        import scipy.linalg as sla
+
+        from sb3_ocean.assimilation import diagnostics
+        from sb3_ocean.assimilation.covariance import cell_correlation, covariance_columns
+        from sb3_ocean.assimilation.oi import prepare_observations, stencil_rows
+        from sb3_ocean.assimilation.sequential import _whitened_trace
+
+        ens, we, ws = self.ens, self._we, self._ws
+        obs = prepare_observations(unique, self.grid, self.times_h, self._space)
+        n_sets, k = index.shape
+        pairs = (index[:, :, None], index[:, None, :])
+        v = ens.stencil_values(obs.frame, obs.state_index)  # (u, 4, N)
+        # H B_e H^T within each set, from its own stencils side by side, (B, 4k).
+        cells = obs.state_index[index].reshape(n_sets, 4 * k)
+        weights = obs.weights[index].reshape(n_sets, 4 * k)
+        ww = weights[:, :, None] * weights[:, None, :]
+        vs = v[index].reshape(n_sets, 4 * k, -1)
+        corner = (vs @ vs.transpose(0, 2, 1)) * ens.rho[cells[:, :, None], cells[:, None, :]]
+        corner *= ww
+        h = we * corner.reshape(n_sets, k, 4, k, 4).sum(axis=(2, 4))  # (B, k, k), K^2
+        S12 = we * ens.hbh(self._v, self._sidx, self._w, v, obs.state_index, obs.weights)  # (m1, u)
+        g_lat = None
+        if ws > 0:
+            if self.config.localization_km is None:
+                # Gathered from the cached correlation between sea cells: at the lattice for the
+                # columns, between each set's own corners for H B_s H^T.
+                rho = cell_correlation(self._space, self.config)
+                hg = rho[cells[:, :, None], cells[:, None, :]] * ww
+                hg = hg.reshape(n_sets, k, 4, k, 4).sum(axis=(2, 4))  # (B, k, k)
+                if self.n_obs:
+                    base = rho[np.ix_(self._sidx.reshape(-1), obs.state_index.reshape(-1))].reshape(
+                        self.n_obs, 4, obs.n_obs, 4)
+                    S12 = S12 + self._ct[np.ix_(self._frame, obs.frame)] * np.einsum(
+                        "iajb,ia,jb->ij", base, self._w, obs.weights)
+                g_lat = np.einsum(
+                    "jcp,jc->pj", self._lattice_correlation()[obs.state_index], obs.weights
+                )  # (P', u)
+            else:  # sparse columns: built at the lattice and stencil cells only
+                rows = np.unique(np.concatenate([self._cells, obs.state_index.ravel(), self._sidx.ravel()]))
+                G = diagnostics.dense(
+                    covariance_columns(self._space.subspace(rows), obs.cells, obs.weights, self.config)
+                )  # (r, u)
+                hg = stencil_rows(G, np.searchsorted(rows, obs.state_index), obs.weights)[pairs]
+                if self.n_obs:
+                    S12 = S12 + self._ct[np.ix_(self._frame, obs.frame)] * stencil_rows(
+                        G, np.searchsorted(rows, self._sidx), self._w
+                    )
+                g_lat = G[np.searchsorted(rows, self._cells)]  # (P', u)
+            h += self._ct[np.ix_(obs.frame, obs.frame)][pairs] * hg
+        S22 = 0.5 * (h + h.transpose(0, 2, 1)) + self.config.obs_error_std**2 * np.eye(k)
+        x = np.zeros((0, obs.n_obs))
+        E = S22
+        if self.n_obs:
+            x = sla.cho_solve(sla.cho_factor(self._S, lower=True), S12)  # (m1, u)
+            E = S22 - S12.T[index] @ x.T[index].transpose(0, 2, 1)
+        gram = self._lattice_gram(v, obs, g_lat, x, index)
+        return self._scale * _whitened_trace(np.linalg.cholesky(0.5 * (E + E.transpose(0, 2, 1))), gram)
+
+    def _lattice_correlation(self) -> np.ndarray:
+        """The static correlation between every sea cell and the lattice cells, (P, P'), kept."""
+        from sb3_ocean.assimilation.covariance import cell_correlation
+
+        if self._static_lattice is None:
+            rho = cell_correlation(self._space, self.config)
+            self._static_lattice = np.ascontiguousarray(rho[:, self._cells])
+            self._static_lattice.setflags(write=False)
+        return self._static_lattice
+
+    def _lattice_gram(
+        self, v: np.ndarray, obs: Any, g_lat: np.ndarray | None, x: np.ndarray, index: np.ndarray
+    ) -> np.ndarray:
+        """Each set's ``(Pa H^T)^T (Pa H^T)`` on the lattice, (B, k, k), K^4, with ``Pa`` the posterior of
+        the samples so far: ``B H^T`` of the distinct samples less ``C S11^-1 S12`` (``x``), gathered per
+        set. Built a block of lattice cells at a time, so that the columns (and the ensemble
+        coefficients behind them) of one block only are held.
+
+        :param v: the distinct samples' stencil values (u, 4, N)
+        :param obs: their observations
+        :param g_lat: their static spatial columns at the lattice cells (P', u), None without a static part
+        :param x: ``S11^-1 S12`` (m1, u)
+        :param index: each set's samples as positions among the distinct ones, (B, k)
+        """
+        ens, n_frames, n_cells = self.ens, self._frames.size, self._cells.size
+        n_sets, k = index.shape
+        ct = self._ct[self._frames][:, obs.frame]  # (F, u), K^2
+        # The lattice rows of the columns so far, cell-major as the blocks are.
+        C = self._C.reshape(n_frames, n_cells, x.shape[0]).transpose(1, 0, 2)
+        gram = np.zeros((n_sets, k, k))
+        v = v if self._we == 1.0 else self._we * v
+        for start in range(0, n_cells, LATTICE_CELL_BLOCK):
+            block = slice(start, min(start + LATTICE_CELL_BLOCK, n_cells))
+            a = ens.coefficients(v, obs.state_index, obs.weights, rho=self._rho_lat[block])  # (c, u, N)
+            cols = np.matmul(self._x_lat[block], np.moveaxis(a, 1, 2))  # (c, F, u)
+            if g_lat is not None:
+                cols += g_lat[block][:, None, :] * ct
+            rows = cols.reshape(-1, obs.n_obs)
+            if x.shape[0]:
+                rows -= C[block].reshape(-1, x.shape[0]) @ x
+            g = np.ascontiguousarray(rows.T)[index]  # (B, k, c F): each set's columns
+            gram += g @ g.transpose(0, 2, 1)
+        return gram
+
+    @single_blas_thread
     def posterior_variance(self, frame: int, cells: np.ndarray) -> np.ndarray:
         """The analysis error variance at some cells of one frame, given every sample so far: exact
         (not on the lattice), equal to the batch analysis's variance field there, at O(c m (m + N)) for
@@ -614,8 +740,8 @@ def sequential_analysis(
     """The incremental analysis of a scenario for ``config``'s B: exact for static B
     (:class:`~sb3_ocean.assimilation.sequential.SequentialAnalysis`), on the verification lattice for an
     ensemble or hybrid one (:class:`EnsembleSequentialAnalysis`). Both offer ``add``,
-    ``candidate_variance_drops``, ``posterior_variance``, ``prior_trace``, ``posterior_trace`` and (with a
-    truth) ``analysis_rmse``.
+    ``candidate_variance_drops``, ``candidate_set_variance_drops``, ``posterior_variance``,
+    ``prior_trace``, ``posterior_trace`` and (with a truth) ``analysis_rmse``.
 
     :param scenario: the survey window
     :param config: the error model (default :class:`AssimilationConfig()`)

@@ -17,6 +17,7 @@ so it earns little by construction.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -36,11 +37,54 @@ from sb3_ocean.assimilation.oi import (
 )
 from sb3_ocean.assimilation.threads import single_blas_thread
 from sb3_ocean.ocean.grid import Grid
+from sb3_ocean.ocean.samples import check_samples
 from sb3_ocean.ocean.scenario import Scenario
+
+#: Distinct samples whose covariance columns one batch of candidate sets holds at once (a bound on the
+#: memory of :meth:`SequentialAnalysis.candidate_set_variance_drops` and its ensemble counterpart).
+SET_BATCH_SAMPLES = 512
 
 
 def _solve_lower(L: np.ndarray, b: np.ndarray, trans: bool = False) -> np.ndarray:
     return sla.solve_triangular(L, b, lower=True, trans="T" if trans else "N", check_finite=False)
+
+
+def candidate_set_batches(samples: np.ndarray) -> Iterator[tuple[slice, np.ndarray, np.ndarray]]:
+    """Candidate sample sets in batches, each batch with its distinct samples.
+
+    Samples at one place and frame have one covariance column, so a batch of sets that share samples
+    (a genetic planner's population of paths) builds each column once.
+
+    :param samples: structured array of :data:`sb3_ocean.ocean.samples.SAMPLE_DTYPE`, shape (B, k),
+        B >= 1, k >= 1: row b is one set
+    :return: per batch, the rows of ``samples`` it covers, its distinct samples (u,) and each of its
+        sets' samples as positions among them, (rows, k)
+    """
+    samples = np.asarray(samples)
+    if samples.ndim != 2 or samples.shape[0] < 1 or samples.shape[1] < 1:
+        raise ValueError(
+            f"samples must be sample sets of shape (B, k) with B, k >= 1, got shape {samples.shape}"
+        )
+    n_sets, k = samples.shape
+    flat = check_samples(samples.reshape(-1)).reshape(n_sets, k)
+    per_batch = max(1, SET_BATCH_SAMPLES // k)
+    for start in range(0, n_sets, per_batch):
+        rows = slice(start, min(start + per_batch, n_sets))
+        batch = flat[rows].reshape(-1)
+        key = np.stack([batch["frame"].astype(np.float64), batch["x"], batch["y"]], axis=1)
+        _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+        yield rows, batch[first], inverse.reshape(-1, k)
+
+
+def _inverse_lower(L: np.ndarray) -> np.ndarray:
+    """``L^-1`` of a stack of lower-triangular factors, (..., k, k)."""
+    return np.linalg.solve(L, np.broadcast_to(np.eye(L.shape[-1]), L.shape))
+
+
+def _whitened_trace(L: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """``tr(L^-1 M L^-T)`` of stacks of lower-triangular factors and square matrices, (...,)."""
+    W = _inverse_lower(L)
+    return np.einsum("...ij,...ij->...", W @ M, W)
 
 
 class SequentialAnalysis:
@@ -190,6 +234,51 @@ class SequentialAnalysis:
         X = _solve_lower(self._L, L21t, trans=True)  # (m1, k)
         E = q22 - 2.0 * np.sum(X * Q12, axis=0) + np.sum(X * (self._Q @ X), axis=0)
         return np.asarray(E / schur)
+
+    @single_blas_thread
+    def candidate_set_variance_drops(self, samples: np.ndarray) -> np.ndarray:
+        """The variance drop each set of candidate samples would bring on its own if it were added next.
+
+        Nothing is added: entry ``b`` equals ``add(samples[b])["variance_drop"]`` from the current state.
+        One call scores many sets (a genetic planner's population of paths): the covariance columns
+        of the samples they share, and every block that involves only the samples so far, are built
+        once, and the sets' k x k systems are factorised together.
+
+        :param samples: structured array of :data:`sb3_ocean.ocean.samples.SAMPLE_DTYPE`, shape (B, k),
+            B >= 1, k >= 1: row b is one set
+        :return: variance drops, K**2 summed over sea cells x frames, shape (B,)
+        """
+        out = np.empty(np.shape(samples)[0] if np.ndim(samples) == 2 else 0)
+        for rows, unique, index in candidate_set_batches(samples):
+            out[rows] = self._set_drops(unique, index)
+        return out
+
+    def _set_drops(self, unique: np.ndarray, index: np.ndarray) -> np.ndarray:
+        """Variance drops of sets given as positions ``index`` (B, k) among distinct samples (u,)."""
+        obs = prepare_observations(unique, self.grid, self.times_h, self._space)
+        _, G2, S12, _, Q12, _ = self._new_blocks(obs, diagonal_only=True)
+        h22 = self._ct_full[np.ix_(obs.frame, obs.frame)] * obs.spatial_rows(G2)  # (u, u), K^2
+        ct2 = self._ct_full[:, obs.frame]  # (T, u)
+        L21t = _solve_lower(self._L, S12)  # (m1, u): L21 of each sample, transposed
+        X = _solve_lower(self._L, L21t, trans=True)  # (m1, u)
+        QX = self._Q @ X
+        # Each set's own k x k blocks, gathered from the distinct samples'.
+        k = index.shape[1]
+        h = h22[index[:, :, None], index[:, None, :]]
+        S22 = 0.5 * (h + h.transpose(0, 2, 1)) + self.config.obs_error_std**2 * np.eye(k)
+        if sp.issparse(G2):
+            gram22 = np.stack([diagnostics.gram(G2[:, b], G2[:, b]) for b in index])
+        else:
+            g = np.ascontiguousarray(G2.T)[index]  # (B, k, P)
+            gram22 = g @ g.transpose(0, 2, 1)
+        c = ct2.T[index]  # (B, k, T)
+        Q22 = (c @ c.transpose(0, 2, 1)) * gram22
+        L21 = L21t.T[index]  # (B, k, m1)
+        schur = S22 - L21 @ L21.transpose(0, 2, 1)
+        Xs, QXs, Q12s = X.T[index], QX.T[index], Q12.T[index]  # (B, k, m1)
+        cross = Xs @ Q12s.transpose(0, 2, 1)
+        E = Q22 - cross - cross.transpose(0, 2, 1) + Xs @ QXs.transpose(0, 2, 1)
+        return _whitened_trace(np.linalg.cholesky(schur), E)
 
     @single_blas_thread
     def posterior_variance(self, frame: int, cells: np.ndarray) -> np.ndarray:

@@ -12,10 +12,12 @@ first predict the GA plans every remaining step of every vessel, then the plan i
   nearest move free of that, where one exists (traps weigh more than clashes). The replayed plan is
   the repaired one.
 - Fitness: ``-(tr(Pa) + tr(B) (refusals + collisions))``, tr(Pa) of the analysis of the samples already
-  taken plus the path's samples (:func:`~sb3_ocean.assimilation.oi.analysis`, the evaluation's own
-  numerics; under an ensemble or hybrid B the incremental ensemble analysis of the greedy planners,
-  :func:`~sb3_ocean.assimilation.ensemble.sequential_analysis`, on its verification lattice). tr(Pa) <
-  tr(B), so any feasible path beats any path with a refusal or a collision.
+  taken plus the path's samples: the incremental analysis of the greedy planners
+  (:func:`~sb3_ocean.assimilation.ensemble.sequential_analysis`; exact under a static B, equal to the
+  evaluation's :func:`~sb3_ocean.assimilation.oi.analysis`, and on its verification lattice under an
+  ensemble or hybrid B) of the samples taken, extended by every path of the population in one call
+  (``candidate_set_variance_drops``; genomes that decode to one path are scored once). tr(Pa) < tr(B),
+  so any feasible path beats any path with a refusal or a collision.
 
 Built on PyGAD (maintained, numpy-native, integer gene spaces, per-instance seeded generators, batch
 fitness so that a population is decoded in one vectorised flight); DEAP would need its toolbox
@@ -24,23 +26,33 @@ boilerplate and pymoo brings an optimisation framework we do not use.
 
 from __future__ import annotations
 
-import copy
 import hashlib
+from dataclasses import fields
 from typing import Any
 
 import numpy as np
 
 from sb3_ocean.assimilation.config import AssimilationConfig
 from sb3_ocean.assimilation.ensemble import sequential_analysis
-from sb3_ocean.assimilation.oi import analysis
 from sb3_ocean.envs.assimilation_reward import assimilation_config_for
-from sb3_ocean.envs.kinematics import N_ACTIONS, STRAIGHT, FleetState, advance
+from sb3_ocean.envs.kinematics import N_ACTIONS, STRAIGHT, FleetState, Moves, advance
 from sb3_ocean.ocean.scenario import TRUTH_FRAMES
 from sb3_ocean.planners.base import BasePlanner, register_planner
 from sb3_ocean.planners.moves import MoveProbe
 
 #: Plans kept per planner, keyed by geometry (see ``GeneticPlanner._geometry_key``).
 PLAN_CACHE_SIZE = 64
+
+
+def _take_states(state: FleetState, rows: np.ndarray) -> FleetState:
+    """Some of a batch's vessel states."""
+    return FleetState(state.pos[rows], state.heading[rows], state.index[rows], state.weight[rows],
+                      state.frame)
+
+
+def _take_moves(moves: Moves, rows: np.ndarray) -> Moves:
+    """The moves of some of a batch's vessel states."""
+    return Moves(*(getattr(moves, f.name)[rows] for f in fields(Moves)))
 
 
 def _int_param(name: str, value: Any, low: int) -> int:
@@ -112,7 +124,7 @@ class GeneticPlanner(BasePlanner):
         self._plan_start = -1
         self._plan_key: tuple[Any, ...] | None = None
         self._cache: dict[tuple[Any, ...], tuple[np.ndarray, int, float]] = {}
-        self._base: Any = None  # the ensemble analysis of the samples taken (ensemble or hybrid B)
+        self._base: Any = None  # the incremental analysis of the samples taken
         self._base_key: tuple[Any, ...] | None = None
         #: Fitness of the replayed plan (see the module docstring), set by :meth:`plan`.
         self.best_fitness = float("nan")
@@ -150,10 +162,16 @@ class GeneticPlanner(BasePlanner):
             moves = self._probe.moves(state)
             gene = genomes[:, t, :].reshape(-1)
             # Repair: the legal action nearest the gene; a state with no legal move keeps the gene.
-            cost = np.where(moves.legal, turn_cost[gene], np.inf)
+            cost = np.where(moves.legal, turn_cost[gene], np.inf)  # (B n, 7)
+            # A legal gene that keeps a way open and clashes with no earlier vessel costs less than
+            # every other move (at least 3 more per step of turn), so it stays: only the other states
+            # need the look-ahead of all seven moves.
+            probed = np.zeros(gene.size, dtype=bool)
             if self.lookahead:
-                cost += np.where(self._probe.safe(state, moves, self.lookahead), 0.0, trap_cost)
-            cost = cost.reshape(n_sol, n, N_ACTIONS)
+                fine = moves.legal[np.arange(gene.size), gene]
+                fine &= self._probe.onward_after(state, moves, gene, self.lookahead)
+                self._add_trap_costs(state, moves, np.flatnonzero(~fine), cost, probed, trap_cost)
+            by_vessel = cost.reshape(n_sol, n, N_ACTIONS)
             ends = moves.end.reshape(n_sol, n, N_ACTIONS, 2)
             chosen = np.empty((n_sol, n), dtype=np.intp)
             for v in range(n):
@@ -161,8 +179,12 @@ class GeneticPlanner(BasePlanner):
                     # Keep clear of the vessels repaired before this one: a clash costs more than any turn.
                     earlier = ends[np.arange(n_sol)[:, None], np.arange(v)[None, :], chosen[:, :v]]
                     gap = np.sqrt(((ends[:, v, :, None, :] - earlier[:, None, :, :]) ** 2).sum(axis=-1))
-                    cost[:, v] += np.where(gap.min(axis=2) < clearance, clash_cost, 0.0)
-                chosen[:, v] = np.argmin(cost[:, v], axis=1)
+                    clash = gap.min(axis=2) < clearance  # (B, 7)
+                    by_vessel[:, v] += np.where(clash, clash_cost, 0.0)
+                    if self.lookahead:
+                        clashing = np.flatnonzero(clash[np.arange(n_sol), genomes[:, t, v]]) * n + v
+                        self._add_trap_costs(state, moves, clashing, cost, probed, trap_cost)
+                chosen[:, v] = np.argmin(by_vessel[:, v], axis=1)
             repaired = np.where(moves.legal.any(axis=1), chosen.reshape(-1), gene)
             state, refusal = advance(state, moves, repaired)
             actions[:, t, :] = repaired.reshape(n_sol, n)
@@ -175,6 +197,24 @@ class GeneticPlanner(BasePlanner):
                 collided += (dist < survey.config.safety_distance_cells).any(axis=2).sum(axis=1)
         return actions, pos, refused, collided
 
+    def _add_trap_costs(self, state: FleetState, moves: Moves, rows: np.ndarray, cost: np.ndarray,
+                        probed: np.ndarray, trap_cost: float) -> None:
+        """Add ``trap_cost`` to the moves of some states that leave no legal move within ``lookahead``
+        steps, once per state.
+
+        :param state: the batch's vessel states
+        :param moves: their moves
+        :param rows: the states to probe, (r,)
+        :param cost: the repair costs, (b, 7), updated in place
+        :param probed: which states are probed already, (b,), updated in place
+        :param trap_cost: the cost of a trap
+        """
+        rows = rows[~probed[rows]]
+        if rows.size:
+            safe = self._probe.safe(_take_states(state, rows), _take_moves(moves, rows), self.lookahead)
+            cost[rows] += np.where(safe, 0.0, trap_cost)
+            probed[rows] = True
+
     def fitness(self, genomes: np.ndarray) -> np.ndarray:
         """``-(tr(Pa) + tr(B) (refusals + collisions))`` of each genome's decoded path, K^2.
 
@@ -182,33 +222,23 @@ class GeneticPlanner(BasePlanner):
         :return: (B,)
         """
         survey = self.survey
-        data = survey.data
-        assert data is not None
-        scenario = data.scenario
         _, pos, refused, collided = self.fly(genomes)
         n_sol, steps, n, _ = pos.shape
-        taken = survey.tracks
+        # Genomes that decode to one path are scored once: a population repeats its elite, and repairs
+        # make different genes fly alike.
+        paths, inverse = np.unique(pos.reshape(n_sol, -1), axis=0, return_inverse=True)
+        n_paths = paths.shape[0]
         frames = np.repeat(survey.frame + 1 + np.arange(steps), n)
         vessels = np.tile(np.arange(n), steps)
-        out = np.empty(n_sol)
-        base = self._ensemble_base() if self.assimilation.uses_ensemble else None
-        for b in range(n_sol):
-            path = survey.hypothetical_samples(pos[b].reshape(-1, 2), frames, vessels)
-            if base is None:
-                result = analysis(
-                    data.pre.forecast, scenario.grid, scenario.truth_times_h, np.concatenate([taken, path]),
-                    self.assimilation, sea=scenario.sea, compute_variance=False,
-                )
-                posterior, prior = result.posterior_trace, result.prior_trace
-            else:  # the ensemble's members have no batch form here: the sequential analysis of the taken
-                trial = copy.deepcopy(base)  # samples, extended by the path (arrays shared, not copied)
-                trial.add(path)
-                posterior, prior = trial.posterior_trace, trial.prior_trace
-            out[b] = -(posterior + prior * (refused[b] + collided[b]))
-        return out
+        samples = survey.hypothetical_samples(
+            paths.reshape(-1, 2), np.tile(frames, n_paths), np.tile(vessels, n_paths)
+        ).reshape(n_paths, steps * n)
+        base = self._analysis_base()
+        posterior = base.posterior_trace - base.candidate_set_variance_drops(samples)
+        return -(posterior[inverse.reshape(-1)] + base.prior_trace * (refused + collided))
 
-    def _ensemble_base(self) -> Any:
-        """The incremental ensemble analysis of the samples taken so far (kept while they do not change)."""
+    def _analysis_base(self) -> Any:
+        """The incremental analysis of the samples taken so far (kept while they do not change)."""
         survey = self.survey
         data = survey.data
         assert data is not None

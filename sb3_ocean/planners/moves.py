@@ -98,6 +98,22 @@ class MoveProbe:
         child = successors(state, moves)
         return self.safe(child, self.moves(child), depth - 1).any(axis=1).reshape(state.size, N_ACTIONS)
 
+    def onward_after(self, state: FleetState, moves: Moves, actions: np.ndarray, depth: int) -> np.ndarray:
+        """:meth:`onward` of one move per state: whether a legal move remains for ``depth`` steps after
+        it, a seventh of the look-ahead.
+
+        :param state: b vessel states
+        :param moves: their moves
+        :param actions: the move of each state, 0..6, (b,)
+        :param depth: further steps that must stay possible, >= 0
+        :return: (b,) bool, ``onward(state, moves, depth)[arange(b), actions]``
+        """
+        depth = min(depth, TRUTH_FRAMES - 2 - state.frame)
+        if depth <= 0:
+            return np.ones(state.size, dtype=bool)
+        child, _ = advance(state, moves, actions)
+        return np.asarray(self.safe(child, self.moves(child), depth - 1).any(axis=1))
+
 
 def pick_moves(
     moves: Moves,

@@ -6,9 +6,10 @@ Cases: one episode's samples on the default 50 x 50 x 21 grid, 21 / 42 / 105 sam
 (1, 2, 5 vessels), aim < 20 ms; 100 samples on a 500 x 500 x 21 grid with localization, aim < 1 s; and
 the per-step cost of :class:`SequentialAnalysis` (the assimilation reward) over a 5-vessel episode.
 Then the same under the ensemble / hybrid B of a flow twin (``--twin``, default ``paper``; aims:
-members <= 0.3 s per scenario, a 5-vessel episode's analysis <= 20 ms) on held-out scenarios:
+members <= 0.3 s per scenario, a 5-vessel episode's analysis <= 40 ms) on held-out scenarios:
 drawing a scenario's members (CPU seconds; the first scenario of a grid also builds the localisation
-taper), the batch analysis of 1 / 2 / 5 vessels' samples, and the incremental analysis per step.
+taper), the batch analysis of 1 / 2 / 5 vessels' samples with the floor of the 5-vessel one (its two
+unavoidable matrix products timed alone), and the incremental analysis per step.
 BLAS runs on one thread so that figures do not depend on what else the machine runs.
 """
 
@@ -135,7 +136,9 @@ def flow_twin(twin: str, n_scenarios: int, repeat: int) -> None:
         s = _samples(sc.grid, sc.truth_times_h, vessels, seed=vessels)
         ms = _best_ms(lambda s=s: analysis(xb, sc.grid, sc.truth_times_h, s, cfg,
                                            sea=sc.sea, compute_variance=False, ensemble=members), repeat)
-        print(f"{f'{cfg.covariance} B, {s.size} samples, mean + tr(Pa) + DFS':58s} {ms:9.2f}  <= 20 ms")
+        print(f"{f'{cfg.covariance} B, {s.size} samples, mean + tr(Pa) + DFS':58s} {ms:9.2f}  <= 40 ms")
+    ens = members
+    floor(ens.x.shape[1], ens.x.shape[0], ens.n_members, 5 * sc.truth_times_h.size, repeat)
     s = _samples(sc.grid, sc.truth_times_h, 5, seed=9)
 
     def episode() -> None:
@@ -146,6 +149,26 @@ def flow_twin(twin: str, n_scenarios: int, repeat: int) -> None:
     ms = _best_ms(episode, repeat)
     label = f"{cfg.covariance} B, sequential, 21 steps x 5 samples, + RMSE drop"
     print(f"{label:58s} {ms / 21:9.2f}  per step")
+
+
+def floor(n_cells: int, n_frames: int, n_members: int, m: int, repeat: int) -> None:
+    """What a batch analysis of m samples under an ensemble or hybrid B cannot do without: the columns of
+    B_e H^T over every cell and frame (P T N m multiply-adds, one (T, N) @ (N, m) product per cell) and
+    their Gram matrix behind tr(Pa) (P T m (m + 1) / 2), timed alone on random data of the same shapes,
+    and at the rate of one large matrix product on this core."""
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal((n_cells, n_frames, n_members))
+    a = rng.standard_normal((n_cells, n_members, m))
+    cols = rng.standard_normal((n_cells * n_frames, m))
+    big = rng.standard_normal((2000, 2000))
+    gemm_s = _best_ms(lambda: big @ big, max(1, repeat // 2)) / 1e3
+    rate = 2 * 2000**3 / gemm_s / 1e9
+    flop = 2.0 * n_cells * n_frames * m * (n_members + (m + 1) / 2)
+    cols_ms = _best_ms(lambda: np.matmul(x, a), repeat)
+    gram_ms = _best_ms(lambda: cols.T @ cols, repeat)
+    print(f"{f'floor, {m} samples: columns + Gram, {flop / 1e9:.2f} GFLOP':58s} {cols_ms + gram_ms:9.2f}  "
+          f"(columns {cols_ms:.1f} + Gram {gram_ms:.1f}; {flop / 1e9 / rate * 1e3:.1f} ms at the "
+          f"{rate:.1f} GFLOP/s of a 2000 x 2000 product)")
 
 
 if __name__ == "__main__":

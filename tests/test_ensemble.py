@@ -48,7 +48,10 @@ def _dense_b(scenario, config, members):
     xyz = space.xyz_km[space.cells]
     d = chord_distance_km(xyz, xyz)
     ct = time_correlation(scenario.truth_times_h, config)
-    b_static = config.sigma_b**2 * np.kron(ct, spatial_correlation(d, config))
+    cs = spatial_correlation(d, config)
+    if config.localization_km is not None:
+        cs = cs * gaspari_cohn(d, config.localization_km)
+    b_static = config.sigma_b**2 * np.kron(ct, cs)
     assert space.sea.all()  # the generator's box is all sea: the state is every cell, frame-major
     state = members.reshape(members.shape[0], -1)
     x = state - state.mean(axis=0)
@@ -81,8 +84,14 @@ def small_case():
     return scenario, config, on_truth, samples
 
 
-def test_hybrid_analysis_equals_dense_formula(small_case):
+@pytest.mark.parametrize("localization_km, block", [(None, 32), (None, 7), (200.0, 1000)])
+def test_hybrid_analysis_equals_dense_formula(small_case, localization_km, block, monkeypatch):
+    """Whatever block of cells the columns of B H^T are built in (the box has 144 cells)."""
+    from sb3_ocean.assimilation import oi
+
+    monkeypatch.setattr(oi, "ANALYSIS_CELL_BLOCK", block)
     scenario, config, members, samples = small_case
+    config = dataclasses.replace(config, localization_km=localization_km)
     xb = interpolate_frames(scenario.background, scenario.background_times_h, scenario.truth_times_h)
     got = analysis(xb, scenario.grid, scenario.truth_times_h, samples, config, ensemble=members)
     B = _dense_b(scenario, config, members)
@@ -107,6 +116,45 @@ def test_hybrid_analysis_equals_dense_formula(small_case):
     assert trace_only.variance is None
     assert trace_only.posterior_trace == pytest.approx(np.trace(Pa), rel=1e-10)
     np.testing.assert_array_equal(trace_only.mean, got.mean)
+
+
+def test_hybrid_analysis_of_a_fleet_equals_the_whole_state_columns(small_case):
+    """105 samples (5 vessels x 21 frames): the blocked analysis equals B H^T built over the whole
+    state at once, as (T P, m) columns, in mean, tr(Pa), DFS and variance."""
+    from sb3_ocean.assimilation.covariance import covariance_columns
+    from sb3_ocean.assimilation.oi import prepare_observations
+
+    scenario, config, members, _ = small_case
+    rng = np.random.default_rng(3)
+    track = [(x, y, f) for x, y in rng.uniform(0.5, 9.5, (5, 2)) for f in range(21)]
+    samples = _samples(scenario, [(x + 0.05 * f, y, f) for x, y, f in track], rng)
+    xb = interpolate_frames(scenario.background, scenario.background_times_h, scenario.truth_times_h)
+    got = analysis(xb, scenario.grid, scenario.truth_times_h, samples, config, ensemble=members)
+    space = StateSpace(scenario.grid, scenario.sea)
+    ens = EnsembleCovariance(space, members, config)
+    obs = prepare_observations(samples, scenario.grid, scenario.truth_times_h, space)
+    v = ens.stencil_values(obs.frame, obs.state_index)
+    ws, we = config.static_share, config.ensemble_weight
+    G = covariance_columns(space, obs.cells, obs.weights, config)  # (P, m)
+    ct = ws * config.sigma_b**2 * time_correlation(scenario.truth_times_h, config)[:, obs.frame]
+    cols = we * ens.columns(ens.coefficients(v, obs.state_index, obs.weights)) + ct[:, None, :] * G[None]
+    S = we * ens.hbh(v, obs.state_index, obs.weights, v, obs.state_index, obs.weights)
+    S = S + ct[obs.frame] * obs.spatial_rows(G) + config.obs_error_std**2 * np.eye(obs.n_obs)
+    S_inv = np.linalg.inv(0.5 * (S + S.T))
+    xb_state = space.to_state(xb)
+    mean = xb_state + cols @ (S_inv @ (obs.value - obs.apply(xb_state)))
+    flat = cols.reshape(-1, obs.n_obs)
+    prior = we * ens.variance + ws * config.sigma_b**2
+    variance = prior - np.einsum("ij,ij->i", flat @ S_inv, flat).reshape(prior.shape)
+    np.testing.assert_allclose(space.to_state(got.mean), mean, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(space.to_state(got.variance), variance, rtol=1e-12, atol=1e-15)
+    trace = prior.sum() - np.sum(S_inv * (flat.T @ flat))
+    assert got.posterior_trace == pytest.approx(trace, rel=1e-12)
+    trace_only = analysis(xb, scenario.grid, scenario.truth_times_h, samples, config, ensemble=members,
+                          compute_variance=False)
+    assert trace_only.posterior_trace == pytest.approx(trace, rel=1e-12)
+    np.testing.assert_array_equal(trace_only.mean, got.mean)
+    assert got.dfs == pytest.approx(obs.n_obs - config.obs_error_std**2 * np.trace(S_inv), rel=1e-12)
 
 
 def test_ensemble_only_equals_dense_formula(small_case):

@@ -319,6 +319,7 @@ class EnsembleCovariance:
         self.n_members = n
         self.space = space
         self._lattices: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._variance: np.ndarray | None = None
 
     @property
     def x(self) -> np.ndarray:
@@ -327,8 +328,11 @@ class EnsembleCovariance:
 
     @property
     def variance(self) -> np.ndarray:
-        """Diagonal of B_e (rho is 1 on the diagonal), K**2, (T, P)."""
-        return np.einsum("ptn,ptn->tp", self._x_cells, self._x_cells)
+        """Diagonal of B_e (rho is 1 on the diagonal), K**2, (T, P), read-only (computed once)."""
+        if self._variance is None:
+            self._variance = np.einsum("ptn,ptn->tp", self._x_cells, self._x_cells)
+            self._variance.setflags(write=False)
+        return self._variance
 
     def stencil_values(self, frame: np.ndarray, state_index: np.ndarray) -> np.ndarray:
         """Scaled anomalies at each sample's stencil, (m, 4, N)."""
@@ -338,8 +342,11 @@ class EnsembleCovariance:
         self, va: np.ndarray, sa: np.ndarray, wa: np.ndarray, vb: np.ndarray, sb: np.ndarray, wb: np.ndarray
     ) -> np.ndarray:
         """``H_a B_e H_b^T``, K**2, (ma, mb), from stencil values (m, 4, N), indices and weights (m, 4)."""
-        corner = np.einsum("ian,jbn->iajb", va, vb) * self.rho[sa[:, :, None, None], sb[None, None, :, :]]
-        return np.einsum("iajb,ia,jb->ij", corner, wa, wb)
+        n = va.shape[-1]
+        corner = va.reshape(-1, n) @ vb.reshape(-1, n).T  # (4 ma, 4 mb): one matrix product
+        corner *= self.rho[np.ix_(sa.reshape(-1), sb.reshape(-1))]
+        corner *= wa.reshape(-1, 1) * wb.reshape(1, -1)
+        return corner.reshape(va.shape[0], 4, vb.shape[0], 4).sum(axis=(1, 3))
 
     def lattice(self, stride: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Every ``stride``-th frame and sea cell (along each grid axis), cached: ``(frames, cells,
@@ -368,7 +375,7 @@ class EnsembleCovariance:
     def nbytes(self) -> int:
         """Bytes this ensemble holds of its own (the anomalies and their lattice copies; the taper is
         shared per grid)."""
-        own = self._x_cells.nbytes
+        own = self._x_cells.nbytes + (0 if self._variance is None else self._variance.nbytes)
         for frames, cells, _, x_cells in self._lattices.values():
             own += frames.nbytes + cells.nbytes + x_cells.nbytes
         return int(own)
@@ -388,6 +395,12 @@ class EnsembleCovariance:
         gives the cell-major rows without a copy."""
         x = self._x_cells if x_cells is None else x_cells
         return np.matmul(x, np.moveaxis(a, 1, 2)).transpose(1, 0, 2)
+
+    def block_columns(self, v: np.ndarray, s: np.ndarray, w: np.ndarray, cells: slice) -> np.ndarray:
+        """Columns of ``B_e H^T`` at a slice of the sea cells over every frame, cell-major (c, T, m),
+        C-contiguous, from stencil values (m, 4, N), indices and weights (m, 4)."""
+        a = self.coefficients(v, s, w, rho=self.rho[cells])  # (c, m, N)
+        return np.matmul(self._x_cells[cells], np.moveaxis(a, 1, 2))
 
     def increment(self, v: np.ndarray, s: np.ndarray, w: np.ndarray, z: np.ndarray) -> np.ndarray:
         """``B_e H^T z`` on the state, (T, P), without forming the columns."""

@@ -22,11 +22,19 @@ import scipy.sparse as sp
 
 from sb3_ocean.assimilation import diagnostics
 from sb3_ocean.assimilation.config import AssimilationConfig
-from sb3_ocean.assimilation.covariance import StateSpace, covariance_columns, time_correlation
+from sb3_ocean.assimilation.covariance import (
+    StateSpace,
+    cell_correlation,
+    covariance_columns,
+    time_correlation,
+)
 from sb3_ocean.assimilation.threads import single_blas_thread
 from sb3_ocean.ocean.grid import Grid, bilinear_weights
 from sb3_ocean.ocean.samples import check_samples
 
+#: Sea cells whose columns of B H^T the ensemble or hybrid analysis builds at once (with their ensemble
+#: coefficients, 8 (T + N) m bytes per cell: 1.6 MB for 21 frames, 105 samples and 40 members).
+ANALYSIS_CELL_BLOCK = 32
 TIME_TOLERANCE_H = 1e-6  #: a sample's time_h must equal its frame's time within this, hours
 POSITION_TOLERANCE_DEG = 1e-6  #: a sample's lon/lat must equal the grid position of its x/y within this
 
@@ -334,41 +342,57 @@ def _hybrid_analysis(space: StateSpace, obs: Observations, xb_state: np.ndarray,
                      ens: Any, config: AssimilationConfig, compute_variance: bool) -> Analysis:
     """The analysis with ``B = w_s B_s + w_e B_e`` (ensemble or hybrid covariance)."""
     ws, we = config.static_share, config.ensemble_weight
+    m = obs.n_obs
     v = ens.stencil_values(obs.frame, obs.state_index)  # (m, 4, N)
     HBHt = we * ens.hbh(v, obs.state_index, obs.weights, v, obs.state_index, obs.weights)
+    ct = np.zeros((times_h.size, m))
+    G = None  # the static spatial columns, transposed (m, P)
     if ws > 0:
-        G = diagnostics.dense(covariance_columns(space, obs.cells, obs.weights, config))  # (P, m)
         ct = ws * config.sigma_b**2 * time_correlation(times_h, config)[:, obs.frame]  # (T, m), K^2
-        HBHt = HBHt + ct[obs.frame] * obs.spatial_rows(G)
-    S = 0.5 * (HBHt + HBHt.T) + config.obs_error_std**2 * np.eye(obs.n_obs)
+        if config.localization_km is None:
+            # Dense columns, gathered from the cached correlation between sea cells (symmetric: its rows
+            # at the stencils are its columns there).
+            rho = cell_correlation(space, config)
+            G = np.einsum("mkp,mk->mp", rho[obs.state_index], obs.weights)  # (m, P), G^T
+            HBHt = HBHt + ct[obs.frame] * _stencil_gram(rho, obs.state_index, obs.weights)
+        else:
+            G = diagnostics.dense(covariance_columns(space, obs.cells, obs.weights, config)).T  # (m, P)
+            HBHt = HBHt + ct[obs.frame] * stencil_rows(G.T, obs.state_index, obs.weights)
+    S = 0.5 * (HBHt + HBHt.T) + config.obs_error_std**2 * np.eye(m)
     factor = sla.cho_factor(S, lower=True)
     d = obs.value - obs.apply(xb_state)
     z = sla.cho_solve(factor, d)
-    xa_state = xb_state + we * ens.increment(v, obs.state_index, obs.weights, z)
-    if ws > 0:
-        xa_state += diagnostics.increment(G, ct, z)
-    S_inv = sla.cho_solve(factor, np.eye(obs.n_obs))
-    # Columns of B H^T over the whole state, (T, P, m), for tr(Pa) and the variance field: the weight
-    # goes on the (m, 4, N) stencil values, and the static part is added frame by frame in place,
-    # so that no pass or temporary of the state's size is spent on either.
-    cols = ens.columns(ens.coefficients(we * v, obs.state_index, obs.weights))
-    prior_var = we * ens.variance
-    if ws > 0:
-        for t in range(cols.shape[0]):
-            cols[t] += ct[t] * G
-        prior_var += ws * config.sigma_b**2
-    # Cell-major rows (P * T, m): a view, as columns() returns the transpose of a contiguous array.
-    flat = cols.transpose(1, 0, 2).reshape(-1, obs.n_obs)
+    S_inv = sla.cho_solve(factor, np.eye(m))
+    # The columns of B H^T over the whole state, (P, T, m) cell-major, a block of cells at a time so
+    # that a block's columns and ensemble coefficients stay in cache and the state-sized (T P, m)
+    # array is never held: each block adds its rows' share of the increment B H^T z, of the Gram
+    # matrix (B H^T)^T (B H^T) behind tr(Pa) and, for the variance field, of diag(B H^T S^-1 H B).
+    n_frames, n_cells = xb_state.shape
+    increment = np.empty((n_cells, n_frames))
+    explained = np.empty((n_cells, n_frames)) if compute_variance else None
+    gram = np.zeros((m, m))
+    vw = we * v
+    for start in range(0, n_cells, ANALYSIS_CELL_BLOCK):
+        block = slice(start, min(start + ANALYSIS_CELL_BLOCK, n_cells))
+        cols = ens.block_columns(vw, obs.state_index, obs.weights, block)  # (c, T, m)
+        if G is not None:
+            cols += G[:, block].T[:, None, :] * ct
+        flat = cols.reshape(-1, m)
+        increment[block] = (flat @ z).reshape(-1, n_frames)
+        if explained is not None:
+            explained[block] = np.einsum("ij,ij->i", flat @ S_inv, flat).reshape(-1, n_frames)
+        else:
+            # C^T C as a symmetric rank-k update: half the multiplications of C S^-1.
+            gram += flat.T @ flat
+    xa_state = xb_state + increment.T
+    prior_var = we * ens.variance + ws * config.sigma_b**2  # (T, P)
     prior_trace = float(prior_var.sum())
     variance = None
-    if compute_variance:
-        explained = np.einsum("ij,ij->i", flat @ S_inv, flat).reshape(prior_var.shape[::-1]).T
-        variance = _frozen(space.to_field(np.maximum(prior_var - explained, 0.0)))
+    if explained is not None:
+        variance = _frozen(space.to_field(np.maximum(prior_var - explained.T, 0.0)))
         reduction = float(explained.sum())
     else:
-        # The trace alone from the (m, m) Gram matrix of the columns: NumPy computes C^T C as a
-        # symmetric rank-k update, half the multiplications of C S^-1 and twice as fast.
-        reduction = diagnostics.reduced_trace(S_inv, flat.T @ flat)
+        reduction = diagnostics.reduced_trace(S_inv, gram)
     return Analysis(
         mean=_frozen(space.to_field(xa_state)),
         variance=variance,
@@ -378,3 +402,11 @@ def _hybrid_analysis(space: StateSpace, obs: Observations, xb_state: np.ndarray,
         innovation=_frozen(d),
         residual=_frozen(obs.value - obs.apply(xa_state)),
     )
+
+
+def _stencil_gram(rho: np.ndarray, state_index: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """``H C H^T`` (m, m) of a correlation between sea cells (P, P), from the samples' stencils."""
+    flat = state_index.reshape(-1)
+    w = weights.reshape(-1)
+    corner = rho[np.ix_(flat, flat)] * (w[:, None] * w[None, :])
+    return corner.reshape(state_index.shape[0], 4, state_index.shape[0], 4).sum(axis=(1, 3))

@@ -508,6 +508,8 @@ def test_candidate_set_drops_equal_adding_each_set_alone(localization_km, first,
     )
     monkeypatch.setattr(sequential, "SET_BATCH_SAMPLES", 7)  # batches of two sets
     np.testing.assert_allclose(seq.candidate_set_variance_drops(sets), drops, rtol=1e-12)
+    monkeypatch.setattr(sequential, "SET_BATCH_BYTES", 1)  # a large grid's bound: one set a batch
+    np.testing.assert_allclose(seq.candidate_set_variance_drops(sets), drops, rtol=1e-12)
     with pytest.raises(ValueError, match=r"samples must be sample sets of shape \(B, k\)"):
         seq.candidate_set_variance_drops(sets[0])
 

@@ -43,13 +43,19 @@ from sb3_ocean.ocean.scenario import Scenario
 #: Distinct samples whose covariance columns one batch of candidate sets holds at once (a bound on the
 #: memory of :meth:`SequentialAnalysis.candidate_set_variance_drops` and its ensemble counterpart).
 SET_BATCH_SAMPLES = 512
+#: Bytes of dense spatial columns (P values a sample) that one batch of
+#: :meth:`SequentialAnalysis.candidate_set_variance_drops` holds at most: a large grid takes smaller
+#: batches (of one set at least).
+SET_BATCH_BYTES = 64 * 1024**2
 
 
 def _solve_lower(L: np.ndarray, b: np.ndarray, trans: bool = False) -> np.ndarray:
     return sla.solve_triangular(L, b, lower=True, trans="T" if trans else "N", check_finite=False)
 
 
-def candidate_set_batches(samples: np.ndarray) -> Iterator[tuple[slice, np.ndarray, np.ndarray]]:
+def candidate_set_batches(
+    samples: np.ndarray, max_samples: int | None = None
+) -> Iterator[tuple[slice, np.ndarray, np.ndarray]]:
     """Candidate sample sets in batches, each batch with its distinct samples.
 
     Samples at one place and frame have one covariance column, so a batch of sets that share samples
@@ -57,6 +63,7 @@ def candidate_set_batches(samples: np.ndarray) -> Iterator[tuple[slice, np.ndarr
 
     :param samples: structured array of :data:`sb3_ocean.ocean.samples.SAMPLE_DTYPE`, shape (B, k),
         B >= 1, k >= 1: row b is one set
+    :param max_samples: samples per batch, a batch holding one set at least (None: SET_BATCH_SAMPLES)
     :return: per batch, the rows of ``samples`` it covers, its distinct samples (u,) and each of its
         sets' samples as positions among them, (rows, k)
     """
@@ -67,7 +74,7 @@ def candidate_set_batches(samples: np.ndarray) -> Iterator[tuple[slice, np.ndarr
         )
     n_sets, k = samples.shape
     flat = check_samples(samples.reshape(-1)).reshape(n_sets, k)
-    per_batch = max(1, SET_BATCH_SAMPLES // k)
+    per_batch = max(1, (SET_BATCH_SAMPLES if max_samples is None else max_samples) // k)
     for start in range(0, n_sets, per_batch):
         rows = slice(start, min(start + per_batch, n_sets))
         batch = flat[rows].reshape(-1)
@@ -249,7 +256,8 @@ class SequentialAnalysis:
         :return: variance drops, K**2 summed over sea cells x frames, shape (B,)
         """
         out = np.empty(np.shape(samples)[0] if np.ndim(samples) == 2 else 0)
-        for rows, unique, index in candidate_set_batches(samples):
+        per_batch = min(SET_BATCH_SAMPLES, max(1, SET_BATCH_BYTES // (8 * self._space.n_cells)))
+        for rows, unique, index in candidate_set_batches(samples, per_batch):
             out[rows] = self._set_drops(unique, index)
         return out
 

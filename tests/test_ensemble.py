@@ -84,12 +84,18 @@ def small_case():
     return scenario, config, on_truth, samples
 
 
-@pytest.mark.parametrize("localization_km, block", [(None, 32), (None, 7), (200.0, 1000)])
-def test_hybrid_analysis_equals_dense_formula(small_case, localization_km, block, monkeypatch):
-    """Whatever block of cells the columns of B H^T are built in (the box has 144 cells)."""
-    from sb3_ocean.assimilation import oi
+@pytest.mark.parametrize(
+    "localization_km, block, cached",
+    [(None, 32, True), (None, 7, True), (None, 32, False), (200.0, 1000, False)],
+)
+def test_hybrid_analysis_equals_dense_formula(small_case, localization_km, block, cached, monkeypatch):
+    """Whatever block of cells the columns of B H^T are built in (the box has 144 cells), with the
+    static columns gathered from the cached cell correlation or built directly."""
+    from sb3_ocean.assimilation import covariance, oi
 
     monkeypatch.setattr(oi, "ANALYSIS_CELL_BLOCK", block)
+    if not cached:
+        monkeypatch.setattr(covariance, "CELL_CORRELATION_BYTES", 0)
     scenario, config, members, samples = small_case
     config = dataclasses.replace(config, localization_km=localization_km)
     xb = interpolate_frames(scenario.background, scenario.background_times_h, scenario.truth_times_h)
@@ -157,6 +163,21 @@ def test_hybrid_analysis_of_a_fleet_equals_the_whole_state_columns(small_case):
     assert got.dfs == pytest.approx(obs.n_obs - config.obs_error_std**2 * np.trace(S_inv), rel=1e-12)
 
 
+def test_cell_correlation_is_the_static_correlation_between_sea_cells(small_case, monkeypatch):
+    from sb3_ocean.assimilation import covariance
+    from sb3_ocean.assimilation.covariance import cell_correlation
+
+    scenario, config, _, _ = small_case
+    space = StateSpace(scenario.grid, scenario.sea)
+    xyz = space.xyz_km[space.cells]
+    rho = cell_correlation(space, config)
+    np.testing.assert_allclose(rho, spatial_correlation(chord_distance_km(xyz, xyz), config), rtol=1e-12)
+    assert cell_correlation(space, config) is rho and not rho.flags.writeable
+    assert cell_correlation(space, dataclasses.replace(config, localization_km=200.0)) is None
+    monkeypatch.setattr(covariance, "CELL_CORRELATION_BYTES", 8 * space.n_cells**2 - 1)
+    assert cell_correlation(space, dataclasses.replace(config, length_scale_km=90.0)) is None
+
+
 def test_ensemble_only_equals_dense_formula(small_case):
     scenario, config, members, samples = small_case
     config = AssimilationConfig(
@@ -193,14 +214,20 @@ def test_sequential_exact_on_full_lattice(small_case):
 
 
 @pytest.mark.parametrize(
-    "covariance, localization_km, stride", [("hybrid", None, 2), ("hybrid", 200.0, 1), ("ensemble", None, 3)]
+    "covariance, localization_km, stride, cached",
+    [("hybrid", None, 2, True), ("hybrid", None, 2, False), ("hybrid", 200.0, 1, False),
+     ("ensemble", None, 3, True)],
 )
 def test_candidate_set_drops_equal_adding_each_set_alone(small_case, covariance, localization_km, stride,
-                                                         monkeypatch):
+                                                         cached, monkeypatch):
     """The population form of the incremental analysis: each set's drop equals add() on a copy."""
     import copy
 
+    from sb3_ocean.assimilation import covariance as covariance_module
     from sb3_ocean.assimilation import ensemble, sequential
+
+    if not cached:
+        monkeypatch.setattr(covariance_module, "CELL_CORRELATION_BYTES", 0)
 
     scenario, config, members, samples = small_case
     config = dataclasses.replace(config, covariance=covariance, localization_km=localization_km,
@@ -224,7 +251,8 @@ def test_candidate_set_drops_equal_adding_each_set_alone(small_case, covariance,
         monkeypatch.setattr(ensemble, "LATTICE_CELL_BLOCK", 5)
         monkeypatch.setattr(sequential, "SET_BATCH_SAMPLES", 6)
         np.testing.assert_allclose(seq.candidate_set_variance_drops(sets), drops, rtol=1e-12)
-        monkeypatch.undo()
+        monkeypatch.setattr(ensemble, "LATTICE_CELL_BLOCK", 32)
+        monkeypatch.setattr(sequential, "SET_BATCH_SAMPLES", 512)
 
 
 @pytest.mark.parametrize("localization_km", [None, 200.0])

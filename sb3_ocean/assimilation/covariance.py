@@ -29,6 +29,9 @@ from sb3_ocean.assimilation.config import AssimilationConfig
 from sb3_ocean.assimilation.localization import gaspari_cohn, window
 from sb3_ocean.ocean.grid import EARTH_RADIUS_KM, Grid
 
+#: The largest correlation between sea cells :func:`cell_correlation` builds and caches (8 P^2 bytes):
+#: 256 MiB, about 5,800 sea cells; larger grids build their columns directly.
+CELL_CORRELATION_BYTES = 256 * 1024**2
 _cell_correlation_cache: OrderedDict[tuple[Any, ...], np.ndarray] = OrderedDict()
 
 
@@ -93,19 +96,18 @@ def _correlation_of_dot(work: np.ndarray, config: AssimilationConfig) -> np.ndar
     return _correlation_of_squared(work, config)
 
 
-def cell_correlation(space: StateSpace, config: AssimilationConfig) -> np.ndarray:
+def cell_correlation(space: StateSpace, config: AssimilationConfig) -> np.ndarray | None:
     """The static spatial correlation between every pair of sea cells, (P, P), read-only, cached per
     grid, sea mask, correlation family and length scale (the values :func:`covariance_columns` gives a
     stencil's corners, so that ``G = C_s H^T`` can be gathered from it).
 
     :param space: the sea cells
-    :param config: correlation family and length scale; ``localization_km`` must be None
-    :raises ValueError: for a localised config (its columns are sparse: use :func:`covariance_columns`)
+    :param config: correlation family, length scale and localization
+    :return: None for a localised config (sparse columns) or more sea cells than
+        :data:`CELL_CORRELATION_BYTES` holds: build the columns with :func:`covariance_columns` then
     """
-    if config.localization_km is not None:
-        raise ValueError(
-            f"cell_correlation needs config.localization_km None, got {config.localization_km!r}"
-        )
+    if config.localization_km is not None or space.n_cells**2 * 8 > CELL_CORRELATION_BYTES:
+        return None
     key = (
         space.grid.shape,
         float(space.grid.lon[0]),

@@ -595,10 +595,10 @@ class EnsembleSequentialAnalysis:
         S12 = we * ens.hbh(self._v, self._sidx, self._w, v, obs.state_index, obs.weights)  # (m1, u)
         g_lat = None
         if ws > 0:
-            if self.config.localization_km is None:
+            rho = cell_correlation(self._space, self.config)
+            if rho is not None:
                 # Gathered from the cached correlation between sea cells: at the lattice for the
                 # columns, between each set's own corners for H B_s H^T.
-                rho = cell_correlation(self._space, self.config)
                 hg = rho[cells[:, :, None], cells[:, None, :]] * ww
                 hg = hg.reshape(n_sets, k, 4, k, 4).sum(axis=(2, 4))  # (B, k, k)
                 if self.n_obs:
@@ -607,9 +607,9 @@ class EnsembleSequentialAnalysis:
                     S12 = S12 + self._ct[np.ix_(self._frame, obs.frame)] * np.einsum(
                         "iajb,ia,jb->ij", base, self._w, obs.weights)
                 g_lat = np.einsum(
-                    "jcp,jc->pj", self._lattice_correlation()[obs.state_index], obs.weights
+                    "jcp,jc->pj", self._lattice_correlation(rho)[obs.state_index], obs.weights
                 )  # (P', u)
-            else:  # sparse columns: built at the lattice and stencil cells only
+            else:  # sparse or too many cells: the columns at the lattice and stencil cells only
                 rows = np.unique(np.concatenate([self._cells, obs.state_index.ravel(), self._sidx.ravel()]))
                 G = diagnostics.dense(
                     covariance_columns(self._space.subspace(rows), obs.cells, obs.weights, self.config)
@@ -630,12 +630,12 @@ class EnsembleSequentialAnalysis:
         gram = self._lattice_gram(v, obs, g_lat, x, index)
         return self._scale * _whitened_trace(np.linalg.cholesky(0.5 * (E + E.transpose(0, 2, 1))), gram)
 
-    def _lattice_correlation(self) -> np.ndarray:
-        """The static correlation between every sea cell and the lattice cells, (P, P'), kept."""
-        from sb3_ocean.assimilation.covariance import cell_correlation
+    def _lattice_correlation(self, rho: np.ndarray) -> np.ndarray:
+        """The static correlation between every sea cell and the lattice cells, (P, P'), kept.
 
+        :param rho: the correlation between sea cells, (P, P)
+        """
         if self._static_lattice is None:
-            rho = cell_correlation(self._space, self.config)
             self._static_lattice = np.ascontiguousarray(rho[:, self._cells])
             self._static_lattice.setflags(write=False)
         return self._static_lattice

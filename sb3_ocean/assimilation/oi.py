@@ -349,10 +349,10 @@ def _hybrid_analysis(space: StateSpace, obs: Observations, xb_state: np.ndarray,
     G = None  # the static spatial columns, transposed (m, P)
     if ws > 0:
         ct = ws * config.sigma_b**2 * time_correlation(times_h, config)[:, obs.frame]  # (T, m), K^2
-        if config.localization_km is None:
+        rho = cell_correlation(space, config)
+        if rho is not None:
             # Dense columns, gathered from the cached correlation between sea cells (symmetric: its rows
             # at the stencils are its columns there).
-            rho = cell_correlation(space, config)
             G = np.einsum("mkp,mk->mp", rho[obs.state_index], obs.weights)  # (m, P), G^T
             HBHt = HBHt + ct[obs.frame] * _stencil_gram(rho, obs.state_index, obs.weights)
         else:

@@ -57,10 +57,13 @@ def train_cost(
     algo: str, row: str, steps: int, twin: str, reward: str = "paper", recipe: str = "paper"
 ) -> float:
     setting = setting_of_row(row)
-    run = rp.TrainRun(row, "winter", algo, 0, episodes=1, twin=twin, reward=reward, recipe=recipe)
+    base = rp.VARIANTS[algo][0] if algo in rp.VARIANTS else algo
+    entry = tuple(sorted(zoo_hyperparameters(base, setting.env_id).items()))
+    run = rp.TrainRun(row, "winter", algo, 0, episodes=1, twin=twin, reward=reward, hyperparameters=entry,
+                      recipe=recipe)
     env = rp._train_env(run, monitor_file=None)
-    kwargs = zoo_hyperparameters(algo, setting.env_id)
-    model = algorithm_class(algo)("MlpPolicy", env, seed=0, device="cpu", **kwargs)
+    kwargs = run.constructor_kwargs()  # the zoo entry, then the variant's overrides
+    model = algorithm_class(run.base_algo)("MlpPolicy", env, seed=0, device="cpu", **kwargs)
     model.learn(max(kwargs.get("learning_starts", 200), 200) + 100)  # past the warm-up
     start = time.process_time()
     model.learn(steps, reset_num_timesteps=False)
@@ -101,7 +104,7 @@ def main() -> None:
     with threadpool_limits(1, user_api="blas"):
         if not args.skip_training:
             print("(a) training, s per env step (paper reward)")
-            for algo in () if args.rewards_only else PAPER_ALGORITHMS:
+            for algo in () if args.rewards_only else (*PAPER_ALGORITHMS, *rp.VARIANTS):
                 single = train_cost(algo, "single", args.steps, args.twin)
                 dual = train_cost(algo, "dual", args.steps, args.twin)
                 est_single, est_dual = cost_model.TRAIN_STEP_COST_S[algo]

@@ -166,7 +166,7 @@ def report(by_variant: Mapping[str, list[Comparison]], target: float) -> str:
             f" (seed sd pooled over {len(learned)} comparisons: {math.sqrt(pooled) * 1000:.2f} mK)",
             "",
             "| comparison | difference, mK | seeds x scenarios | sd seed / scenario / residual | "
-            "resolves (measured design) | cheapest design for the target (pooled seed sd) |",
+            "resolves (measured design) | smallest design for the target (pooled seed sd) |",
             "|---|---:|---:|---:|---:|---|",
         ]
         for comp in found:
@@ -182,13 +182,16 @@ def report(by_variant: Mapping[str, list[Comparison]], target: float) -> str:
                 ),
                 None,
             )
+            if comp.verdict != "not resolved":
+                design_text = f"resolved ({comp.verdict})"
+            elif design:
+                design_text = f"{design[0]} seeds x {design[1]} scenarios"
+            else:
+                design_text = f"more than {max(seeds)} seeds x {max(SCENARIOS)} scenarios"
             sd = " / ".join(f"{math.sqrt(v) * 1000:.2f}" for v in (c.seed, c.scenario, c.residual))
             lines.append(
                 f"| {comp.a} - {comp.b} | {comp.mean * 1000:+.2f} | {c.n_seeds} x {c.n_scenarios} | {sd} | "
-                f"{now * 1000:.1f} mK | "
-                + (f"{design[0]} seeds x {design[1]} scenarios" if design else f"more than {max(seeds)} "
-                   f"seeds x {max(SCENARIOS)} scenarios")
-                + " |"
+                f"{now * 1000:.1f} mK | {design_text} |"
             )
     return "\n".join(lines)
 
@@ -229,7 +232,10 @@ def main() -> None:
         return
     if not args.folders:
         raise SystemExit("give at least one reproduction folder, or --check")
-    print(report(comparisons(read_cells(args.folders)), args.target_mk / 1000))
+    for folder in args.folders:  # each on its own: grids of other scenario counts do not pool
+        print(f"# {folder}\n")
+        print(report(comparisons(read_cells([folder])), args.target_mk / 1000))
+        print()
 
 
 if __name__ == "__main__":

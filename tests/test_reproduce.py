@@ -166,7 +166,7 @@ def test_the_cost_estimate_adds_the_measured_costs() -> None:
     steps = {algo: sum(r.total_timesteps for r in runs if r.algo == algo) for algo in config.resolved.algos}
     assert steps["d3rqn"] == 10_000 * 20 * (1 + 1 + 2 + 2 + 5 + 5) * 4 * 3
     expected = sum(
-        r.total_timesteps * cost_model.train_step_cost(r.base_algo, setting_of_row(r.row).n_vessels)
+        r.total_timesteps * cost_model.train_step_cost(r.algo, setting_of_row(r.row).n_vessels)
         for r in runs
     )
     assert rp.estimate_cost(config)["train_cpu_h"] == pytest.approx(expected / 3600)
@@ -180,7 +180,7 @@ def test_the_cost_estimate_adds_the_measured_costs() -> None:
     )
     assert rp.estimate_cost(config)["eval_cpu_h"] == pytest.approx(expected_eval / 3600)
     # The fit goes through both measured points.
-    assert set(cost_model.TRAIN_STEP_COST_S) == set(PAPER_ALGORITHMS)
+    assert set(cost_model.TRAIN_STEP_COST_S) == {*PAPER_ALGORITHMS, *rp.VARIANTS}
     for algo, (single, dual) in cost_model.TRAIN_STEP_COST_S.items():
         assert cost_model.train_step_cost(algo, 1) == pytest.approx(single)
         if 2 * dual >= single:

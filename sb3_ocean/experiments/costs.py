@@ -16,12 +16,16 @@ from sb3_ocean.ocean.twins import DEFAULT_TWIN
 #: (the paper's reward does not touch B, so the twins train at one cost: their runs differed by less
 #: than the runs' noise, in no consistent direction). A VecEnv call steps every vessel and
 #: ``train_freq`` counts calls, so the update cost per slot falls as 1/n: :func:`train_step_cost` fits
-#: ``a + b / n`` through the two points.
+#: ``a + b / n`` through the two points. Keys: the registry's algorithms and the reproduction's variants
+#: (``d3rqn_uni``: D3RQN with a one-directional LSTM).
 TRAIN_STEP_COST_S: dict[str, tuple[float, float]] = {
     "dqn": (0.00221, 0.00139),
     "d3qn": (0.00276, 0.00153),
     "drqn": (0.00628, 0.00333),
     "d3rqn": (0.01572, 0.00777),
+    # Not benchmarked: DRQN's figures times 1.08, the ratio of their training CPU in the quick
+    # reproduction of docs/results/quick (5.1 against 4.7 ms per step, single vessel).
+    "d3rqn_uni": (0.00678, 0.00360),
 }
 
 

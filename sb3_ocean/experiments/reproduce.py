@@ -36,7 +36,7 @@ from typing import Any
 
 from sb3_ocean.common.utils import atomic_write, atomic_write_json
 from sb3_ocean.evaluation import MAX_EVAL_SCENARIOS
-from sb3_ocean.experiments.costs import cpu_time, train_step_cost, twin_costs
+from sb3_ocean.experiments.costs import TRAIN_STEP_COST_S, cpu_time, train_step_cost, twin_costs
 from sb3_ocean.experiments.grid import (
     BACKENDS,
     CellResult,
@@ -124,6 +124,19 @@ PROFILES: dict[str, Profile] = {
         (0, 1, 2),
         500,
         30,
+        RECIPES,
+    ),
+    # The paper's three claims at about 5 CPU-h (docs/reproduce.md, "The claims profile", sized with
+    # research/claims_power.py): 1, 2 and 5 vessels without barriers, one season, both recipes, 3 seeds,
+    # 100 scenarios.
+    "claims": Profile(
+        ("single", "dual", "five"),
+        ("winter",),
+        (*PAPER_ALGORITHMS, "d3rqn_uni"),
+        ("random", "lawnmower", "greedy_variance"),
+        (0, 1, 2),
+        500,
+        100,
         RECIPES,
     ),
     # The test suite's: every stage on the smallest grid that still has each kind of cell.
@@ -609,7 +622,7 @@ def estimate_cost(config: ReproduceConfig) -> dict[str, float]:
     train = sum(
         run.total_timesteps
         * (
-            train_step_cost(run.base_algo, run.setting.n_vessels)
+            train_step_cost(run.algo if run.algo in TRAIN_STEP_COST_S else run.base_algo, run.setting.n_vessels)
             + (
                 costs.survey_step_s if run.recipe == "survey"
                 else costs.assimilation_reward_step_s if run.reward == "assimilation"

@@ -392,7 +392,7 @@ ENJOY = ["enjoy", "--algo", "dqn", "--env", "CartPole-v1"]
         ([*TRAIN, "--seed", "-5"], "--seed must be >= 0 or -1 (draw one and print it), got -5"),
         ([*ENJOY, "--seed", "-1"], "--seed must be >= 0, got -1"),
         (["reproduce", "--profile", "smoke", "--n-scenarios", "20000", "--dry-run"],
-         "n_scenarios (--n-scenarios) must be in [1, 10,000]"),
+         "n_scenarios (--n-scenarios) must be in [1, 5,000]"),
     ],
 )
 def test_flags_out_of_range_are_one_line_errors(

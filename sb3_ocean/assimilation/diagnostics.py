@@ -76,3 +76,13 @@ def posterior_variance(
         var[t, active] -= np.einsum("pi,pi->p", a @ S_inv, a)
     # Rounding can push a fully observed cell a hair below zero; the true value is >= 0.
     return np.maximum(var, 0.0)
+
+
+def whitened_trace(L: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """``tr(L^-1 M L^-T)`` of stacks of lower-triangular factors and square matrices, (...,).
+
+    :param L: lower-triangular factors, (..., k, k)
+    :param M: square matrices, (..., k, k)
+    """
+    W = np.linalg.solve(L, np.broadcast_to(np.eye(L.shape[-1]), L.shape))  # L^-1 of each
+    return np.einsum("...ij,...ij->...", W @ M, W)

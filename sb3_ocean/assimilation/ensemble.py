@@ -576,8 +576,8 @@ class EnsembleSequentialAnalysis:
 
         from sb3_ocean.assimilation import diagnostics
         from sb3_ocean.assimilation.covariance import cell_correlation, covariance_columns
+        from sb3_ocean.assimilation.diagnostics import whitened_trace
         from sb3_ocean.assimilation.oi import prepare_observations, stencil_rows
-        from sb3_ocean.assimilation.sequential import _whitened_trace
 
         ens, we, ws = self.ens, self._we, self._ws
         obs = prepare_observations(unique, self.grid, self.times_h, self._space)
@@ -628,7 +628,7 @@ class EnsembleSequentialAnalysis:
             x = sla.cho_solve(sla.cho_factor(self._S, lower=True), S12)  # (m1, u)
             E = S22 - S12.T[index] @ x.T[index].transpose(0, 2, 1)
         gram = self._lattice_gram(v, obs, g_lat, x, index)
-        return self._scale * _whitened_trace(np.linalg.cholesky(0.5 * (E + E.transpose(0, 2, 1))), gram)
+        return self._scale * whitened_trace(np.linalg.cholesky(0.5 * (E + E.transpose(0, 2, 1))), gram)
 
     def _lattice_correlation(self, rho: np.ndarray) -> np.ndarray:
         """The static correlation between every sea cell and the lattice cells, (P, P'), kept.

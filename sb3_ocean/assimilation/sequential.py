@@ -83,17 +83,6 @@ def candidate_set_batches(
         yield rows, batch[first], inverse.reshape(-1, k)
 
 
-def _inverse_lower(L: np.ndarray) -> np.ndarray:
-    """``L^-1`` of a stack of lower-triangular factors, (..., k, k)."""
-    return np.linalg.solve(L, np.broadcast_to(np.eye(L.shape[-1]), L.shape))
-
-
-def _whitened_trace(L: np.ndarray, M: np.ndarray) -> np.ndarray:
-    """``tr(L^-1 M L^-T)`` of stacks of lower-triangular factors and square matrices, (...,)."""
-    W = _inverse_lower(L)
-    return np.einsum("...ij,...ij->...", W @ M, W)
-
-
 class SequentialAnalysis:
     """The analysis of a growing set of samples, updated step by step.
 
@@ -286,7 +275,7 @@ class SequentialAnalysis:
         Xs, QXs, Q12s = X.T[index], QX.T[index], Q12.T[index]  # (B, k, m1)
         cross = Xs @ Q12s.transpose(0, 2, 1)
         E = Q22 - cross - cross.transpose(0, 2, 1) + Xs @ QXs.transpose(0, 2, 1)
-        return _whitened_trace(np.linalg.cholesky(schur), E)
+        return diagnostics.whitened_trace(np.linalg.cholesky(schur), E)
 
     @single_blas_thread
     def posterior_variance(self, frame: int, cells: np.ndarray) -> np.ndarray:

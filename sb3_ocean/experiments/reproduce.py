@@ -622,7 +622,8 @@ def estimate_cost(config: ReproduceConfig) -> dict[str, float]:
     train = sum(
         run.total_timesteps
         * (
-            train_step_cost(run.algo if run.algo in TRAIN_STEP_COST_S else run.base_algo, run.setting.n_vessels)
+            train_step_cost(run.algo if run.algo in TRAIN_STEP_COST_S else run.base_algo,
+                            run.setting.n_vessels)
             + (
                 costs.survey_step_s if run.recipe == "survey"
                 else costs.assimilation_reward_step_s if run.reward == "assimilation"

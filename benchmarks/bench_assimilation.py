@@ -110,7 +110,8 @@ def main() -> None:
 def flow_twin(twin: str, n_scenarios: int, repeat: int) -> None:
     """The ensemble / hybrid B of a flow twin on its held-out winter scenarios."""
     from sb3_ocean.assimilation.config import twin_assimilation_config
-    from sb3_ocean.assimilation.ensemble import EnsembleSequentialAnalysis, scenario_ensemble
+    from sb3_ocean.assimilation.ensemble import scenario_ensemble
+    from sb3_ocean.assimilation.ensemble_sequential import EnsembleSequentialAnalysis
     from sb3_ocean.assimilation.metrics import analysis_members
     from sb3_ocean.evaluation.scenarios import eval_scenarios
     from sb3_ocean.ocean.generator import GeneratorConfig

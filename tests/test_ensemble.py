@@ -17,11 +17,11 @@ from sb3_ocean.assimilation.covariance import (
 )
 from sb3_ocean.assimilation.ensemble import (
     EnsembleCovariance,
-    EnsembleSequentialAnalysis,
     displacement_members,
     member_seed,
     scenario_ensemble,
 )
+from sb3_ocean.assimilation.ensemble_sequential import EnsembleSequentialAnalysis
 from sb3_ocean.assimilation.localization import gaspari_cohn
 from sb3_ocean.ocean.generator import GeneratorConfig, generate_scenario, scenario_seed, simulate
 from sb3_ocean.ocean.grid import bilinear_weights
@@ -224,7 +224,8 @@ def test_candidate_set_drops_equal_adding_each_set_alone(small_case, covariance,
     import copy
 
     from sb3_ocean.assimilation import covariance as covariance_module
-    from sb3_ocean.assimilation import ensemble, sequential
+    from sb3_ocean.assimilation import ensemble_sequential as ensemble
+    from sb3_ocean.assimilation import sequential
 
     if not cached:
         monkeypatch.setattr(covariance_module, "CELL_CORRELATION_BYTES", 0)
@@ -354,7 +355,7 @@ def test_incremental_analyses_run_under_one_blas_thread(monkeypatch, twin):
     import scipy.linalg
     from threadpoolctl import ThreadpoolController, threadpool_limits
 
-    from sb3_ocean.assimilation.ensemble import sequential_analysis
+    from sb3_ocean.assimilation.ensemble_sequential import sequential_analysis
 
     controller = ThreadpoolController()
     seen: list[int] = []
@@ -533,7 +534,7 @@ def test_a_seedless_scenario_draws_its_members_from_its_background():
 
 @pytest.mark.parametrize("reward", ["paper", "assimilation"])
 def test_information_features_are_the_candidate_variance_drops(reward):
-    from sb3_ocean.assimilation.ensemble import sequential_analysis
+    from sb3_ocean.assimilation.ensemble_sequential import sequential_analysis
     from sb3_ocean.envs.assimilation_reward import assimilation_config_for, reference_sample
     from sb3_ocean.envs.usv_env import USVSamplingEnv
 
@@ -565,7 +566,7 @@ def test_dict_observation_posterior_std_channel(twin):
     next frame at each patch cell, scaled by the window's mean background std; 0 off the box."""
     from stable_baselines3.common.env_checker import check_env
 
-    from sb3_ocean.assimilation.ensemble import sequential_analysis
+    from sb3_ocean.assimilation.ensemble_sequential import sequential_analysis
     from sb3_ocean.envs.assimilation_reward import assimilation_config_for
     from sb3_ocean.envs.usv_env import USVSamplingEnv
 

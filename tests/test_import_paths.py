@@ -72,6 +72,9 @@ MOVED_SINCE_0_1_0: dict[str, dict[str, str]] = {
         "ALGORITHMS": "sb3_ocean.registry",
     },
     "sb3_ocean.experiments.grid": {"ALGORITHMS": "sb3_ocean.registry"},
+    "sb3_ocean.assimilation.ensemble": dict.fromkeys(
+        ("EnsembleSequentialAnalysis", "sequential_analysis"), "sb3_ocean.assimilation.ensemble_sequential"
+    ),
     "sb3_ocean.experiments.demo": {
         "VALIDATION_START": "sb3_ocean.ocean.generator",
         **dict.fromkeys(

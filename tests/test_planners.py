@@ -243,7 +243,7 @@ def _fitness_path_by_path(planner: GeneticPlanner, genomes: np.ndarray) -> np.nd
     import copy
 
     from sb3_ocean.assimilation import analysis
-    from sb3_ocean.assimilation.ensemble import sequential_analysis
+    from sb3_ocean.assimilation.ensemble_sequential import sequential_analysis
 
     survey = planner.survey
     scenario = survey.data.scenario
@@ -431,7 +431,7 @@ def test_genetic_plans_under_an_ensemble_b_per_forecast() -> None:
     """Under a flow twin's ensemble B the GA scores paths with the ensemble analysis, and its plan
     depends on the forecast (the members are drawn from it), so scenarios of one geometry do not share
     a plan."""
-    from sb3_ocean.assimilation.ensemble import sequential_analysis
+    from sb3_ocean.assimilation.ensemble_sequential import sequential_analysis
 
     env = USVFleetEnv(
         setting="single_barrier_free", scenario_pool_size=2, generator=GeneratorConfig(twin="fronts")

@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from sb3_ocean.assimilation.config import AssimilationConfig, twin_assimilation_config
-from sb3_ocean.assimilation.ensemble import sequential_analysis
+from sb3_ocean.assimilation.ensemble_sequential import sequential_analysis
 from sb3_ocean.envs.rewards import PaperReward, StepOutcome, register_reward
 from sb3_ocean.ocean.samples import empty_samples
 

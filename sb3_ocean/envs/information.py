@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from sb3_ocean.assimilation.ensemble import sequential_analysis
+from sb3_ocean.assimilation.ensemble_sequential import sequential_analysis
 from sb3_ocean.envs.assimilation_reward import AssimilationReward, assimilation_config_for, reference_sample
 from sb3_ocean.ocean.scenario import TRUTH_FRAMES
 

@@ -116,7 +116,11 @@ def read_yaml(path: str | Path, loader: type[BoundedSafeLoader] = BoundedSafeLoa
         raise ValueError(f"{path} is a directory, not a YAML file")
     try:
         with path.open(encoding="utf-8") as f:
-            return yaml.load(f, Loader=loader)  # a SafeLoader subclass: data only
+            reader = loader(f)  # a SafeLoader subclass: data only (what yaml.safe_load does)
+            try:
+                return reader.get_single_data()
+            finally:
+                reader.dispose()
     except FileNotFoundError:
         raise ValueError(f"{path} does not exist") from None
     except UnicodeDecodeError:

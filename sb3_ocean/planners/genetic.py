@@ -13,10 +13,10 @@ first predict the GA plans every remaining step of every vessel, then the plan i
   the repaired one.
 - Fitness: ``-(tr(Pa) + tr(B) (refusals + collisions))``, tr(Pa) of the analysis of the samples already
   taken plus the path's samples: the incremental analysis of the greedy planners
-  (:func:`~sb3_ocean.assimilation.ensemble.sequential_analysis`; exact under a static B, equal to the
-  evaluation's :func:`~sb3_ocean.assimilation.oi.analysis`, and on its verification lattice under an
-  ensemble or hybrid B) of the samples taken, extended by every path of the population in one call
-  (``candidate_set_variance_drops``; genomes that decode to one path are scored once). tr(Pa) < tr(B),
+  (:func:`~sb3_ocean.assimilation.ensemble_sequential.sequential_analysis`; exact under a static B,
+  equal to the evaluation's :func:`~sb3_ocean.assimilation.oi.analysis`, and on its verification
+  lattice under an ensemble or hybrid B) of the samples taken, extended by every path of the
+  population in one call (``candidate_set_variance_drops``; genomes that decode to one path are scored once). tr(Pa) < tr(B),
   so any feasible path beats any path with a refusal or a collision.
 
 Built on PyGAD (maintained, numpy-native, integer gene spaces, per-instance seeded generators, batch
@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from sb3_ocean.assimilation.config import AssimilationConfig
-from sb3_ocean.assimilation.ensemble import sequential_analysis
+from sb3_ocean.assimilation.ensemble_sequential import sequential_analysis
 from sb3_ocean.envs.assimilation_reward import assimilation_config_for
 from sb3_ocean.envs.kinematics import N_ACTIONS, STRAIGHT, FleetState, Moves, advance
 from sb3_ocean.ocean.scenario import TRUTH_FRAMES

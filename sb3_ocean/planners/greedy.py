@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from sb3_ocean.assimilation.config import AssimilationConfig
-from sb3_ocean.assimilation.ensemble import sequential_analysis
+from sb3_ocean.assimilation.ensemble_sequential import sequential_analysis
 from sb3_ocean.envs.assimilation_reward import assimilation_config_for
 from sb3_ocean.envs.rewards import gradient_reward
 from sb3_ocean.planners.base import BasePlanner, register_planner

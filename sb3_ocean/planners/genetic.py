@@ -16,8 +16,8 @@ first predict the GA plans every remaining step of every vessel, then the plan i
   (:func:`~sb3_ocean.assimilation.ensemble_sequential.sequential_analysis`; exact under a static B,
   equal to the evaluation's :func:`~sb3_ocean.assimilation.oi.analysis`, and on its verification
   lattice under an ensemble or hybrid B) of the samples taken, extended by every path of the
-  population in one call (``candidate_set_variance_drops``; genomes that decode to one path are scored once). tr(Pa) < tr(B),
-  so any feasible path beats any path with a refusal or a collision.
+  population in one call (``candidate_set_variance_drops``; genomes that decode to one path are
+  scored once). tr(Pa) < tr(B), so any feasible path beats any path with a refusal or a collision.
 
 Built on PyGAD (maintained, numpy-native, integer gene spaces, per-instance seeded generators, batch
 fitness so that a population is decoded in one vectorised flight); DEAP would need its toolbox

@@ -31,7 +31,7 @@ from threadpoolctl import threadpool_limits
 
 from sb3_ocean.assimilation.ensemble import _member_cache
 from sb3_ocean.experiments import costs as cost_model
-from sb3_ocean.experiments import reproduce as rp
+from sb3_ocean.experiments import training
 from sb3_ocean.experiments.grid import GridCell, cell_evaluator, cell_policy
 from sb3_ocean.ocean.twins import DEFAULT_TWIN, TWINS
 from sb3_ocean.registry import PAPER_ALGORITHMS, algorithm_class, setting_of_row
@@ -57,11 +57,11 @@ def train_cost(
     algo: str, row: str, steps: int, twin: str, reward: str = "paper", recipe: str = "paper"
 ) -> float:
     setting = setting_of_row(row)
-    base = rp.VARIANTS[algo][0] if algo in rp.VARIANTS else algo
+    base = training.VARIANTS[algo][0] if algo in training.VARIANTS else algo
     entry = tuple(sorted(zoo_hyperparameters(base, setting.env_id).items()))
-    run = rp.TrainRun(row, "winter", algo, 0, episodes=1, twin=twin, reward=reward, hyperparameters=entry,
-                      recipe=recipe)
-    env = rp._train_env(run, monitor_file=None)
+    run = training.TrainRun(row, "winter", algo, 0, episodes=1, twin=twin, reward=reward,
+                            hyperparameters=entry, recipe=recipe)
+    env = training._train_env(run, monitor_file=None)
     kwargs = run.constructor_kwargs()  # the zoo entry, then the variant's overrides
     model = algorithm_class(run.base_algo)("MlpPolicy", env, seed=0, device="cpu", **kwargs)
     model.learn(max(kwargs.get("learning_starts", 200), 200) + 100)  # past the warm-up
@@ -104,7 +104,7 @@ def main() -> None:
     with threadpool_limits(1, user_api="blas"):
         if not args.skip_training:
             print("(a) training, s per env step (paper reward)")
-            for algo in () if args.rewards_only else (*PAPER_ALGORITHMS, *rp.VARIANTS):
+            for algo in () if args.rewards_only else (*PAPER_ALGORITHMS, *training.VARIANTS):
                 single = train_cost(algo, "single", args.steps, args.twin)
                 dual = train_cost(algo, "dual", args.steps, args.twin)
                 est_single, est_dual = cost_model.TRAIN_STEP_COST_S[algo]
@@ -130,8 +130,8 @@ def main() -> None:
             print(f"  {planner:16s} {cost:6.3f} s  (estimate uses {costs.eval_scenario_s[planner]:.2f} s)")
         if "learned" not in args.policies:
             return
-        env = rp._train_env(rp.TrainRun("single", "winter", "d3rqn", 0, episodes=1, twin=args.twin),
-                            monitor_file=None)
+        run = training.TrainRun("single", "winter", "d3rqn", 0, episodes=1, twin=args.twin)
+        env = training._train_env(run, monitor_file=None)
         with tempfile.TemporaryDirectory() as tmp:
             path = str(Path(tmp) / "d3rqn.zip")
             algorithm_class("d3rqn")("MlpPolicy", env, seed=0, device="cpu").save(path)

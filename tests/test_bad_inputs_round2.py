@@ -568,6 +568,7 @@ def test_corrupt_records_name_their_file(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     from sb3_ocean.experiments import reproduce as rp
+    from sb3_ocean.experiments import training
 
     monkeypatch.chdir(tmp_path)
     (tmp_path / "study.log").write_text('garbage\n{"op_code": 0\n')
@@ -583,10 +584,10 @@ def test_corrupt_records_name_their_file(
     run.model_path(config.out).write_bytes(b"a model")
     (run.folder(config.out) / "run.json").write_text("{truncated")
     with pytest.raises(ValueError, match=r"run\.json cannot be read as JSON .*remove it to train the run"):
-        rp.finished_run(run, config.out)
+        training.finished_run(run, config.out)
     (run.folder(config.out) / "run.json").write_text("[1]")
     with pytest.raises(ValueError, match=r"run\.json must hold a JSON object, got list"):
-        rp.finished_run(run, config.out)
+        training.finished_run(run, config.out)
 
 
 # -- first use: west longitudes ---------------------------------------------------------------------------

@@ -72,6 +72,10 @@ MOVED_SINCE_0_1_0: dict[str, dict[str, str]] = {
         "ALGORITHMS": "sb3_ocean.registry",
     },
     "sb3_ocean.experiments.grid": {"ALGORITHMS": "sb3_ocean.registry"},
+    "sb3_ocean.experiments.reproduce": dict.fromkeys(
+        ("EPISODE_STEPS", "RUN_FORMAT", "VARIANTS", "TrainRun", "finished_run", "train_run"),
+        "sb3_ocean.experiments.training",
+    ),
     "sb3_ocean.assimilation.ensemble": dict.fromkeys(
         ("EnsembleSequentialAnalysis", "sequential_analysis"), "sb3_ocean.assimilation.ensemble_sequential"
     ),

@@ -475,14 +475,14 @@ def test_reproduce_resumes_without_unpickling_and_refuses_old_checkpoints(
 ) -> None:
     from test_reproduce import _Crash
 
-    from sb3_ocean.experiments import reproduce as rp
+    from sb3_ocean.experiments import training
 
-    run = rp.TrainRun("single", "winter", "d3qn", 0, episodes=6, checkpoint_every=40)
-    real = rp._train_env
-    monkeypatch.setattr(rp, "_train_env", lambda r, m: _Crash(real(r, m), after=50))
+    run = training.TrainRun("single", "winter", "d3qn", 0, episodes=6, checkpoint_every=40)
+    real = training._train_env
+    monkeypatch.setattr(training, "_train_env", lambda r, m: _Crash(real(r, m), after=50))
     with pytest.raises(KeyboardInterrupt):
-        rp.train_run(run, str(tmp_path))
-    monkeypatch.setattr(rp, "_train_env", real)
+        training.train_run(run, str(tmp_path))
+    monkeypatch.setattr(training, "_train_env", real)
     folder = run.folder(tmp_path) / "checkpoints"
     checkpoint = Checkpoint.latest(folder)
     assert checkpoint is not None and 40 <= checkpoint.num_timesteps < 50
@@ -492,7 +492,7 @@ def test_reproduce_resumes_without_unpickling_and_refuses_old_checkpoints(
     _crafted_zip(checkpoint.model_path, zip_marker)
     backup = tmp_path / "backup"
     shutil.copytree(folder, backup)
-    record = rp.train_run(run, str(tmp_path))  # resumed from the crafted zip, which is never unpickled
+    record = training.train_run(run, str(tmp_path))  # resumed from the crafted zip, which is never unpickled
     assert record["resumed_from"] == saved_at and record["num_timesteps"] == 120
     assert not zip_marker.exists()
 
@@ -511,10 +511,10 @@ def test_reproduce_resumes_without_unpickling_and_refuses_old_checkpoints(
     atomic_write_json(folder / LATEST_MARKER, legacy.to_json())
     attempts = sorted(run.folder(tmp_path).glob("attempt*"))
     with pytest.raises(PickledCheckpointError, match="--trust-pickles"):
-        rp.train_run(run, str(tmp_path))
+        training.train_run(run, str(tmp_path))
     assert sorted(run.folder(tmp_path).glob("attempt*")) == attempts  # refused before writing
     assert not zip_marker.exists() and not pkl_marker.exists()
-    record = rp.train_run(run, str(tmp_path), trust_pickles=True)
+    record = training.train_run(run, str(tmp_path), trust_pickles=True)
     assert record["resumed_from"] == saved_at and record["num_timesteps"] == 120
     assert zip_marker.exists() and pkl_marker.exists()
 

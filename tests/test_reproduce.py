@@ -11,6 +11,7 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from sb3_ocean.experiments import costs as cost_model
 from sb3_ocean.experiments import reproduce as rp
+from sb3_ocean.experiments import training
 from sb3_ocean.experiments.report import Comparison
 from sb3_ocean.experiments.tables import INTERVAL_CSV_SUFFIXES
 from sb3_ocean.ocean.twins import DEFAULT_TWIN, TWINS
@@ -75,19 +76,19 @@ class _Crash(VecEnvWrapper):
 
 
 def test_a_killed_training_resumes_from_its_checkpoint(tmp_path: Path, monkeypatch) -> None:
-    run = rp.TrainRun("single", "winter", "d3qn", 0, episodes=6, checkpoint_every=40)
-    real = rp._train_env
-    monkeypatch.setattr(rp, "_train_env", lambda r, m: _Crash(real(r, m), after=70))
+    run = training.TrainRun("single", "winter", "d3qn", 0, episodes=6, checkpoint_every=40)
+    real = training._train_env
+    monkeypatch.setattr(training, "_train_env", lambda r, m: _Crash(real(r, m), after=70))
     with pytest.raises(KeyboardInterrupt):
-        rp.train_run(run, str(tmp_path))
-    assert rp.finished_run(run, tmp_path) is None
-    monkeypatch.setattr(rp, "_train_env", real)
-    record = rp.train_run(run, str(tmp_path))
+        training.train_run(run, str(tmp_path))
+    assert training.finished_run(run, tmp_path) is None
+    monkeypatch.setattr(training, "_train_env", real)
+    record = training.train_run(run, str(tmp_path))
     assert record["attempts"] == 2 and record["num_timesteps"] == 120
     assert 40 <= record["resumed_from"] < 70
     assert len(list(run.folder(tmp_path).glob("attempt*.monitor.csv"))) == 2
     # A run with other settings never picks up this one's checkpoints.
-    other = rp.TrainRun("single", "winter", "d3qn", 0, episodes=7, checkpoint_every=40)
+    other = training.TrainRun("single", "winter", "d3qn", 0, episodes=7, checkpoint_every=40)
     assert other.folder(tmp_path) != run.folder(tmp_path)
 
 
@@ -180,7 +181,7 @@ def test_the_cost_estimate_adds_the_measured_costs() -> None:
     )
     assert rp.estimate_cost(config)["eval_cpu_h"] == pytest.approx(expected_eval / 3600)
     # The fit goes through both measured points.
-    assert set(cost_model.TRAIN_STEP_COST_S) == {*PAPER_ALGORITHMS, *rp.VARIANTS}
+    assert set(cost_model.TRAIN_STEP_COST_S) == {*PAPER_ALGORITHMS, *training.VARIANTS}
     for algo, (single, dual) in cost_model.TRAIN_STEP_COST_S.items():
         assert cost_model.train_step_cost(algo, 1) == pytest.approx(single)
         if 2 * dual >= single:
